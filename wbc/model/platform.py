@@ -1,0 +1,326 @@
+r"""A wheeled platform: its type (δ_mob, δ_st), Σ(β_c) and the rolling rows of D.
+
+Paper §III.A (eq. 5–11), with Campion's classification. All velocities are
+expressed in the platform frame, :math:`v_p = R(\theta)^T \dot\xi_p`, which is
+also pinocchio's planar-joint velocity, so nothing here depends on θ.
+
+The reduced platform command :math:`u_{mobp}` is chosen to read as users think
+of it (:meth:`Platform.mobility_basis`):
+
+====== ===========================================================================
+type   :math:`u_{mobp}`
+====== ===========================================================================
+(3,0)  :math:`(v_x, v_y, \omega)` of the platform origin, platform frame [m/s, rad/s]
+(2,0)  :math:`(v, \omega)`: speed of the origin along the fixed wheels' forward
+       direction [m/s] and yaw rate [rad/s]
+(2,1)  :math:`(v, \omega)`: translation speed along the steered wheel's forward
+       direction [m/s] and yaw rate about the steered wheel's centre [rad/s]
+(1,1)  :math:`v`: speed of the steered wheel's centre along its forward direction
+       [m/s] (a car: the front wheel's speed; the rear-axle midpoint moves at
+       :math:`v\cos\delta`). Never singular.
+(1,2)  :math:`v` [m/s]: the one motion the two steered wheels allow,
+       :math:`\Sigma = (c_a \times c_b)/\ell_{ab}` with :math:`c_a, c_b` their
+       no-skid rows and :math:`\ell_{ab}` their distance. At :math:`v = 1` the
+       centre of each wheel moves at the sine of the angle between the other
+       wheel's axle and the line joining the two wheels. Σ vanishes when both
+       axles lie on that line (the steering singularity of this type).
+====== ===========================================================================
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from wbc._validation import as_finite_array, as_positive
+from wbc.exceptions import ModelDefinitionError, UnsupportedWheelSet
+from wbc.model.wheel import Wheel, WheelKind
+
+FEASIBLE_TYPES = ((3, 0), (2, 0), (2, 1), (1, 1), (1, 2))  # (delta_mob, delta_st)
+_RANK_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class ConstraintRows:
+    r"""Rolling-without-slipping rows of all wheels at one steering state.
+
+    Attributes:
+        J1: Rolling rows on :math:`v_p`, shape (N, 3).
+        J2: Diagonal of :math:`J_2`, :math:`r\cos\gamma`, shape (N,) [m].
+        C1: No-skid rows of non-Swedish wheels on :math:`v_p`, shape (N - N_s, 3).
+        C2: Castor offsets :math:`d` of those rows (0 unless off-centred) [m].
+    """
+
+    J1: np.ndarray
+    J2: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+
+
+class Platform:
+    r"""A rigid base on wheels, with its Campion type and mobility basis.
+
+    Args:
+        wheels: The wheels; their names must be unique.
+        mass: Body mass without wheels [kg].
+        com: Body centre of mass in the platform frame [m], shape (3,).
+        inertia: Body inertia about its centre of mass [kg·m²], shape (3, 3).
+        name: Name of the platform body (and of its pinocchio frame).
+
+    Raises:
+        UnsupportedWheelSet: if the wheels match none of the five feasible types
+            (the message says why).
+        ModelDefinitionError: for bad masses, inertias or duplicate names.
+    """
+
+    def __init__(
+        self,
+        wheels: Sequence[Wheel],
+        mass: float = 20.0,
+        com: npt.ArrayLike = (0.0, 0.0, 0.15),
+        inertia: npt.ArrayLike | None = None,
+        name: str = "platform",
+    ) -> None:
+        self.wheels = tuple(wheels)
+        if not self.wheels:
+            raise UnsupportedWheelSet("a platform needs at least one wheel, got none")
+        names = [w.name for w in self.wheels]
+        if len(set(names)) != len(names):
+            raise ModelDefinitionError(f"wheel names must be unique, got {names}")
+        self.name = name
+        self.mass = as_positive(mass, "platform mass [kg]", ModelDefinitionError)
+        self.com = as_finite_array(com, "platform com [m]", (3,), ModelDefinitionError)
+        if inertia is None:
+            inertia = np.diag([0.3, 0.3, 0.5]) * self.mass / 20.0
+        self.inertia = as_finite_array(
+            inertia, "platform inertia [kg m^2]", (3, 3), ModelDefinitionError
+        )
+        if not np.allclose(self.inertia, self.inertia.T) or np.any(
+            np.linalg.eigvalsh(self.inertia) <= 0.0
+        ):
+            raise ModelDefinitionError(
+                f"platform inertia must be symmetric positive definite, got {self.inertia}"
+            )
+
+        kinds = [w.kind for w in self.wheels]
+        self._alpha = np.array([w.alpha for w in self.wheels])
+        self._ell = np.array([w.ell for w in self.wheels])
+        self._beta0 = np.array([w.beta for w in self.wheels])
+        self._radius = np.array([w.radius for w in self.wheels])
+        self._gamma = np.array([w.gamma for w in self.wheels])
+        self._offset = np.array([w.offset for w in self.wheels])
+        self.steered_index = np.array([i for i, w in enumerate(self.wheels) if w.steered],
+                                      dtype=int)  # wheels with a steering joint
+        self.centered_index = np.array(
+            [i for i, k in enumerate(kinds) if k is WheelKind.CENTERED], dtype=int)
+        self.off_centered_index = np.array(
+            [i for i, k in enumerate(kinds) if k is WheelKind.OFF_CENTERED], dtype=int)
+        self.fixed_index = np.array(
+            [i for i, k in enumerate(kinds) if k is WheelKind.FIXED], dtype=int)
+        self.skid_index = np.array(
+            [i for i, k in enumerate(kinds) if k is not WheelKind.SWEDISH], dtype=int)
+        # positions of centred / off-centred wheels inside the steered list
+        steered = list(self.steered_index)
+        self._centered_in_steered = np.array(
+            [steered.index(i) for i in self.centered_index], dtype=int)
+        self._off_centered_in_steered = np.array(
+            [steered.index(i) for i in self.off_centered_index], dtype=int)
+        self._skid_in_off = np.array(
+            [list(self.skid_index).index(i) for i in self.off_centered_index], dtype=int)
+        self.delta_mob, self.delta_st = self._classify()
+        self._setup_mobility_basis()
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_wheels(self) -> int:
+        """Number of wheels N."""
+        return len(self.wheels)
+
+    @property
+    def n_steered(self) -> int:
+        """Number of steering joints N_c + N_oc."""
+        return len(self.steered_index)
+
+    @property
+    def type(self) -> tuple[int, int]:
+        """Campion type (δ_mob, δ_st)."""
+        return (self.delta_mob, self.delta_st)
+
+    @property
+    def n_constraints(self) -> int:
+        """Rows of D contributed by the wheels: N rolling + (N - N_s) no-skid."""
+        return self.n_wheels + len(self.skid_index)
+
+    # ------------------------------------------------------------------ rows
+    def wheel_orientations(self, steering: np.ndarray) -> np.ndarray:
+        """Campion β of every wheel from the steering-joint angles [rad], shape (N,)."""
+        beta = self._beta0.astype(np.result_type(steering, float))
+        if self.n_steered:
+            beta[self.steered_index] = self._beta0[self.steered_index] + steering
+        return beta
+
+    def constraint_rows(self, steering: npt.ArrayLike) -> ConstraintRows:
+        r"""Rows of eq. (5)–(6) for the steering-joint angles ``steering`` [rad].
+
+        Works for complex ``steering`` too (complex-step derivatives of S).
+        """
+        beta = self.wheel_orientations(np.asarray(steering))
+        psi = self._alpha + beta
+        g = self._gamma
+        J1 = np.stack(
+            [-np.sin(psi + g), np.cos(psi + g), self._ell * np.cos(beta + g)], axis=1
+        )  # (N, 3)
+        J2 = self._radius * np.cos(g)  # (N,)
+        k = self.skid_index
+        C1 = np.stack(
+            [np.cos(psi[k]), np.sin(psi[k]), self._offset[k] + self._ell[k] * np.sin(beta[k])],
+            axis=1,
+        )  # (N - N_s, 3)
+        return ConstraintRows(J1=J1, J2=J2, C1=C1, C2=self._offset[k])
+
+    # ------------------------------------------------------------------ Σ
+    def mobility_basis(self, steering: npt.ArrayLike) -> np.ndarray:
+        r"""Σ(β_c): a smooth basis of ker C1fc(β_c), shape (3, δ_mob) (eq. 9).
+
+        Columns map :math:`u_{mobp}` to the platform-frame velocity
+        :math:`(v_x, v_y, \omega)`; their meaning per type is in the module
+        docstring.
+        """
+        steering = np.asarray(steering)
+        kind = self.type
+        if kind == (3, 0):
+            return np.eye(3, dtype=np.result_type(steering, float))
+        if kind == (2, 0):
+            return self._sigma_constant
+        beta = self.wheel_orientations(steering)
+        if kind == (2, 1):
+            b = self.centered_index[0]
+            psi_b = self._alpha[b] + beta[b]
+            px, py = self._centres[b]
+            zero = 0.0 * psi_b
+            return np.array([[np.sin(psi_b), py], [-np.cos(psi_b), -px], [zero, 1.0 + zero]])
+        rows = self.constraint_rows(steering).C1
+        skid = list(self.skid_index)
+        c_a = rows[skid.index(self._row_a)]
+        c_b = rows[skid.index(self._row_b)]
+        k = np.cross(c_a, c_b)
+        return (k / self._sigma_scale).reshape(3, 1)
+
+    def _setup_mobility_basis(self) -> None:
+        self._centres = np.stack([self._ell * np.cos(self._alpha),
+                                  self._ell * np.sin(self._alpha)], axis=1)  # (N, 2)
+        kind = self.type
+        if kind == (2, 0):
+            i = self.fixed_index[0]
+            psi = self._alpha[i] + self._beta0[i]
+            a = np.array([math.cos(psi), math.sin(psi)])
+            forward = np.array([math.sin(psi), -math.cos(psi)])
+            if forward[0] < -1e-12 or (abs(forward[0]) <= 1e-12 and forward[1] < 0):
+                forward = -forward
+            w = -self._ell[i] * math.sin(self._beta0[i]) * a
+            self._sigma_constant = np.array(
+                [[forward[0], w[0]], [forward[1], w[1]], [0.0, 1.0]])
+        elif kind == (1, 1):
+            self._row_a = int(self.fixed_index[0])
+            self._row_b = int(self.centered_index[0])
+            # f_b . v_Pb = -c_a . (P_by, -P_bx, 1) is constant (c_a fixed)
+            rows = self.constraint_rows(np.zeros(self.n_steered)).C1
+            c_a = rows[list(self.skid_index).index(self._row_a)]
+            px, py = self._centres[self._row_b]
+            scale = -float(c_a @ np.array([py, -px, 1.0]))
+            if abs(scale) < 1e-9:
+                raise UnsupportedWheelSet(
+                    f"the steered wheel {self.wheels[self._row_b].name!r} sits on the "
+                    "fixed wheels' axle line: it cannot drive the platform (type (1,1) "
+                    "needs it off that line)")
+            self._sigma_scale = scale
+        elif kind == (1, 2):
+            self._row_a, self._row_b = (int(i) for i in self.centered_index[:2])
+            distance = float(np.linalg.norm(self._centres[self._row_a]
+                                            - self._centres[self._row_b]))
+            self._sigma_scale = distance
+
+    # ------------------------------------------------------------------ type
+    def _generic_rank(self, rows_of: str) -> int:
+        rng = np.random.default_rng(1234)
+        ranks = []
+        for _ in range(3):
+            steering = rng.uniform(-math.pi, math.pi, self.n_steered)
+            rows = self.constraint_rows(steering)
+            C1 = rows.C1
+            skid = list(self.skid_index)
+            if rows_of == "f":
+                sel = [skid.index(i) for i in self.fixed_index]
+            else:
+                sel = [skid.index(i) for i in (*self.fixed_index, *self.centered_index)]
+            if not sel:
+                ranks.append(0)
+                continue
+            ranks.append(int(np.linalg.matrix_rank(C1[sel], tol=_RANK_TOL)))
+        return max(ranks)
+
+    def _classify(self) -> tuple[int, int]:
+        n_f, n_c = len(self.fixed_index), len(self.centered_index)
+        fixed_names = [self.wheels[i].name for i in self.fixed_index]
+        rank_f = self._generic_rank("f")
+        if rank_f >= 2:
+            motion = ("no motion at all" if rank_f == 3 else
+                      "only a rotation about one fixed point")
+            raise UnsupportedWheelSet(
+                f"fixed wheels {fixed_names} are not on one common axle: rank C1f = "
+                f"{rank_f} leaves {motion}; put all fixed wheels on one axle")
+        if n_c > 2:
+            raise UnsupportedWheelSet(
+                f"{n_c} centred orientable wheels: at most two can be steered "
+                "independently (delta_st <= 2); more would need coordinated steering, "
+                "which wbc does not model (use one centred wheel per steering command)")
+        rank_fc = self._generic_rank("fc")
+        delta_mob = 3 - rank_fc
+        delta_st = n_c
+        if rank_fc < rank_f + n_c:
+            raise UnsupportedWheelSet(
+                f"the no-skid rows of the centred wheels depend on the others (rank "
+                f"C1fc = {rank_fc} < {rank_f + n_c}): a centred wheel sits on the fixed "
+                "axle line or two centred wheels share one point")
+        if delta_mob == 0:
+            raise UnsupportedWheelSet(
+                f"rank C1fc = 3 leaves no mobility: {n_f} fixed wheel(s) on one axle and "
+                f"{n_c} centred wheel(s) block every platform motion")
+        if (delta_mob, delta_st) not in FEASIBLE_TYPES:  # pragma: no cover - by algebra
+            raise UnsupportedWheelSet(
+                f"type ({delta_mob}, {delta_st}) is not one of {FEASIBLE_TYPES}")
+        return delta_mob, delta_st
+
+    # ------------------------------------------------------------------ maps
+    def wheel_rate_maps(self, steering: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""Σ and the maps from :math:`u_{mobp}` to wheel rates (eq. 9–11).
+
+        Returns:
+            ``(Sigma, spin_map, castor_map)``: Σ (3, δ_mob);
+            :math:`-J_2^{-1} J_1 \Sigma` (N, δ_mob) [rad/s per unit u];
+            :math:`-C_{2oc}^{-1} C_{1oc} \Sigma` (N_oc, δ_mob).
+        """
+        rows = self.constraint_rows(steering)
+        Sigma = self.mobility_basis(steering)
+        spin_map = -(rows.J1 @ Sigma) / rows.J2[:, None]
+        off = self._skid_in_off
+        castor_map = -(rows.C1[off] @ Sigma) / rows.C2[off][:, None]
+        return Sigma, spin_map, castor_map
+
+    @property
+    def centered_in_steered(self) -> np.ndarray:
+        """Indices of the centred wheels within the steering-joint list."""
+        return self._centered_in_steered
+
+    @property
+    def off_centered_in_steered(self) -> np.ndarray:
+        """Indices of the off-centred wheels within the steering-joint list."""
+        return self._off_centered_in_steered
+
+    def __repr__(self) -> str:
+        kinds = ", ".join(f"{w.name}:{w.kind.value}" for w in self.wheels)
+        return f"Platform(type={self.type}, wheels=[{kinds}])"

@@ -1,0 +1,158 @@
+"""RobotState: q, u and everything computed from them once per control tick."""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from wbc.model.robot import MobileManipulator
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LOCAL = pin.ReferenceFrame.LOCAL
+
+
+class RobotState:
+    r"""A read-only snapshot of the robot at (q, u), with its kinematics.
+
+    On construction it computes S(q), v = S u, joint placements and joint
+    Jacobians. Frame quantities are computed on first use and cached.
+
+    Frames: Jacobians and velocities are in ``LOCAL_WORLD_ALIGNED`` (origin at
+    the frame, axes of the world) unless ``local=True``; rows are
+    [linear (m/s), angular (rad/s)].
+
+    Args:
+        robot: The robot.
+        q: Configuration, shape (nq,).
+        u: Reduced velocity, shape (nu,); zeros if omitted.
+    """
+
+    def __init__(
+        self, robot: MobileManipulator, q: npt.ArrayLike, u: npt.ArrayLike | None = None
+    ) -> None:
+        self.robot = robot
+        q_arr = np.array(q, dtype=float)
+        u_arr = np.zeros(robot.nu) if u is None else np.array(u, dtype=float)
+        if q_arr.shape != (robot.nq,):
+            raise ValueError(f"q must have shape ({robot.nq},), got {q_arr.shape}")
+        if u_arr.shape != (robot.nu,):
+            raise ValueError(f"u must have shape ({robot.nu},), got {u_arr.shape}")
+        q_arr.flags.writeable = False
+        u_arr.flags.writeable = False
+        self.q, self.u = q_arr, u_arr
+        self.S = robot.S(q_arr)  # (nv, nu)
+        self.S.flags.writeable = False
+        self.v = self.S @ u_arr  # (nv,)
+        self.v.flags.writeable = False
+        self._frame_jacobians: dict[tuple[int, bool], np.ndarray] = {}
+        self._second_order = False
+        self._compute_kinematics()
+
+    # ------------------------------------------------------------ pinocchio data
+    def _compute_kinematics(self) -> None:
+        robot = self.robot
+        pin.forwardKinematics(robot.model, robot.data, self.q, self.v)
+        pin.computeJointJacobians(robot.model, robot.data, self.q)
+        pin.updateFramePlacements(robot.model, robot.data)
+        robot._owner = self
+        self._second_order = False
+
+    @property
+    def data(self) -> pin.Data:
+        """Pinocchio data holding this state's kinematics (shared buffer)."""
+        if self.robot._owner is not self:
+            self._compute_kinematics()
+        return self.robot.data
+
+    def with_q(self, q: npt.ArrayLike) -> RobotState:
+        """A new state at configuration q with the same u."""
+        return RobotState(self.robot, q, self.u)
+
+    def with_u(self, u: npt.ArrayLike) -> RobotState:
+        """A new state at the same q with reduced velocity u."""
+        return RobotState(self.robot, self.q, u)
+
+    # ------------------------------------------------------------ model terms
+    @cached_property
+    def D(self) -> np.ndarray:
+        """D(q), shape (n_constraints, nv); D S = 0."""
+        return self.robot.D(self.q)
+
+    @cached_property
+    def S_dot(self) -> np.ndarray:
+        """Ṡ(q, u), shape (nv, nu)."""
+        return self.robot.S_dot(self.q, self.u)
+
+    @cached_property
+    def motor_rate_map(self) -> np.ndarray:
+        """Motor rates as a linear map of u, shape (n_motors, nu)."""
+        return self.S[self.robot.motor_v_index]
+
+    @property
+    def motor_rates(self) -> np.ndarray:
+        """Current motor rates [rad/s or m/s], shape (n_motors,)."""
+        return self.v[self.robot.motor_v_index]
+
+    @cached_property
+    def steering_angles(self) -> np.ndarray:
+        """Steering joint angles [rad], shape (N_st,)."""
+        return self.robot.steering_angles(self.q)
+
+    @cached_property
+    def platform_pose(self) -> np.ndarray:
+        """(x, y, θ) of the platform in the world [m, m, rad]."""
+        return self.robot.platform_pose(self.q)
+
+    @cached_property
+    def arm_positions(self) -> np.ndarray:
+        """Arm joint positions [rad or m], shape (n_arm,)."""
+        return self.robot.arm_positions(self.q)
+
+    # ------------------------------------------------------------ frames
+    def frame_placement(self, frame: str | int) -> pin.SE3:
+        """Pose of a frame in the world (a copy)."""
+        fid = self.robot.frame_id(frame)
+        return pin.SE3(self.data.oMf[fid])
+
+    def frame_jacobian(self, frame: str | int, local: bool = False) -> np.ndarray:
+        """Frame Jacobian J(q) on v, shape (6, nv), LOCAL_WORLD_ALIGNED or LOCAL."""
+        fid = self.robot.frame_id(frame)
+        key = (fid, local)
+        J = self._frame_jacobians.get(key)
+        if J is None:
+            J = pin.getFrameJacobian(self.robot.model, self.data, fid,
+                                     _LOCAL if local else _LWA)
+            J.flags.writeable = False
+            self._frame_jacobians[key] = J
+        return J
+
+    def frame_jacobian_u(self, frame: str | int, local: bool = False) -> np.ndarray:
+        r"""Reduced Jacobian :math:`\bar J = J S` on u, shape (6, nu) (eq. 16–17)."""
+        return self.frame_jacobian(frame, local) @ self.S
+
+    def frame_velocity(self, frame: str | int, local: bool = False) -> np.ndarray:
+        """Frame twist [linear m/s, angular rad/s], shape (6,)."""
+        return self.frame_jacobian(frame, local) @ self.v
+
+    def frame_drift_acceleration(self, frame: str | int, local: bool = False) -> np.ndarray:
+        r"""Frame acceleration at :math:`\dot u = 0`: :math:`J\dot S u + \dot J v`.
+
+        Classical (not spatial) linear acceleration of the frame origin
+        [m/s²] and angular acceleration [rad/s²], shape (6,). The frame's
+        acceleration is ``frame_jacobian_u(frame) @ u_dot + drift``.
+        """
+        robot = self.robot
+        data = self.data
+        if not self._second_order:
+            pin.forwardKinematics(robot.model, data, self.q, self.v, self.S_dot @ self.u)
+            self._second_order = True
+        fid = robot.frame_id(frame)
+        acc = pin.getFrameClassicalAcceleration(
+            robot.model, data, fid, _LOCAL if local else _LWA)
+        return np.array(acc.vector)
+
+    def __repr__(self) -> str:
+        return f"RobotState({self.robot.name!r}, pose={np.round(self.platform_pose, 3)})"
