@@ -138,8 +138,3 @@ def add_wheels(
             )
             cylinder.meshColor = _WHEEL_COLOR
             visual_model.addGeometryObject(cylinder)
-
-
-def wheel_height(wheel: Wheel) -> float:
-    """Default height of a wheel centre above the ground [m]: its radius."""
-    return wheel.radius
