@@ -1,4 +1,4 @@
-"""Build the one pinocchio model of a wheeled mobile manipulator.
+r"""Build the one pinocchio model of a wheeled mobile manipulator.
 
 The model holds a planar root joint for the platform (``root_joint``; its
 velocity is :math:`(v_x, v_y, \\omega)` in the platform frame), the platform
@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from wbc.model.platform import Platform
-from wbc.model.wheel import Wheel, WheelKind
+from wbc.model.wheel import WheelKind
 
 ROOT_JOINT = "root_joint"
 _WHEEL_COLOR = np.array([0.15, 0.15, 0.15, 1.0])
@@ -100,11 +100,17 @@ def add_wheels(
             )
             steer_placement = pin.SE3(_rot_z(wheel.alpha + wheel.beta), origin)
             steer_id = model.addJoint(
-                root, steer_joint_model, steer_placement, wheel.steering_joint,
-                np.array([1e3]), np.array([1e3]),
-                np.array([-1e3] * steer_joint_model.nq) if steer_joint_model.nq == 1
+                root,
+                steer_joint_model,
+                steer_placement,
+                wheel.steering_joint,  # type: ignore[attr-defined]
+                np.array([1e3]),
+                np.array([1e3]),
+                np.array([-1e3] * steer_joint_model.nq)
+                if steer_joint_model.nq == 1
                 else -np.ones(2) * 1.01,
-                np.array([1e3] * steer_joint_model.nq) if steer_joint_model.nq == 1
+                np.array([1e3] * steer_joint_model.nq)
+                if steer_joint_model.nq == 1
                 else np.ones(2) * 1.01,
             )
             m_s = getattr(wheel, "steering_mass", 0.5)
@@ -121,18 +127,28 @@ def add_wheels(
             parent = root
             spin_placement = pin.SE3(_rot_z(wheel.alpha + wheel.beta), origin)
         spin_id = model.addJoint(
-            parent, pin.JointModelRUBX(), spin_placement, wheel.spin_joint,
-            np.array([1e3]), np.array([1e3]), -np.ones(2) * 1.01, np.ones(2) * 1.01,
+            parent,
+            pin.JointModelRUBX(),
+            spin_placement,
+            wheel.spin_joint,
+            np.array([1e3]),
+            np.array([1e3]),
+            -np.ones(2) * 1.01,
+            np.ones(2) * 1.01,
         )
         model.appendBodyToJoint(
             spin_id,
             pin.Inertia(wheel.mass, np.zeros(3), np.diag(wheel.spin_inertia_diagonal)),
             pin.SE3.Identity(),
         )
-        frame = model.addBodyFrame(f"{wheel.name}_wheel", spin_id, pin.SE3.Identity(), 0)
+        frame = model.addBodyFrame(
+            f"{wheel.name}_wheel", spin_id, pin.SE3.Identity(), 0
+        )
         if visual_model is not None:
             cylinder = pin.GeometryObject(
-                f"{wheel.name}_wheel_visual", frame, spin_id,
+                f"{wheel.name}_wheel_visual",
+                frame,
+                spin_id,
                 pin.SE3(pin.utils.rotate("y", math.pi / 2), np.zeros(3)),
                 coal.Cylinder(wheel.radius, wheel.width),
             )

@@ -82,8 +82,9 @@ def reduced_dynamics(state: RobotState) -> ReducedDynamics:
     robot._owner = None  # rnea overwrote the kinematics of data
     A_bar = S.T @ A @ S
     A_bar = 0.5 * (A_bar + A_bar.T)
-    return ReducedDynamics(A=A, A_bar=A_bar, n_bar=S.T @ bias,
-                           M_bar=state.motor_rate_map.T)
+    return ReducedDynamics(
+        A=A, A_bar=A_bar, n_bar=S.T @ bias, M_bar=state.motor_rate_map.T
+    )
 
 
 def generalized_wrench_force(
@@ -102,7 +103,12 @@ def forward_dynamics(
     wrenches: Sequence[ExternalWrench] = (),
     dynamics: ReducedDynamics | None = None,
 ) -> np.ndarray:
-    r"""Reduced forward dynamics :math:`\dot u = \bar A^{-1}(\bar M\Gamma - \bar n - \bar J_c^T f_c)`.
+    r"""Reduced forward dynamics (eq. 25 solved for u̇).
+
+    .. math::
+
+        \dot u = \bar A^{-1}(\bar M\Gamma - \bar n - \bar J_c^T f_c)
+
 
     Args:
         state: Robot state (q, u).

@@ -103,7 +103,8 @@ class Platform:
             np.linalg.eigvalsh(self.inertia) <= 0.0
         ):
             raise ModelDefinitionError(
-                f"platform inertia must be symmetric positive definite, got {self.inertia}"
+                "platform inertia must be symmetric positive definite, got "
+                f"{self.inertia}"
             )
 
         kinds = [w.kind for w in self.wheels]
@@ -113,24 +114,32 @@ class Platform:
         self._radius = np.array([w.radius for w in self.wheels])
         self._gamma = np.array([w.gamma for w in self.wheels])
         self._offset = np.array([w.offset for w in self.wheels])
-        self.steered_index = np.array([i for i, w in enumerate(self.wheels) if w.steered],
-                                      dtype=int)  # wheels with a steering joint
+        self.steered_index = np.array(
+            [i for i, w in enumerate(self.wheels) if w.steered], dtype=int
+        )  # wheels with a steering joint
         self.centered_index = np.array(
-            [i for i, k in enumerate(kinds) if k is WheelKind.CENTERED], dtype=int)
+            [i for i, k in enumerate(kinds) if k is WheelKind.CENTERED], dtype=int
+        )
         self.off_centered_index = np.array(
-            [i for i, k in enumerate(kinds) if k is WheelKind.OFF_CENTERED], dtype=int)
+            [i for i, k in enumerate(kinds) if k is WheelKind.OFF_CENTERED], dtype=int
+        )
         self.fixed_index = np.array(
-            [i for i, k in enumerate(kinds) if k is WheelKind.FIXED], dtype=int)
+            [i for i, k in enumerate(kinds) if k is WheelKind.FIXED], dtype=int
+        )
         self.skid_index = np.array(
-            [i for i, k in enumerate(kinds) if k is not WheelKind.SWEDISH], dtype=int)
+            [i for i, k in enumerate(kinds) if k is not WheelKind.SWEDISH], dtype=int
+        )
         # positions of centred / off-centred wheels inside the steered list
         steered = list(self.steered_index)
         self._centered_in_steered = np.array(
-            [steered.index(i) for i in self.centered_index], dtype=int)
+            [steered.index(i) for i in self.centered_index], dtype=int
+        )
         self._off_centered_in_steered = np.array(
-            [steered.index(i) for i in self.off_centered_index], dtype=int)
+            [steered.index(i) for i in self.off_centered_index], dtype=int
+        )
         self._skid_in_off = np.array(
-            [list(self.skid_index).index(i) for i in self.off_centered_index], dtype=int)
+            [list(self.skid_index).index(i) for i in self.off_centered_index], dtype=int
+        )
         self.delta_mob, self.delta_st = self._classify()
         self._setup_mobility_basis()
 
@@ -177,7 +186,11 @@ class Platform:
         J2 = self._radius * np.cos(g)  # (N,)
         k = self.skid_index
         C1 = np.stack(
-            [np.cos(psi[k]), np.sin(psi[k]), self._offset[k] + self._ell[k] * np.sin(beta[k])],
+            [
+                np.cos(psi[k]),
+                np.sin(psi[k]),
+                self._offset[k] + self._ell[k] * np.sin(beta[k]),
+            ],
             axis=1,
         )  # (N - N_s, 3)
         return ConstraintRows(J1=J1, J2=J2, C1=C1, C2=self._offset[k])
@@ -202,7 +215,9 @@ class Platform:
             psi_b = self._alpha[b] + beta[b]
             px, py = self._centres[b]
             zero = 0.0 * psi_b
-            return np.array([[np.sin(psi_b), py], [-np.cos(psi_b), -px], [zero, 1.0 + zero]])
+            return np.array(
+                [[np.sin(psi_b), py], [-np.cos(psi_b), -px], [zero, 1.0 + zero]]
+            )
         rows = self.constraint_rows(steering).C1
         skid = list(self.skid_index)
         c_a = rows[skid.index(self._row_a)]
@@ -211,8 +226,9 @@ class Platform:
         return (k / self._sigma_scale).reshape(3, 1)
 
     def _setup_mobility_basis(self) -> None:
-        self._centres = np.stack([self._ell * np.cos(self._alpha),
-                                  self._ell * np.sin(self._alpha)], axis=1)  # (N, 2)
+        self._centres = np.stack(
+            [self._ell * np.cos(self._alpha), self._ell * np.sin(self._alpha)], axis=1
+        )  # (N, 2)
         kind = self.type
         if kind == (2, 0):
             i = self.fixed_index[0]
@@ -223,7 +239,8 @@ class Platform:
                 forward = -forward
             w = -self._ell[i] * math.sin(self._beta0[i]) * a
             self._sigma_constant = np.array(
-                [[forward[0], w[0]], [forward[1], w[1]], [0.0, 1.0]])
+                [[forward[0], w[0]], [forward[1], w[1]], [0.0, 1.0]]
+            )
         elif kind == (1, 1):
             self._row_a = int(self.fixed_index[0])
             self._row_b = int(self.centered_index[0])
@@ -236,12 +253,20 @@ class Platform:
                 raise UnsupportedWheelSet(
                     f"the steered wheel {self.wheels[self._row_b].name!r} sits on the "
                     "fixed wheels' axle line: it cannot drive the platform (type (1,1) "
-                    "needs it off that line)")
+                    "needs it off that line)"
+                )
             self._sigma_scale = scale
         elif kind == (1, 2):
             self._row_a, self._row_b = (int(i) for i in self.centered_index[:2])
-            distance = float(np.linalg.norm(self._centres[self._row_a]
-                                            - self._centres[self._row_b]))
+            distance = float(
+                np.linalg.norm(self._centres[self._row_a] - self._centres[self._row_b])
+            )
+            if distance < 1e-6:
+                names = [self.wheels[i].name for i in (self._row_a, self._row_b)]
+                raise UnsupportedWheelSet(
+                    f"centred wheels {names} share one point: the platform could only "
+                    "spin about it; place the two steered wheels apart"
+                )
             self._sigma_scale = distance
 
     # ------------------------------------------------------------------ type
@@ -268,35 +293,47 @@ class Platform:
         fixed_names = [self.wheels[i].name for i in self.fixed_index]
         rank_f = self._generic_rank("f")
         if rank_f >= 2:
-            motion = ("no motion at all" if rank_f == 3 else
-                      "only a rotation about one fixed point")
+            motion = (
+                "no motion at all"
+                if rank_f == 3
+                else "only a rotation about one fixed point"
+            )
             raise UnsupportedWheelSet(
                 f"fixed wheels {fixed_names} are not on one common axle: rank C1f = "
-                f"{rank_f} leaves {motion}; put all fixed wheels on one axle")
+                f"{rank_f} leaves {motion}; put all fixed wheels on one axle"
+            )
         if n_c > 2:
             raise UnsupportedWheelSet(
                 f"{n_c} centred orientable wheels: at most two can be steered "
                 "independently (delta_st <= 2); more would need coordinated steering, "
-                "which wbc does not model (use one centred wheel per steering command)")
+                "which wbc does not model (use one centred wheel per steering command)"
+            )
         rank_fc = self._generic_rank("fc")
         delta_mob = 3 - rank_fc
         delta_st = n_c
         if rank_fc < rank_f + n_c:
             raise UnsupportedWheelSet(
                 f"the no-skid rows of the centred wheels depend on the others (rank "
-                f"C1fc = {rank_fc} < {rank_f + n_c}): a centred wheel sits on the fixed "
-                "axle line or two centred wheels share one point")
+                f"C1fc = {rank_fc} < {rank_f + n_c}): a centred wheel sits on the "
+                "fixed "
+                "axle line or two centred wheels share one point"
+            )
         if delta_mob == 0:
             raise UnsupportedWheelSet(
-                f"rank C1fc = 3 leaves no mobility: {n_f} fixed wheel(s) on one axle and "
-                f"{n_c} centred wheel(s) block every platform motion")
+                "rank C1fc = 3 leaves no mobility: "
+                f"{n_f} fixed wheel(s) on one axle and "
+                f"{n_c} centred wheel(s) block every platform motion"
+            )
         if (delta_mob, delta_st) not in FEASIBLE_TYPES:  # pragma: no cover - by algebra
             raise UnsupportedWheelSet(
-                f"type ({delta_mob}, {delta_st}) is not one of {FEASIBLE_TYPES}")
+                f"type ({delta_mob}, {delta_st}) is not one of {FEASIBLE_TYPES}"
+            )
         return delta_mob, delta_st
 
     # ------------------------------------------------------------------ maps
-    def wheel_rate_maps(self, steering: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def wheel_rate_maps(
+        self, steering: npt.ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r"""Σ and the maps from :math:`u_{mobp}` to wheel rates (eq. 9–11).
 
         Returns:

@@ -77,28 +77,40 @@ class MobileManipulator:
         root = model.joints[model.getJointId(ROOT_JOINT)]
         if root.shortname() != "JointModelPlanar":
             raise ModelDefinitionError(
-                f"{ROOT_JOINT!r} must be planar, got {root.shortname()}")
+                f"{ROOT_JOINT!r} must be planar, got {root.shortname()}"
+            )
         self.frame_id(self.platform_frame)
         self._owner: object = None
 
         joint_names = list(model.names)
         spin_ids = [self._joint_id(w.spin_joint, joint_names) for w in platform.wheels]
-        steer_ids = [self._joint_id(platform.wheels[i].steering_joint, joint_names)
-                     for i in platform.steered_index]
+        steer_ids = [
+            self._joint_id(platform.wheels[i].steering_joint, joint_names)
+            for i in platform.steered_index
+        ]
         wheel_ids = set(spin_ids) | set(steer_ids)
-        self.arm_joint_ids = [j for j in range(1, model.njoints)
-                              if j not in wheel_ids and model.names[j] != ROOT_JOINT]
+        self.arm_joint_ids = [
+            j
+            for j in range(1, model.njoints)
+            if j not in wheel_ids and model.names[j] != ROOT_JOINT
+        ]
         for j in self.arm_joint_ids:
             if model.joints[j].nv != 1:
                 raise ModelDefinitionError(
                     f"arm joint {model.names[j]!r} has {model.joints[j].nv} DoF; "
-                    "arm joints must have one")
+                    "arm joints must have one"
+                )
         self.arm_joint_names = [model.names[j] for j in self.arm_joint_ids]
-        self.idx_v_arm = np.array([model.joints[j].idx_v for j in self.arm_joint_ids],
-                                  dtype=int)
-        self.idx_v_platform = model.joints[model.getJointId(ROOT_JOINT)].idx_v + np.arange(3)
+        self.idx_v_arm = np.array(
+            [model.joints[j].idx_v for j in self.arm_joint_ids], dtype=int
+        )
+        self.idx_v_platform = model.joints[
+            model.getJointId(ROOT_JOINT)
+        ].idx_v + np.arange(3)
         self.idx_v_spin = np.array([model.joints[j].idx_v for j in spin_ids], dtype=int)
-        self.idx_v_steer = np.array([model.joints[j].idx_v for j in steer_ids], dtype=int)
+        self.idx_v_steer = np.array(
+            [model.joints[j].idx_v for j in steer_ids], dtype=int
+        )
         self.idx_q_root = model.joints[model.getJointId(ROOT_JOINT)].idx_q
         self._steer_q = [(model.joints[j].idx_q, model.joints[j].nq) for j in steer_ids]
 
@@ -148,22 +160,43 @@ class MobileManipulator:
 
     # ------------------------------------------------------------ motors
     def _setup_motors(
-        self, arm_velocity_limit: npt.ArrayLike | None, arm_torque_limit: npt.ArrayLike | None
+        self,
+        arm_velocity_limit: npt.ArrayLike | None,
+        arm_torque_limit: npt.ArrayLike | None,
     ) -> None:
         model, platform = self.model, self.platform
         names, v_index, vel, tau = [], [], [], []
-        vel_arm = (model.velocityLimit[self.idx_v_arm] if arm_velocity_limit is None
-                   else as_finite_array(arm_velocity_limit, "arm_velocity_limit",
-                                        (self.n_arm,), ModelDefinitionError))
-        tau_arm = (model.effortLimit[self.idx_v_arm] if arm_torque_limit is None
-                   else as_finite_array(arm_torque_limit, "arm_torque_limit",
-                                        (self.n_arm,), ModelDefinitionError))
+        vel_arm = (
+            model.velocityLimit[self.idx_v_arm]
+            if arm_velocity_limit is None
+            else as_finite_array(
+                arm_velocity_limit,
+                "arm_velocity_limit",
+                (self.n_arm,),
+                ModelDefinitionError,
+            )
+        )
+        tau_arm = (
+            model.effortLimit[self.idx_v_arm]
+            if arm_torque_limit is None
+            else as_finite_array(
+                arm_torque_limit,
+                "arm_torque_limit",
+                (self.n_arm,),
+                ModelDefinitionError,
+            )
+        )
         for k, joint in enumerate(self.arm_joint_names):
-            if not (np.isfinite(vel_arm[k]) and vel_arm[k] > 0
-                    and np.isfinite(tau_arm[k]) and tau_arm[k] > 0):
+            if not (
+                np.isfinite(vel_arm[k])
+                and vel_arm[k] > 0
+                and np.isfinite(tau_arm[k])
+                and tau_arm[k] > 0
+            ):
                 raise ModelDefinitionError(
                     f"arm joint {joint!r} needs finite positive velocity and torque "
-                    f"limits, got {vel_arm[k]} and {tau_arm[k]}")
+                    f"limits, got {vel_arm[k]} and {tau_arm[k]}"
+                )
             names.append(joint)
             v_index.append(self.idx_v_arm[k])
             vel.append(vel_arm[k])
@@ -195,15 +228,17 @@ class MobileManipulator:
             q = self.random_configuration(rng)
             rank = np.linalg.matrix_rank(self.motor_rate_map(q), tol=1e-9)
             if rank < self.nu:
+                wheel_motors = ", ".join(self.motor_names[self.n_arm :])
                 raise ModelDefinitionError(
-                    f"robot {self.name!r} is under-actuated: its {self.n_motors} motors "
-                    f"({', '.join(self.motor_names[self.n_arm:]) or 'none on wheels'}) "
+                    f"robot {self.name!r} is under-actuated: its {self.n_motors} "
+                    f"motors ({wheel_motors or 'none on wheels'}) "
                     f"control only {rank} of its {self.nu} degrees of freedom; drive "
-                    "more wheels or steering joints")
+                    "more wheels or steering joints"
+                )
 
     # ------------------------------------------------------------ configuration
     def neutral(self) -> np.ndarray:
-        """Neutral configuration: platform at the origin, arm at zero (within limits)."""
+        """Neutral configuration: platform at the origin, arm at 0 within limits."""
         q = pin.neutral(self.model)
         lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
         for j in self.arm_joint_ids:
@@ -230,11 +265,14 @@ class MobileManipulator:
             i = joint.idx_q
             if self.model.names[j] == ROOT_JOINT:
                 theta = rng.uniform(-np.pi, np.pi)
-                q[i:i + 4] = [*rng.uniform(-platform_extent, platform_extent, 2),
-                              np.cos(theta), np.sin(theta)]
+                q[i : i + 4] = [
+                    *rng.uniform(-platform_extent, platform_extent, 2),
+                    np.cos(theta),
+                    np.sin(theta),
+                ]
             elif joint.nq == 2:
                 angle = rng.uniform(-np.pi, np.pi)
-                q[i:i + 2] = [np.cos(angle), np.sin(angle)]
+                q[i : i + 2] = [np.cos(angle), np.sin(angle)]
             elif joint.nq == 1:
                 a, b = lo[i], hi[i]
                 if not (np.isfinite(a) and np.isfinite(b)) or b - a > 2 * np.pi:
@@ -243,7 +281,7 @@ class MobileManipulator:
         return q
 
     def steering_angles(self, q: np.ndarray) -> np.ndarray:
-        """Steering-joint angles β − β0 of the orientable wheels [rad], shape (N_st,)."""
+        """Steering-joint angles β − β0 of the orientable wheels [rad], (N_st,)."""
         out = np.empty(len(self._steer_q))
         for k, (i, nq) in enumerate(self._steer_q):
             out[k] = q[i] if nq == 1 else np.arctan2(q[i + 1], q[i])
@@ -266,25 +304,33 @@ class MobileManipulator:
         return S
 
     def S(self, q: np.ndarray) -> np.ndarray:
-        """S(q) of eq. (13): v = S u, shape (nv, nu)."""
+        """Map of eq. (13) from u to v = S u, shape (nv, nu)."""
         return self._fill_S(self.steering_angles(q))
 
-    def S_dot(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def S_dot(
+        self, q: np.ndarray, u: np.ndarray, S: np.ndarray | None = None
+    ) -> np.ndarray:
         r"""Time derivative of S along v = S(q) u, shape (nv, nu).
 
         S depends on q only through the steering angles, so
         :math:`\dot S = \sum_k \partial S/\partial\beta_k\,\dot\beta_k`, computed by
         a complex step (exact to rounding).
+
+        Args:
+            q: Configuration, shape (nq,).
+            u: Reduced velocity, shape (nu,).
+            S: S(q) if already computed.
         """
         if self.platform.n_steered == 0:
             return np.zeros((self.nv, self.nu))
         steering = self.steering_angles(q)
-        steering_rate = self._fill_S(steering)[self.idx_v_steer] @ u
+        S = self._fill_S(steering) if S is None else S
+        steering_rate = S[self.idx_v_steer] @ u
         S_c = self._fill_S(steering + 1j * _COMPLEX_STEP * steering_rate)
         return S_c.imag / _COMPLEX_STEP
 
     def D(self, q: np.ndarray) -> np.ndarray:
-        """D(q) of eq. (7): rolling without slipping is D v = 0, shape (N + N - N_s, nv)."""
+        """Rows of eq. (7): no slipping is D v = 0, shape (2N - N_s, nv)."""
         platform = self.platform
         rows = platform.constraint_rows(self.steering_angles(q))
         n = platform.n_wheels
@@ -376,5 +422,7 @@ class MobileManipulator:
         }
 
     def __repr__(self) -> str:
-        return (f"MobileManipulator({self.name!r}, type={self.platform.type}, "
-                f"arm_dof={self.n_arm}, nu={self.nu}, motors={self.n_motors})")
+        return (
+            f"MobileManipulator({self.name!r}, type={self.platform.type}, "
+            f"arm_dof={self.n_arm}, nu={self.nu}, motors={self.n_motors})"
+        )

@@ -78,13 +78,13 @@ class RobotState:
     # ------------------------------------------------------------ model terms
     @cached_property
     def D(self) -> np.ndarray:
-        """D(q), shape (n_constraints, nv); D S = 0."""
+        """Rolling rows of eq. (7), shape (n_constraints, nv); D S = 0."""
         return self.robot.D(self.q)
 
     @cached_property
     def S_dot(self) -> np.ndarray:
         """Ṡ(q, u), shape (nv, nu)."""
-        return self.robot.S_dot(self.q, self.u)
+        return self.robot.S_dot(self.q, self.u, self.S)
 
     @cached_property
     def motor_rate_map(self) -> np.ndarray:
@@ -123,8 +123,9 @@ class RobotState:
         key = (fid, local)
         J = self._frame_jacobians.get(key)
         if J is None:
-            J = pin.getFrameJacobian(self.robot.model, self.data, fid,
-                                     _LOCAL if local else _LWA)
+            J = pin.getFrameJacobian(
+                self.robot.model, self.data, fid, _LOCAL if local else _LWA
+            )
             J.flags.writeable = False
             self._frame_jacobians[key] = J
         return J
@@ -137,7 +138,9 @@ class RobotState:
         """Frame twist [linear m/s, angular rad/s], shape (6,)."""
         return self.frame_jacobian(frame, local) @ self.v
 
-    def frame_drift_acceleration(self, frame: str | int, local: bool = False) -> np.ndarray:
+    def frame_drift_acceleration(
+        self, frame: str | int, local: bool = False
+    ) -> np.ndarray:
         r"""Frame acceleration at :math:`\dot u = 0`: :math:`J\dot S u + \dot J v`.
 
         Classical (not spatial) linear acceleration of the frame origin
@@ -147,12 +150,17 @@ class RobotState:
         robot = self.robot
         data = self.data
         if not self._second_order:
-            pin.forwardKinematics(robot.model, data, self.q, self.v, self.S_dot @ self.u)
+            pin.forwardKinematics(
+                robot.model, data, self.q, self.v, self.S_dot @ self.u
+            )
             self._second_order = True
         fid = robot.frame_id(frame)
         acc = pin.getFrameClassicalAcceleration(
-            robot.model, data, fid, _LOCAL if local else _LWA)
+            robot.model, data, fid, _LOCAL if local else _LWA
+        )
         return np.array(acc.vector)
 
     def __repr__(self) -> str:
-        return f"RobotState({self.robot.name!r}, pose={np.round(self.platform_pose, 3)})"
+        return (
+            f"RobotState({self.robot.name!r}, pose={np.round(self.platform_pose, 3)})"
+        )

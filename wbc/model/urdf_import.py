@@ -14,6 +14,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -140,8 +141,9 @@ class _UrdfTree:
                 del self.joints[j.get("name", "")]
         for name in doomed:
             self.root.remove(self.links.pop(name))
-        self.parent_joint = {k: v for k, v in self.parent_joint.items()
-                             if k not in doomed}
+        self.parent_joint = {
+            k: v for k, v in self.parent_joint.items() if k not in doomed
+        }
 
     def limit(self, joint: ET.Element, key: str) -> float | None:
         limit = joint.find("limit")
@@ -150,40 +152,68 @@ class _UrdfTree:
         return float(limit.get(key, "0"))
 
 
-def _wheel_from_urdf(tree: _UrdfTree, spec: UrdfWheel, name: str) -> tuple[Wheel, float]:
+def _wheel_from_urdf(
+    tree: _UrdfTree, spec: UrdfWheel, name: str
+) -> tuple[Wheel, float]:
     """Campion parameters of one URDF wheel, and its centre height [m]."""
     kind = WheelKind(spec.kind)
     spin = tree.joint(spec.spin_joint)
     spin_pose = tree.placement_in_root(spin)
     axis_el = spin.find("axis")
-    axis = np.array([float(x) for x in (axis_el.get("xyz", "1 0 0") if axis_el is not None
-                                         else "1 0 0").split()])
+    axis = np.array(
+        [
+            float(x)
+            for x in (
+                axis_el.get("xyz", "1 0 0") if axis_el is not None else "1 0 0"
+            ).split()
+        ]
+    )
     axle = spin_pose.rotation @ axis
     if abs(axle[2]) > 1e-6:
         raise ModelDefinitionError(
-            f"wheel joint {spec.spin_joint!r}: axle {axle.round(3)} is not horizontal")
+            f"wheel joint {spec.spin_joint!r}: axle {axle.round(3)} is not horizontal"
+        )
     centre = spin_pose.translation
     radius = spec.radius if spec.radius is not None else float(centre[2])
     if radius <= 0:
         raise ModelDefinitionError(
-            f"wheel joint {spec.spin_joint!r}: radius {radius} m <= 0 (is the URDF root "
-            "on the ground? pass radius=...)")
+            f"wheel joint {spec.spin_joint!r}: radius {radius} m <= 0 (is the URDF "
+            "root "
+            "on the ground? pass radius=...)"
+        )
     psi = math.atan2(axle[1], axle[0])
     spin_links = tree.subtree_links(spin)
-    limits = {
-        "spin_velocity_limit": spec.spin_velocity_limit or tree.limit(spin, "velocity") or 10.0,
-        "spin_torque_limit": spec.spin_torque_limit or tree.limit(spin, "effort") or 10.0,
+    limits: dict[str, Any] = {
+        "spin_velocity_limit": spec.spin_velocity_limit
+        or tree.limit(spin, "velocity")
+        or 10.0,
+        "spin_torque_limit": spec.spin_torque_limit
+        or tree.limit(spin, "effort")
+        or 10.0,
     }
-    common = dict(radius=radius, mass=max(tree.mass(spin_links), 1e-3), driven=spec.driven,
-                  spin_joint=name + "_spin", **limits)
+    common: dict[str, Any] = dict(
+        radius=radius,
+        mass=max(tree.mass(spin_links), 1e-3),
+        driven=spec.driven,
+        spin_joint=name + "_spin",
+        **limits,
+    )
     height = float(centre[2])
     if kind in (WheelKind.FIXED, WheelKind.SWEDISH):
         x, y = centre[0], centre[1]
         ell, alpha = math.hypot(x, y), math.atan2(y, x)
         if kind is WheelKind.FIXED:
-            return FixedWheel(name, alpha=alpha, ell=ell, beta=psi - alpha, **common), height
-        return SwedishWheel(name, alpha=alpha, ell=ell, beta=psi - alpha,
-                            roller_angle=spec.roller_angle, **common), height
+            return FixedWheel(
+                name, alpha=alpha, ell=ell, beta=psi - alpha, **common
+            ), height
+        return SwedishWheel(
+            name,
+            alpha=alpha,
+            ell=ell,
+            beta=psi - alpha,
+            roller_angle=spec.roller_angle,
+            **common,
+        ), height
     if spec.steering_joint is None:
         raise ModelDefinitionError(f"{kind.value} wheel {name!r} needs steering_joint")
     steer = tree.joint(spec.steering_joint)
@@ -191,23 +221,28 @@ def _wheel_from_urdf(tree: _UrdfTree, spec: UrdfWheel, name: str) -> tuple[Wheel
     a_xy = steer_pose.translation[:2]
     ell, alpha = float(np.hypot(*a_xy)), float(math.atan2(a_xy[1], a_xy[0]))
     steer_links = tree.subtree_links(steer)
-    steering = dict(
+    steering: dict[str, Any] = dict(
         steering_motor=spec.steering_motor,
         steering_velocity_limit=spec.steering_velocity_limit
-        or tree.limit(steer, "velocity") or 5.0,
-        steering_torque_limit=spec.steering_torque_limit or tree.limit(steer, "effort") or 20.0,
+        or tree.limit(steer, "velocity")
+        or 5.0,
+        steering_torque_limit=spec.steering_torque_limit
+        or tree.limit(steer, "effort")
+        or 20.0,
         steering_mass=max(tree.mass(steer_links) - tree.mass(spin_links), 0.05),
         steering_joint=name + "_steering",
     )
     if kind is WheelKind.CENTERED:
-        return CenteredWheel(name, alpha=alpha, ell=ell, beta=psi - alpha,
-                             **common, **steering), height
+        return CenteredWheel(
+            name, alpha=alpha, ell=ell, beta=psi - alpha, **common, **steering
+        ), height
     trail = centre[:2] - a_xy
     d = spec.offset if spec.offset is not None else float(np.linalg.norm(trail))
     if np.linalg.norm(trail) > 1e-6:  # the centre sits at A + d (sin psi, -cos psi)
         psi = math.atan2(trail[0], -trail[1])
-    return OffCenteredWheel(name, alpha=alpha, ell=ell, beta=psi - alpha, d=d,
-                            **common, **steering), height
+    return OffCenteredWheel(
+        name, alpha=alpha, ell=ell, beta=psi - alpha, d=d, **common, **steering
+    ), height
 
 
 def load_urdf_robot(
@@ -243,16 +278,20 @@ def load_urdf_robot(
         wheel, height = _wheel_from_urdf(tree, spec, wheel_name)
         built.append(wheel)
         heights[wheel_name] = height
-        top = tree.joint(spec.steering_joint) if spec.steering_joint else tree.joint(
-            spec.spin_joint)
+        top = (
+            tree.joint(spec.steering_joint)
+            if spec.steering_joint
+            else tree.joint(spec.spin_joint)
+        )
         doomed.extend(tree.subtree_links(top))
     root_link = tree.root_link
     root_mass = max(tree.mass([root_link]), 1.0)
     tree.remove(doomed)
     xml = ET.tostring(root, encoding="unicode")
     model = pin.buildModelFromXML(xml, pin.JointModelPlanar())
-    visual = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL,
-                                         package_dirs=list(package_dirs))
+    visual = pin.buildGeomFromUrdfString(
+        model, xml, pin.GeometryType.VISUAL, package_dirs=list(package_dirs)
+    )
     if locked_joints:
         names = list(model.names)
         ids = []
@@ -264,7 +303,12 @@ def load_urdf_robot(
         model, (visual,) = pin.buildReducedModel(model, [visual], ids, q_ref)
     platform = Platform(built, mass=root_mass, name=root_link)
     add_wheels(model, platform, visual, heights)
-    return MobileManipulator(model, platform, visual_model=visual, name=name,
-                             platform_frame=root_link,
-                             arm_velocity_limit=arm_velocity_limit,
-                             arm_torque_limit=arm_torque_limit)
+    return MobileManipulator(
+        model,
+        platform,
+        visual_model=visual,
+        name=name,
+        platform_frame=root_link,
+        arm_velocity_limit=arm_velocity_limit,
+        arm_torque_limit=arm_torque_limit,
+    )

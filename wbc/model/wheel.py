@@ -101,10 +101,16 @@ class Wheel:
                 f"wheel {self.name!r}: ell is a distance [m] >= 0, got {self.ell}"
             )
         for attr in ("radius", "mass", "width", "spin_velocity_limit"):
-            as_positive(getattr(self, attr), f"wheel {self.name!r}: {attr}",
-                        ModelDefinitionError)
-        as_positive(self.spin_torque_limit, f"wheel {self.name!r}: spin_torque_limit",
-                    ModelDefinitionError)
+            as_positive(
+                getattr(self, attr),
+                f"wheel {self.name!r}: {attr}",
+                ModelDefinitionError,
+            )
+        as_positive(
+            self.spin_torque_limit,
+            f"wheel {self.name!r}: spin_torque_limit",
+            ModelDefinitionError,
+        )
         if not self.spin_joint:
             object.__setattr__(self, "spin_joint", f"{self.name}_spin")
 
@@ -117,7 +123,11 @@ class Wheel:
     def spin_inertia_diagonal(self) -> tuple[float, float, float]:
         """Principal inertia of the wheel as a solid disc, axle first [kg·m²]."""
         r, w, m = self.radius, self.width, self.mass
-        return (0.5 * m * r * r, m * (3 * r * r + w * w) / 12, m * (3 * r * r + w * w) / 12)
+        return (
+            0.5 * m * r * r,
+            m * (3 * r * r + w * w) / 12,
+            m * (3 * r * r + w * w) / 12,
+        )
 
     @property
     def centre(self) -> tuple[float, float]:
@@ -152,9 +162,16 @@ class _SteeredWheel(Wheel):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for attr in ("steering_velocity_limit", "steering_torque_limit", "steering_mass"):
-            as_positive(getattr(self, attr), f"wheel {self.name!r}: {attr}",
-                        ModelDefinitionError)
+        for attr in (
+            "steering_velocity_limit",
+            "steering_torque_limit",
+            "steering_mass",
+        ):
+            as_positive(
+                getattr(self, attr),
+                f"wheel {self.name!r}: {attr}",
+                ModelDefinitionError,
+            )
         if not self.steering_joint:
             object.__setattr__(self, "steering_joint", f"{self.name}_steering")
 
@@ -190,8 +207,11 @@ class OffCenteredWheel(_SteeredWheel):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        as_positive(self.d, f"off-centred wheel {self.name!r}: offset d [m]",
-                    ModelDefinitionError)
+        as_positive(
+            self.d,
+            f"off-centred wheel {self.name!r}: offset d [m]",
+            ModelDefinitionError,
+        )
         object.__setattr__(self, "offset", float(self.d))
 
 
@@ -210,7 +230,10 @@ class SwedishWheel(Wheel):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not math.isfinite(self.roller_angle) or abs(math.cos(self.roller_angle)) < 1e-6:
+        if (
+            not math.isfinite(self.roller_angle)
+            or abs(math.cos(self.roller_angle)) < 1e-6
+        ):
             raise ModelDefinitionError(
                 f"Swedish wheel {self.name!r}: roller angle gamma={self.roller_angle} "
                 "rad makes cos(gamma) = 0, so the spin cannot move the platform; "

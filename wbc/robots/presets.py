@@ -39,6 +39,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -49,8 +50,12 @@ from wbc.model.robot import MobileManipulator
 from wbc.model.urdf_import import UrdfWheel, load_urdf_robot
 from wbc.model.wheel import CenteredWheel, FixedWheel, OffCenteredWheel
 
-_SPIN = dict(spin_velocity_limit=12.0, spin_torque_limit=20.0, radius=0.1, mass=1.5)
-_STEER = dict(steering_velocity_limit=3.0, steering_torque_limit=15.0, steering_mass=0.8)
+_SPIN: dict[str, Any] = dict(
+    spin_velocity_limit=12.0, spin_torque_limit=20.0, radius=0.1, mass=1.5
+)
+_STEER: dict[str, Any] = dict(
+    steering_velocity_limit=3.0, steering_torque_limit=15.0, steering_mass=0.8
+)
 
 
 @dataclass(frozen=True)
@@ -103,8 +108,13 @@ def _build_tiago() -> MobileManipulator:
         "wheel_left": UrdfWheel("fixed", "wheel_left_joint"),
         "wheel_right": UrdfWheel("fixed", "wheel_right_joint"),
     }
-    return load_urdf_robot(_urdf_of(robot), wheels, _package_dirs(robot),
-                           locked_joints=_lock(names, keep.__contains__), name="tiago")
+    return load_urdf_robot(
+        _urdf_of(robot),
+        wheels,
+        _package_dirs(robot),
+        locked_joints=_lock(names, keep.__contains__),
+        name="tiago",
+    )
 
 
 def _build_tiago_pro() -> MobileManipulator:
@@ -112,41 +122,71 @@ def _build_tiago_pro() -> MobileManipulator:
     names = [n for n in robot.model.names[1:] if not n.startswith("wheel")]
 
     def keep(n: str) -> bool:
-        return n == "torso_lift_joint" or (n.startswith("arm_") and n.endswith("_joint"))
+        return n == "torso_lift_joint" or (
+            n.startswith("arm_") and n.endswith("_joint")
+        )
 
     quarter = math.pi / 4
     wheels = {
         f"wheel_{corner}": UrdfWheel("swedish", f"wheel_{corner}_joint", roller_angle=g)
-        for corner, g in [("front_left", -quarter), ("front_right", quarter),
-                          ("rear_left", quarter), ("rear_right", -quarter)]
+        for corner, g in [
+            ("front_left", -quarter),
+            ("front_right", quarter),
+            ("rear_left", quarter),
+            ("rear_right", -quarter),
+        ]
     }
-    return load_urdf_robot(_urdf_of(robot), wheels, _package_dirs(robot),
-                           locked_joints=_lock(names, keep), name="tiago_pro")
+    return load_urdf_robot(
+        _urdf_of(robot),
+        wheels,
+        _package_dirs(robot),
+        locked_joints=_lock(names, keep),
+        name="tiago_pro",
+    )
 
 
 def _build_pr2() -> MobileManipulator:
     robot = _erd("pr2")
     names = [n for n in robot.model.names[1:] if n != "root_joint"]
-    arm = ("shoulder_pan", "shoulder_lift", "upper_arm_roll", "elbow_flex",
-           "forearm_roll", "wrist_flex", "wrist_roll")
+    arm = (
+        "shoulder_pan",
+        "shoulder_lift",
+        "upper_arm_roll",
+        "elbow_flex",
+        "forearm_roll",
+        "wrist_flex",
+        "wrist_roll",
+    )
     keep = {"torso_lift_joint", "head_pan_joint", "head_tilt_joint"} | {
-        f"{side}_{j}_joint" for side in "lr" for j in arm}
+        f"{side}_{j}_joint" for side in "lr" for j in arm
+    }
     wheels = {
         f"{c}_caster": UrdfWheel(
-            "off_centered", f"{c}_caster_l_wheel_joint", f"{c}_caster_rotation_joint",
-            offset=0.049, spin_velocity_limit=12.7, steering_velocity_limit=10.0)
+            "off_centered",
+            f"{c}_caster_l_wheel_joint",
+            f"{c}_caster_rotation_joint",
+            offset=0.049,
+            spin_velocity_limit=12.7,
+            steering_velocity_limit=10.0,
+        )
         for c in ("fl", "fr", "bl", "br")
     }
-    return load_urdf_robot(_urdf_of(robot), wheels, _package_dirs(robot),
-                           locked_joints=_lock(names, keep.__contains__), name="pr2")
+    return load_urdf_robot(
+        _urdf_of(robot),
+        wheels,
+        _package_dirs(robot),
+        locked_joints=_lock(names, keep.__contains__),
+        name="pr2",
+    )
 
 
 def _panda_arm() -> tuple[pin.Model, pin.GeometryModel]:
     robot = _erd("panda")
     model = robot.model
     fingers = [model.getJointId(n) for n in model.names if "finger" in n]
-    arm, (visual,) = pin.buildReducedModel(model, [robot.visual_model], fingers,
-                                           pin.neutral(model))
+    arm, (visual,) = pin.buildReducedModel(
+        model, [robot.visual_model], fingers, pin.neutral(model)
+    )
     return arm, visual
 
 
@@ -155,75 +195,176 @@ def _ur5_arm() -> tuple[pin.Model, pin.GeometryModel]:
     return robot.model, robot.visual_model
 
 
-def _mount(platform: Platform, arm: tuple[pin.Model, pin.GeometryModel], name: str,
-           height: float = 0.35) -> MobileManipulator:
+def _mount(
+    platform: Platform,
+    arm: tuple[pin.Model, pin.GeometryModel],
+    name: str,
+    height: float = 0.35,
+) -> MobileManipulator:
     placement = pin.SE3(np.eye(3), np.array([0.1, 0.0, height]))
     return MobileManipulator.from_arm(platform, arm[0], placement, arm[1], name=name)
 
 
 def _build_trike_panda() -> MobileManipulator:
     wheels = [
-        CenteredWheel("front", alpha=0.0, ell=0.45, beta=math.pi / 2, **_SPIN, **_STEER),
-        OffCenteredWheel("rear_left", alpha=math.radians(150), ell=0.35, beta=0.0, d=0.05,
-                         steering_motor=False, **_SPIN, **_STEER),
-        OffCenteredWheel("rear_right", alpha=math.radians(-150), ell=0.35, beta=0.0,
-                         d=0.05, steering_motor=False, **_SPIN, **_STEER),
+        CenteredWheel(
+            "front", alpha=0.0, ell=0.45, beta=math.pi / 2, **_SPIN, **_STEER
+        ),
+        OffCenteredWheel(
+            "rear_left",
+            alpha=math.radians(150),
+            ell=0.35,
+            beta=0.0,
+            d=0.05,
+            steering_motor=False,
+            **_SPIN,
+            **_STEER,
+        ),
+        OffCenteredWheel(
+            "rear_right",
+            alpha=math.radians(-150),
+            ell=0.35,
+            beta=0.0,
+            d=0.05,
+            steering_motor=False,
+            **_SPIN,
+            **_STEER,
+        ),
     ]
-    return _mount(Platform(wheels, mass=30.0, name="platform"), _panda_arm(), "trike_panda")
+    return _mount(
+        Platform(wheels, mass=30.0, name="platform"), _panda_arm(), "trike_panda"
+    )
 
 
 def _build_car_panda() -> MobileManipulator:
     wheels = [
         FixedWheel("rear_left", alpha=math.pi / 2, ell=0.25, beta=0.0, **_SPIN),
         FixedWheel("rear_right", alpha=-math.pi / 2, ell=0.25, beta=math.pi, **_SPIN),
-        CenteredWheel("front", alpha=0.0, ell=0.6, beta=math.pi / 2, driven=False,
-                      **_SPIN, **_STEER),
+        CenteredWheel(
+            "front",
+            alpha=0.0,
+            ell=0.6,
+            beta=math.pi / 2,
+            driven=False,
+            **_SPIN,
+            **_STEER,
+        ),
     ]
-    return _mount(Platform(wheels, mass=35.0, com=(0.3, 0.0, 0.15), name="platform"),
-                  _panda_arm(), "car_panda")
+    return _mount(
+        Platform(wheels, mass=35.0, com=(0.3, 0.0, 0.15), name="platform"),
+        _panda_arm(),
+        "car_panda",
+    )
 
 
 def _build_twin_steer_ur5() -> MobileManipulator:
     wheels = [
         CenteredWheel("front", alpha=0.0, ell=0.4, beta=math.pi / 2, **_SPIN, **_STEER),
-        CenteredWheel("rear", alpha=math.pi, ell=0.4, beta=-math.pi / 2, **_SPIN, **_STEER),
-        OffCenteredWheel("left", alpha=math.pi / 2, ell=0.3, beta=0.0, d=0.04,
-                         driven=False, steering_motor=False, **_SPIN, **_STEER),
-        OffCenteredWheel("right", alpha=-math.pi / 2, ell=0.3, beta=0.0, d=0.04,
-                         driven=False, steering_motor=False, **_SPIN, **_STEER),
+        CenteredWheel(
+            "rear", alpha=math.pi, ell=0.4, beta=-math.pi / 2, **_SPIN, **_STEER
+        ),
+        OffCenteredWheel(
+            "left",
+            alpha=math.pi / 2,
+            ell=0.3,
+            beta=0.0,
+            d=0.04,
+            driven=False,
+            steering_motor=False,
+            **_SPIN,
+            **_STEER,
+        ),
+        OffCenteredWheel(
+            "right",
+            alpha=-math.pi / 2,
+            ell=0.3,
+            beta=0.0,
+            d=0.04,
+            driven=False,
+            steering_motor=False,
+            **_SPIN,
+            **_STEER,
+        ),
     ]
-    return _mount(Platform(wheels, mass=35.0, name="platform"), _ur5_arm(),
-                  "twin_steer_ur5", height=0.3)
+    return _mount(
+        Platform(wheels, mass=35.0, name="platform"),
+        _ur5_arm(),
+        "twin_steer_ur5",
+        height=0.3,
+    )
 
 
-_PANDA_HOME = {"panda_joint2": -0.4, "panda_joint4": -2.0, "panda_joint6": 1.6,
-               "panda_joint7": 0.8}
+_PANDA_HOME = {
+    "panda_joint2": -0.4,
+    "panda_joint4": -2.0,
+    "panda_joint6": 1.6,
+    "panda_joint7": 0.8,
+}
 PRESETS: dict[str, PresetInfo] = {
     p.name: p
     for p in [
-        PresetInfo("tiago", "TIAGo: differential drive, torso + 7-DoF arm", _build_tiago,
-                   "arm_tool_link", {"torso_lift_joint": 0.15, "arm_1_joint": 0.2,
-                                     "arm_2_joint": -0.3, "arm_4_joint": 1.5,
-                                     "arm_6_joint": 0.5}),
-        PresetInfo("tiago_pro", "TIAGo Pro: 4 mecanum wheels, torso + two 7-DoF arms",
-                   _build_tiago_pro, "arm_right_tool_link",
-                   {"torso_lift_joint": 0.15, "arm_right_2_joint": 0.3,
-                    "arm_right_4_joint": 1.2, "arm_left_2_joint": 0.3,
-                    "arm_left_4_joint": 1.2}),
-        PresetInfo("pr2", "PR2: 4 powered castors, torso + two 7-DoF arms + head",
-                   _build_pr2, "r_gripper_tool_frame",
-                   {"torso_lift_joint": 0.1, "r_elbow_flex_joint": -1.0,
-                    "l_elbow_flex_joint": -1.0, "r_shoulder_lift_joint": 0.3,
-                    "l_shoulder_lift_joint": 0.3, "r_wrist_flex_joint": -0.5,
-                    "l_wrist_flex_joint": -0.5}),
-        PresetInfo("trike_panda", "tricycle (2,1): steered drive wheel + 2 castors, Panda",
-                   _build_trike_panda, "panda_hand", _PANDA_HOME),
-        PresetInfo("car_panda", "car-like (1,1): driven rear axle, steered front, Panda",
-                   _build_car_panda, "panda_hand", _PANDA_HOME),
-        PresetInfo("twin_steer_ur5", "(1,2): two steered drive wheels + 2 castors, UR5",
-                   _build_twin_steer_ur5, "tool0",
-                   {"shoulder_lift_joint": -1.2, "elbow_joint": 1.5,
-                    "wrist_1_joint": -1.8}),
+        PresetInfo(
+            "tiago",
+            "TIAGo: differential drive, torso + 7-DoF arm",
+            _build_tiago,
+            "arm_tool_link",
+            {
+                "torso_lift_joint": 0.15,
+                "arm_1_joint": 0.2,
+                "arm_2_joint": -0.3,
+                "arm_4_joint": 1.5,
+                "arm_6_joint": 0.5,
+            },
+        ),
+        PresetInfo(
+            "tiago_pro",
+            "TIAGo Pro: 4 mecanum wheels, torso + two 7-DoF arms",
+            _build_tiago_pro,
+            "arm_right_tool_link",
+            {
+                "torso_lift_joint": 0.15,
+                "arm_right_2_joint": 0.3,
+                "arm_right_4_joint": 1.2,
+                "arm_left_2_joint": 0.3,
+                "arm_left_4_joint": 1.2,
+            },
+        ),
+        PresetInfo(
+            "pr2",
+            "PR2: 4 powered castors, torso + two 7-DoF arms + head",
+            _build_pr2,
+            "r_gripper_tool_frame",
+            {
+                "torso_lift_joint": 0.1,
+                "r_elbow_flex_joint": -1.0,
+                "l_elbow_flex_joint": -1.0,
+                "r_shoulder_lift_joint": 0.3,
+                "l_shoulder_lift_joint": 0.3,
+                "r_wrist_flex_joint": -0.5,
+                "l_wrist_flex_joint": -0.5,
+            },
+        ),
+        PresetInfo(
+            "trike_panda",
+            "tricycle (2,1): steered drive wheel + 2 castors, Panda",
+            _build_trike_panda,
+            "panda_hand",
+            _PANDA_HOME,
+        ),
+        PresetInfo(
+            "car_panda",
+            "car-like (1,1): driven rear axle, steered front, Panda",
+            _build_car_panda,
+            "panda_hand",
+            _PANDA_HOME,
+        ),
+        PresetInfo(
+            "twin_steer_ur5",
+            "(1,2): two steered drive wheels + 2 castors, UR5",
+            _build_twin_steer_ur5,
+            "tool0",
+            {"shoulder_lift_joint": -1.2, "elbow_joint": 1.5, "wrist_1_joint": -1.8},
+        ),
     ]
 }
 
@@ -233,7 +374,7 @@ def names() -> list[str]:
     return list(PRESETS)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _cached(name: str) -> MobileManipulator:
     return PRESETS[name].build()
 
@@ -266,5 +407,5 @@ def home_configuration(robot: MobileManipulator, name: str | None = None) -> np.
             if jm.nq == 1:
                 q[jm.idx_q] = value
             else:
-                q[jm.idx_q:jm.idx_q + 2] = [math.cos(value), math.sin(value)]
+                q[jm.idx_q : jm.idx_q + 2] = [math.cos(value), math.sin(value)]
     return q
