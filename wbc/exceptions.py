@@ -42,9 +42,7 @@ class NameNotFound(WbcError, KeyError):
         hint = f"; closest: {', '.join(close)}" if close else ""
         shown = ", ".join(self.available[:12])
         more = "" if len(self.available) <= 12 else f", ... ({len(self.available)})"
-        super().__init__(
-            f"unknown {self.kind} {name!r}{hint} (known: {shown}{more})"
-        )
+        super().__init__(f"unknown {self.kind} {name!r}{hint} (known: {shown}{more})")
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0])
