@@ -140,6 +140,7 @@ class Platform:
         self._skid_in_off = np.array(
             [list(self.skid_index).index(i) for i in self.off_centered_index], dtype=int
         )
+        self._J2 = self._radius * np.cos(self._gamma)  # (N,) [m]
         self.delta_mob, self.delta_st = self._classify()
         self._setup_mobility_basis()
 
@@ -177,23 +178,20 @@ class Platform:
 
         Works for complex ``steering`` too (complex-step derivatives of S).
         """
-        beta = self.wheel_orientations(np.asarray(steering))
+        steering = np.asarray(steering)
+        beta = self.wheel_orientations(steering)
         psi = self._alpha + beta
         g = self._gamma
-        J1 = np.stack(
-            [-np.sin(psi + g), np.cos(psi + g), self._ell * np.cos(beta + g)], axis=1
-        )  # (N, 3)
-        J2 = self._radius * np.cos(g)  # (N,)
+        J1 = np.empty((self.n_wheels, 3), dtype=beta.dtype)  # (N, 3)
+        J1[:, 0] = -np.sin(psi + g)
+        J1[:, 1] = np.cos(psi + g)
+        J1[:, 2] = self._ell * np.cos(beta + g)
         k = self.skid_index
-        C1 = np.stack(
-            [
-                np.cos(psi[k]),
-                np.sin(psi[k]),
-                self._offset[k] + self._ell[k] * np.sin(beta[k]),
-            ],
-            axis=1,
-        )  # (N - N_s, 3)
-        return ConstraintRows(J1=J1, J2=J2, C1=C1, C2=self._offset[k])
+        C1 = np.empty((len(k), 3), dtype=beta.dtype)  # (N - N_s, 3)
+        C1[:, 0] = np.cos(psi[k])
+        C1[:, 1] = np.sin(psi[k])
+        C1[:, 2] = self._offset[k] + self._ell[k] * np.sin(beta[k])
+        return ConstraintRows(J1=J1, J2=self._J2, C1=C1, C2=self._offset[k])
 
     # ------------------------------------------------------------------ Σ
     def mobility_basis(self, steering: npt.ArrayLike) -> np.ndarray:
@@ -204,6 +202,11 @@ class Platform:
         docstring.
         """
         steering = np.asarray(steering)
+        return self._mobility_basis(steering, None)
+
+    def _mobility_basis(
+        self, steering: np.ndarray, C1: np.ndarray | None
+    ) -> np.ndarray:
         kind = self.type
         if kind == (3, 0):
             return np.eye(3, dtype=np.result_type(steering, float))
@@ -212,17 +215,23 @@ class Platform:
         beta = self.wheel_orientations(steering)
         if kind == (2, 1):
             b = self.centered_index[0]
-            psi_b = self._alpha[b] + beta[b]
+            psi_b = self._alpha[b] + self._beta0[b] + steering[self._b_in_steered]
             px, py = self._centres[b]
-            zero = 0.0 * psi_b
-            return np.array(
-                [[np.sin(psi_b), py], [-np.cos(psi_b), -px], [zero, 1.0 + zero]]
-            )
-        rows = self.constraint_rows(steering).C1
-        skid = list(self.skid_index)
-        c_a = rows[skid.index(self._row_a)]
-        c_b = rows[skid.index(self._row_b)]
-        k = np.cross(c_a, c_b)
+            Sigma = np.zeros((3, 2), dtype=np.result_type(steering, float))
+            Sigma[0, 0] = np.sin(psi_b)
+            Sigma[1, 0] = -np.cos(psi_b)
+            Sigma[:, 1] = (py, -px, 1.0)
+            return Sigma
+        rows = self.constraint_rows(steering).C1 if C1 is None else C1
+        c_a = rows[self._skid_a]
+        c_b = rows[self._skid_b]
+        k = np.array(  # c_a x c_b, written out: np.cross costs ~20 us
+            [
+                c_a[1] * c_b[2] - c_a[2] * c_b[1],
+                c_a[2] * c_b[0] - c_a[0] * c_b[2],
+                c_a[0] * c_b[1] - c_a[1] * c_b[0],
+            ]
+        )
         return (k / self._sigma_scale).reshape(3, 1)
 
     def _setup_mobility_basis(self) -> None:
@@ -241,6 +250,8 @@ class Platform:
             self._sigma_constant = np.array(
                 [[forward[0], w[0]], [forward[1], w[1]], [0.0, 1.0]]
             )
+        elif kind == (2, 1):
+            self._b_in_steered = int(self._centered_in_steered[0])
         elif kind == (1, 1):
             self._row_a = int(self.fixed_index[0])
             self._row_b = int(self.centered_index[0])
@@ -256,6 +267,8 @@ class Platform:
                     "needs it off that line)"
                 )
             self._sigma_scale = scale
+            self._skid_a = list(self.skid_index).index(self._row_a)
+            self._skid_b = list(self.skid_index).index(self._row_b)
         elif kind == (1, 2):
             self._row_a, self._row_b = (int(i) for i in self.centered_index[:2])
             distance = float(
@@ -268,6 +281,8 @@ class Platform:
                     "spin about it; place the two steered wheels apart"
                 )
             self._sigma_scale = distance
+            self._skid_a = list(self.skid_index).index(self._row_a)
+            self._skid_b = list(self.skid_index).index(self._row_b)
 
     # ------------------------------------------------------------------ type
     def _generic_rank(self, rows_of: str) -> int:
@@ -341,8 +356,9 @@ class Platform:
             :math:`-J_2^{-1} J_1 \Sigma` (N, δ_mob) [rad/s per unit u];
             :math:`-C_{2oc}^{-1} C_{1oc} \Sigma` (N_oc, δ_mob).
         """
+        steering = np.asarray(steering)
         rows = self.constraint_rows(steering)
-        Sigma = self.mobility_basis(steering)
+        Sigma = self._mobility_basis(steering, rows.C1)
         spin_map = -(rows.J1 @ Sigma) / rows.J2[:, None]
         off = self._skid_in_off
         castor_map = -(rows.C1[off] @ Sigma) / rows.C2[off][:, None]

@@ -128,6 +128,16 @@ class MobileManipulator:
         steer_c = self.idx_v_steer[platform.centered_in_steered]
         self._S_template[steer_c, self.idx_u_st] = 1.0
         self._steer_oc_v = self.idx_v_steer[platform.off_centered_in_steered]
+
+        def flat(rows: np.ndarray) -> np.ndarray:
+            return (rows[:, None] * self.nu + self.idx_u_mobp[None, :]).ravel()
+
+        self._flat_platform = flat(self.idx_v_platform)
+        self._flat_spin = flat(self.idx_v_spin)
+        self._flat_castor = flat(self._steer_oc_v)
+        self._S_constant: np.ndarray | None = None
+        if platform.n_steered == 0:  # S does not depend on q
+            self._S_constant = self._fill_S(np.zeros(0))
         self._check_actuation()
 
     # ------------------------------------------------------------ names
@@ -296,15 +306,17 @@ class MobileManipulator:
     def _fill_S(self, steering: np.ndarray) -> np.ndarray:
         S = self._S_template.astype(np.result_type(steering, float))
         Sigma, spin_map, castor_map = self.platform.wheel_rate_maps(steering)
-        cols = self.idx_u_mobp
-        S[np.ix_(self.idx_v_platform, cols)] = Sigma
-        S[np.ix_(self.idx_v_spin, cols)] = spin_map
+        flat = S.reshape(-1)
+        flat[self._flat_platform] = Sigma.ravel()
+        flat[self._flat_spin] = spin_map.ravel()
         if len(self._steer_oc_v):
-            S[np.ix_(self._steer_oc_v, cols)] = castor_map
+            flat[self._flat_castor] = castor_map.ravel()
         return S
 
     def S(self, q: np.ndarray) -> np.ndarray:
         """Map of eq. (13) from u to v = S u, shape (nv, nu)."""
+        if self._S_constant is not None:
+            return self._S_constant.copy()
         return self._fill_S(self.steering_angles(q))
 
     def S_dot(
