@@ -105,9 +105,11 @@ def test_contact_pushes_the_robot_back(rng):
     sim.u[robot.idx_u_mobp[0]] = 0.2  # roll forward into the wall
     dyn = reduced_dynamics(RobotState(robot, q0))
     hold = np.linalg.lstsq(dyn.M_bar, dyn.n_bar, rcond=None)[0]  # gravity compensation
+    pushed = 0.0
     for _ in range(100):
         sim.step(hold)
-    assert sim.measured_force()[0] > 0.0  # the robot pushes along +x
+        pushed = max(pushed, sim.measured_force()[0])
+    assert pushed > 5.0  # the robot pushes along +x [N]
     assert sim.u[robot.idx_u_mobp[0]] < 0.2  # and is slowed by the wall
 
 

@@ -212,7 +212,6 @@ class Platform:
             return np.eye(3, dtype=np.result_type(steering, float))
         if kind == (2, 0):
             return self._sigma_constant
-        beta = self.wheel_orientations(steering)
         if kind == (2, 1):
             b = self.centered_index[0]
             psi_b = self._alpha[b] + self._beta0[b] + steering[self._b_in_steered]
