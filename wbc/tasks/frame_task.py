@@ -1,0 +1,317 @@
+r"""FrameTask: pose, position, orientation or any selected axes of a frame.
+
+The error is decoupled into a position and an orientation part (pin.log3 on
+SO(3)), in world axes or in the frame's own (local) axes:
+
+.. math::
+
+    \text{world:}\quad e = \begin{bmatrix} p - p_d \\ \log(R R_d^T) \end{bmatrix},
+    \qquad
+    \text{local:}\quad e = \begin{bmatrix} R^T(p - p_d) \\ \log(R_d^T R) \end{bmatrix}.
+
+The Jacobian is the exact derivative of this error for a fixed target
+(:math:`\dot e = J_e\,\bar J u` with :math:`\bar J = J S`, eq. 16–17):
+
+.. math::
+
+    \text{world:}\ J_e = \begin{bmatrix} I & 0 \\ 0 & J_l^{-1}(\varphi) \end{bmatrix}
+    J^{LWA},\qquad
+    \text{local:}\ J_e = \begin{bmatrix} I & [e_p]_\times \\ 0 & J_r^{-1}(\varphi)
+    \end{bmatrix} J^{LOCAL},
+
+so near the target :math:`J_e \to J`. A mask keeps any subset of the six
+coordinates ``x, y, z, rx, ry, rz``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from wbc.exceptions import TaskDefinitionError
+from wbc.model.robot import MobileManipulator
+from wbc.model.robot_state import RobotState
+from wbc.tasks._so3 import (
+    jacobian_rate,
+    left_jacobian_inverse,
+    right_jacobian_inverse,
+    skew,
+)
+from wbc.tasks.task import Task
+
+AXIS_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+_PRESETS = {
+    "pose": (True,) * 6,
+    "position": (True, True, True, False, False, False),
+    "orientation": (False, False, False, True, True, True),
+}
+
+
+def parse_axes(axes: str | Sequence[bool] | Sequence[str]) -> np.ndarray:
+    """Parse an axis selection into a boolean mask of shape (6,).
+
+    Accepts ``"pose"``, ``"position"``, ``"orientation"``, 6 booleans or axis
+    names (``"x"``, ..., ``"rz"``).
+
+    Raises:
+        TaskDefinitionError: for anything else or an empty selection.
+    """
+    if isinstance(axes, str):
+        if axes in _PRESETS:
+            mask = np.array(_PRESETS[axes])
+        elif axes in AXIS_NAMES:
+            mask = np.array([a == axes for a in AXIS_NAMES])
+        else:
+            raise TaskDefinitionError(
+                f"axes {axes!r} unknown; use 'pose', 'position', 'orientation', "
+                f"6 booleans or names among {AXIS_NAMES}"
+            )
+    else:
+        items = list(axes)
+        if items and all(isinstance(a, str) for a in items):
+            unknown = [a for a in items if a not in AXIS_NAMES]
+            if unknown:
+                raise TaskDefinitionError(
+                    f"unknown axes {unknown}; known: {AXIS_NAMES}"
+                )
+            mask = np.array([a in items for a in AXIS_NAMES])
+        elif len(items) == 6:
+            mask = np.array([bool(a) for a in items])
+        else:
+            raise TaskDefinitionError(
+                "axes must be 6 booleans (x, y, z, rx, ry, rz) or axis names, "
+                f"got {axes!r}"
+            )
+    if not mask.any():
+        raise TaskDefinitionError("axes select no coordinate")
+    return mask
+
+
+def _as_target(target: pin.SE3 | npt.ArrayLike, mask: np.ndarray, name: str) -> pin.SE3:
+    if isinstance(target, pin.SE3):
+        out = pin.SE3(target)
+    else:
+        try:
+            p = np.array(target, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TaskDefinitionError(
+                f"{name}: target must be a pin.SE3 or a position (3,) [m], "
+                f"got {target!r}"
+            ) from exc
+        if p.shape != (3,):
+            raise TaskDefinitionError(
+                f"{name}: target must be a pin.SE3 or a position (3,) [m], got shape "
+                f"{p.shape}"
+            )
+        if mask[3:].any():
+            raise TaskDefinitionError(
+                f"{name}: a position-only target cannot drive orientation axes; give a "
+                "pin.SE3 or use axes='position'"
+            )
+        out = pin.SE3(np.eye(3), p)
+    if not (np.all(np.isfinite(out.translation)) and np.all(np.isfinite(out.rotation))):
+        raise TaskDefinitionError(f"{name}: target must be finite, got {out}")
+    return out
+
+
+def _as_twist(value: npt.ArrayLike | None, what: str, name: str) -> np.ndarray:
+    if value is None:
+        return np.zeros(6)
+    v = np.array(value, dtype=float).ravel()
+    if v.shape == (3,):
+        v = np.concatenate([v, np.zeros(3)])
+    if v.shape != (6,) or not np.all(np.isfinite(v)):
+        raise TaskDefinitionError(
+            f"{name}: {what} must be finite, shape (6,) [linear; angular] or (3,) "
+            f"linear, got {value!r}"
+        )
+    return v
+
+
+class FrameTask(Task):
+    r"""Drive a robot frame to a target pose, on the selected axes.
+
+    Args:
+        robot: The robot.
+        frame: Frame name (or index).
+        target: Target pose (``pin.SE3``) or position (3,) [m]; can be set later
+            with :meth:`set_target`.
+        axes: ``"pose"``, ``"position"``, ``"orientation"``, 6 booleans or axis
+            names among ``x, y, z, rx, ry, rz``.
+        local: Express the error and the selected axes in the frame's own axes
+            (True) or in world axes (False).
+        weight: Weight per selected coordinate, in [1/m] or [1/rad].
+        gain: :math:`K` [1/s].
+        priority: Hierarchy level (0 highest).
+        name: Status name; default ``"frame:<frame>"``.
+        kp: Torque-level stiffness [1/s²] (default ``gain**2``).
+        kd: Torque-level damping [1/s] (default ``2 sqrt(kp)``).
+
+    Raises:
+        FrameNotFound: if the frame is not in the model.
+        TaskDefinitionError: for bad axes, gains, weights or targets.
+    """
+
+    error_unit = "m|rad"
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        frame: str | int,
+        target: pin.SE3 | npt.ArrayLike | None = None,
+        axes: str | Sequence[bool] | Sequence[str] = "pose",
+        local: bool = False,
+        weight: npt.ArrayLike = 1.0,
+        gain: float = 1.0,
+        priority: int = 0,
+        name: str | None = None,
+        kp: float | None = None,
+        kd: float | None = None,
+    ) -> None:
+        self.robot = robot
+        self.frame = frame
+        self.frame_index = robot.frame_id(frame)
+        self.mask = parse_axes(axes)
+        self.local = bool(local)
+        self._frame_name = robot.model.frames[self.frame_index].name
+        super().__init__(int(self.mask.sum()), weight, gain, priority, name, kp, kd)
+        self.target: pin.SE3 | None = None
+        self.target_velocity = np.zeros(6)
+        self.target_acceleration = np.zeros(6)
+        if target is not None:
+            self.set_target(target)
+
+    def _default_name(self) -> str:
+        return f"frame:{self._frame_name}"
+
+    def set_target(
+        self,
+        target: pin.SE3 | npt.ArrayLike,
+        velocity: npt.ArrayLike | None = None,
+        acceleration: npt.ArrayLike | None = None,
+    ) -> None:
+        """Set the target pose (a copy is stored) and its feed-forward motion.
+
+        Args:
+            target: ``pin.SE3`` or position (3,) [m] (position-only axes).
+            velocity: Target twist [m/s; rad/s] in world axes, shape (6,) or (3,).
+            acceleration: Target acceleration [m/s²; rad/s²], world axes.
+
+        Raises:
+            TaskDefinitionError: for a non-finite or ill-shaped target.
+        """
+        self.target = _as_target(target, self.mask, self.name)
+        self.target_velocity = _as_twist(velocity, "velocity", self.name)
+        self.target_acceleration = _as_twist(acceleration, "acceleration", self.name)
+
+    def _require_target(self) -> pin.SE3:
+        if self.target is None:
+            raise TaskDefinitionError(f"{self.name}: no target set (call set_target)")
+        return self.target
+
+    # ------------------------------------------------------------ full 6-D terms
+    def _errors(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, pin.SE3]:
+        target = self._require_target()
+        pose = state.frame_placement(self.frame_index)
+        R, p = pose.rotation, pose.translation
+        if self.local:
+            e_p = R.T @ (p - target.translation)
+            phi = pin.log3(target.rotation.T @ R)
+        else:
+            e_p = p - target.translation
+            phi = pin.log3(R @ target.rotation.T)
+        return e_p, phi, pose
+
+    def compute_full_error(self, state: RobotState) -> np.ndarray:
+        """The 6-D error [position m; rotation vector rad], unmasked, (6,)."""
+        e_p, phi, _ = self._errors(state)
+        return np.concatenate([e_p, phi])
+
+    def compute_error(self, state: RobotState) -> np.ndarray:
+        """Selected coordinates of the decoupled SE(3) error [m, rad], shape (k,)."""
+        return self.compute_full_error(state)[self.mask]
+
+    def _error_map(self, e_p: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """J_e of the module docstring: frame twist -> error rate, shape (6, 6)."""
+        E = np.eye(6)
+        if self.local:
+            E[:3, 3:] = skew(e_p)
+            E[3:, 3:] = right_jacobian_inverse(phi)
+        else:
+            E[3:, 3:] = left_jacobian_inverse(phi)
+        return E
+
+    def compute_jacobian(self, state: RobotState) -> np.ndarray:
+        r""":math:`\dot e = J_e \bar J u` on the selected rows, shape (k, nu)."""
+        e_p, phi, _ = self._errors(state)
+        J = state.frame_jacobian_u(self.frame_index, local=self.local)  # (6, nu)
+        return (self._error_map(e_p, phi) @ J)[self.mask]
+
+    def compute_reference_velocity(self, state: RobotState) -> np.ndarray:
+        """Error rate that follows the target's twist, selected rows, shape (k,)."""
+        e_p, phi, pose = self._errors(state)
+        v_d, w_d = self.target_velocity[:3], self.target_velocity[3:]
+        if not np.any(self.target_velocity):
+            return np.zeros(self.dimension)
+        R = pose.rotation
+        if self.local:
+            ref = np.concatenate([R.T @ v_d, right_jacobian_inverse(phi) @ (R.T @ w_d)])
+        else:
+            E = R @ self._require_target().rotation.T
+            ref = np.concatenate([v_d, left_jacobian_inverse(phi) @ (E @ w_d)])
+        return ref[self.mask]
+
+    def compute_reference_acceleration(self, state: RobotState) -> np.ndarray:
+        """The target's acceleration mapped like its velocity (first order), (k,)."""
+        if not np.any(self.target_acceleration):
+            return np.zeros(self.dimension)
+        e_p, phi, pose = self._errors(state)
+        a_d, al_d = self.target_acceleration[:3], self.target_acceleration[3:]
+        R = pose.rotation
+        if self.local:
+            ref = np.concatenate(
+                [R.T @ a_d, right_jacobian_inverse(phi) @ (R.T @ al_d)]
+            )
+        else:
+            E = R @ self._require_target().rotation.T
+            ref = np.concatenate([a_d, left_jacobian_inverse(phi) @ (E @ al_d)])
+        return ref[self.mask]
+
+    def compute_drift(self, state: RobotState) -> np.ndarray:
+        r""":math:`\frac{d}{dt}(J_e \bar J)\,u` for a fixed target, selected rows, (k,).
+
+        Built from the frame's classical drift acceleration (world axes) and the
+        complex-step derivative of :math:`J_{l/r}^{-1}`.
+        """
+        e_p, phi, pose = self._errors(state)
+        R = pose.rotation
+        twist = state.frame_velocity(self.frame_index)  # world axes
+        drift = state.frame_drift_acceleration(self.frame_index)  # classical, world
+        v, w = twist[:3], twist[3:]
+        a, alpha = drift[:3], drift[3:]
+        if self.local:
+            v_l, w_l = R.T @ v, R.T @ w
+            a_l = R.T @ a - np.cross(w_l, v_l)  # d/dt of the local linear velocity
+            alpha_l = R.T @ alpha
+            e_p_dot = v_l + np.cross(e_p, w_l)
+            Jr = right_jacobian_inverse(phi)
+            phi_dot = Jr @ w_l
+            lin = a_l + np.cross(e_p_dot, w_l) + np.cross(e_p, alpha_l)
+            ang = Jr @ alpha_l + jacobian_rate(phi, phi_dot, left=False) @ w_l
+        else:
+            Jl = left_jacobian_inverse(phi)
+            phi_dot = Jl @ w
+            lin = a
+            ang = Jl @ alpha + jacobian_rate(phi, phi_dot, left=True) @ w
+        return np.concatenate([lin, ang])[self.mask]
+
+    def __repr__(self) -> str:
+        axes = [a for a, m in zip(AXIS_NAMES, self.mask, strict=True) if m]
+        target = None if self.target is None else np.round(self.target.translation, 4)
+        return (
+            f"FrameTask({self._frame_name!r}, axes={axes}, local={self.local}, "
+            f"gain={self.gain}, target={target})"
+        )

@@ -1,0 +1,94 @@
+r"""JointLimitPotential: keep arm joints near the middle of their range.
+
+.. math::
+
+    \mathcal P(q) = \frac12\sum_i
+        \left(\frac{q_i - \bar q_i}{q_{max,i} - q_{min,i}}\right)^2,
+    \qquad \frac{\partial\mathcal P}{\partial q_i}
+    = \frac{q_i - \bar q_i}{(q_{max,i} - q_{min,i})^2}
+
+with :math:`\bar q` the middle of the range; smooth (:math:`C^\infty`), as
+§IV.B asks of potentials used with acceleration limits. Joints without
+finite limits are ignored.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from wbc.exceptions import JointNotFound, TaskDefinitionError
+from wbc.model.robot import MobileManipulator
+from wbc.model.robot_state import RobotState
+from wbc.tasks.potential import Potential
+
+
+class JointLimitPotential(Potential):
+    r"""Quadratic distance of arm joints to the middle of their range.
+
+    Args:
+        robot: The robot.
+        joints: Arm joints to include; default all arm joints with finite limits.
+        gain: :math:`K` of :math:`u_0 = -K S^T \nabla P`.
+        weight: Weight per coordinate of u in the QP cost.
+        priority: Hierarchy level (0 highest).
+        name: Status name; default ``"joint_limit_potential"``.
+        kp: Torque-level gain.
+        kd: Torque-level damping [1/s].
+
+    Raises:
+        JointNotFound: for a joint that is not an arm joint.
+        TaskDefinitionError: if no selected joint has finite limits.
+    """
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        joints: Sequence[str] | None = None,
+        gain: float = 1.0,
+        weight: npt.ArrayLike = 1.0,
+        priority: int = 1,
+        name: str | None = None,
+        kp: float | None = None,
+        kd: float | None = None,
+    ) -> None:
+        arm = list(robot.arm_joint_names)
+        chosen = arm if joints is None else list(joints)
+        for joint in chosen:
+            if joint not in arm:
+                raise JointNotFound(joint, arm)
+        lo, hi = robot.arm_position_limits
+        index = np.array([arm.index(j) for j in chosen], dtype=int)
+        finite = (
+            np.isfinite(lo[index]) & np.isfinite(hi[index]) & (hi[index] > lo[index])
+        )
+        if not finite.any():
+            raise TaskDefinitionError(
+                "no selected arm joint has finite position limits"
+            )
+        self._index = index[finite]
+        self._v_index = robot.idx_v_arm[self._index]
+        self._middle = 0.5 * (lo[self._index] + hi[self._index])
+        self._range = hi[self._index] - lo[self._index]
+        self.joints = tuple(arm[i] for i in self._index)
+        super().__init__(robot, gain, weight, priority, name, kp, kd)
+
+    def _default_name(self) -> str:
+        return "joint_limit_potential"
+
+    def compute_value(self, state: RobotState) -> float:
+        """:math:`P(q)` (dimensionless)."""
+        x = (state.arm_positions[self._index] - self._middle) / self._range
+        return 0.5 * float(x @ x)
+
+    def compute_gradient(self, state: RobotState) -> np.ndarray:
+        r""":math:`\nabla P` on v, shape (nv,) [1/rad]."""
+        grad = np.zeros(self.robot.nv)
+        q = state.arm_positions[self._index]
+        grad[self._v_index] = (q - self._middle) / self._range**2
+        return grad
+
+    def __repr__(self) -> str:
+        return f"JointLimitPotential(joints={list(self.joints)}, gain={self.gain})"

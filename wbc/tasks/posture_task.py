@@ -1,0 +1,121 @@
+r"""PostureTask: drive arm joints to reference positions, :math:`e = q_m - q_{m,d}`.
+
+The Jacobian is a selection of rows of the identity on :math:`u_m`
+(:math:`\dot q_m = u_m`, eq. 13), so the drift is zero.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from wbc.exceptions import JointNotFound, TaskDefinitionError
+from wbc.model.robot import MobileManipulator
+from wbc.model.robot_state import RobotState
+from wbc.tasks.task import Task
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Wrap angles to [-pi, pi) [rad]."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class PostureTask(Task):
+    """Keep (some) arm joints at reference positions.
+
+    Args:
+        robot: The robot.
+        target: Reference positions [rad or m]: shape (n_joints,) in the order
+            of ``joints``, or a mapping joint name -> value; default: the arm
+            part of ``robot.neutral()``.
+        joints: Arm joint names to control; default all arm joints.
+        weight: Weight per joint [1/rad].
+        gain: :math:`K` [1/s].
+        priority: Hierarchy level (0 highest).
+        name: Status name; default ``"posture"``.
+        kp: Torque-level stiffness [1/s²].
+        kd: Torque-level damping [1/s].
+
+    Raises:
+        JointNotFound: for a joint that is not an arm joint.
+        TaskDefinitionError: for a target of the wrong size or not finite.
+    """
+
+    error_unit = "rad"
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        target: npt.ArrayLike | Mapping[str, float] | None = None,
+        joints: Sequence[str] | None = None,
+        weight: npt.ArrayLike = 1.0,
+        gain: float = 1.0,
+        priority: int = 0,
+        name: str | None = None,
+        kp: float | None = None,
+        kd: float | None = None,
+    ) -> None:
+        self.robot = robot
+        arm = list(robot.arm_joint_names)
+        self.joints = tuple(arm if joints is None else joints)
+        for joint in self.joints:
+            if joint not in arm:
+                raise JointNotFound(joint, arm)
+        self._index = np.array([arm.index(j) for j in self.joints], dtype=int)
+        if len(self._index) == 0:
+            raise TaskDefinitionError("a posture task needs at least one arm joint")
+        lo, hi = robot.arm_position_limits
+        self._continuous = ~(
+            np.isfinite(lo[self._index]) & np.isfinite(hi[self._index])
+        )
+        self._jacobian = np.zeros((len(self._index), robot.nu))
+        self._jacobian[np.arange(len(self._index)), robot.idx_u_arm[self._index]] = 1.0
+        self._jacobian.flags.writeable = False
+        super().__init__(len(self._index), weight, gain, priority, name, kp, kd)
+        self.target = np.zeros(self.dimension)
+        self.set_target(
+            robot.arm_positions(robot.neutral())[self._index]
+            if target is None
+            else target
+        )
+
+    def _default_name(self) -> str:
+        return "posture"
+
+    def set_target(self, target: npt.ArrayLike | Mapping[str, float]) -> None:
+        """Set reference positions (array in ``joints`` order, or name -> value).
+
+        Raises:
+            TaskDefinitionError: for a wrong size, an unknown joint or NaN.
+        """
+        if isinstance(target, Mapping):
+            values = self.target.copy()
+            for joint, value in target.items():
+                if joint not in self.joints:
+                    raise TaskDefinitionError(
+                        f"{self.name}: joint {joint!r} is not controlled; known: "
+                        f"{list(self.joints)}"
+                    )
+                values[self.joints.index(joint)] = value
+            target = values
+        t = np.array(target, dtype=float)
+        if t.shape != (self.dimension,) or not np.all(np.isfinite(t)):
+            raise TaskDefinitionError(
+                f"{self.name}: target must be finite with {self.dimension} entries "
+                f"[rad or m], got {target!r}"
+            )
+        self.target = t
+
+    def compute_error(self, state: RobotState) -> np.ndarray:
+        """:math:`q_m - q_{m,d}` [rad or m] (wrapped for continuous joints), (k,)."""
+        e = state.arm_positions[self._index] - self.target
+        return np.where(self._continuous, wrap_angle(e), e)
+
+    def compute_jacobian(self, state: RobotState) -> np.ndarray:
+        """Rows of the identity on :math:`u_m`, shape (k, nu)."""
+        return self._jacobian
+
+    def __repr__(self) -> str:
+        return f"PostureTask(joints={list(self.joints)}, gain={self.gain})"
