@@ -1,1 +1,19 @@
-"""wbc.constraints."""
+"""Constraints: hard linear inequalities on u, u_dot or the motor torques."""
+
+from wbc.constraints.constraint import VARIABLES, Constraint, Inequality
+from wbc.constraints.joint_position_limit import JointPositionLimit
+from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
+from wbc.constraints.motor_torque_limit import MotorTorqueLimit
+from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
+from wbc.constraints.obstacle_avoidance import ObstacleAvoidance
+
+__all__ = [
+    "VARIABLES",
+    "Constraint",
+    "Inequality",
+    "JointPositionLimit",
+    "MotorAccelerationLimit",
+    "MotorTorqueLimit",
+    "MotorVelocityLimit",
+    "ObstacleAvoidance",
+]

@@ -1,0 +1,54 @@
+r"""MotorVelocityLimit: every motor within its rated speed, :math:`|M(q)u| \le c_{max}`.
+
+The motor rates are a linear map of u (arm joint rates, wheel spin rates
+:math:`-J_2^{-1}J_1\Sigma u_{mobp}`, steering rates; eq. 9–13):
+``state.motor_rate_map`` :math:`= M^T S(q)`, shape (n_motors, nu).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from wbc.constraints._limits import motor_limits
+from wbc.constraints.constraint import Constraint, Inequality
+from wbc.model.robot import MobileManipulator
+from wbc.model.robot_state import RobotState
+
+
+class MotorVelocityLimit(Constraint):
+    r"""Keep each motor within its rated speed: :math:`|M(q) u| \le c_{max}`.
+
+    Args:
+        robot: The robot.
+        rate_max: Limits [rad/s or m/s], scalar or (n_motors,); default
+            ``robot.motor_velocity_limit``.
+        scale: Factor applied to the limits (e.g. 0.9 for a margin).
+        name: Status name.
+        priority: 0 is the most important.
+
+    Raises:
+        ConstraintDefinitionError: for bad limits or scale.
+    """
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        rate_max: npt.ArrayLike | None = None,
+        scale: float = 1.0,
+        name: str = "motor_velocity_limit",
+        priority: int = 0,
+    ) -> None:
+        super().__init__(name, priority)
+        self.rate_max = motor_limits(  # (n_motors,) [rad/s]
+            rate_max, robot.motor_velocity_limit, robot.n_motors, scale, name
+        )
+        self._h = np.concatenate([self.rate_max, self.rate_max])
+
+    def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
+        r""":math:`[M; -M] u \le [c_{max}; c_{max}]`."""
+        M = state.motor_rate_map  # (n_motors, nu): arm, wheel spin, steering
+        return Inequality(G=np.vstack([M, -M]), h=self._h, variable="u")
+
+    def __repr__(self) -> str:
+        return f"MotorVelocityLimit(rate_max={np.round(self.rate_max, 3)})"
