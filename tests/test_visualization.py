@@ -24,7 +24,19 @@ from wbc.visualization import (
     LiveView,
     MeshcatPlayer,
     ObstacleShape,
+    plot_comparison,
+    plot_run,
     write_playback_html,
+)
+from wbc.visualization.plots import (
+    alpha_s_figure,
+    comparison_error_figure,
+    comparison_path_figure,
+    mode_constraint_figure,
+    motor_limit_figure,
+    normalised_motor_rates,
+    normalised_motor_torques,
+    segments,
 )
 
 DT = 0.01  # [s]
@@ -341,3 +353,109 @@ def test_importing_wbc_visualization_loads_neither_meshcat_nor_matplotlib():
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# ------------------------------------------------------------ figures
+@pytest.fixture(scope="module")
+def run_log(panda_robot) -> SimulationLog:
+    return fake_log(panda_robot, np.random.default_rng(42))
+
+
+def test_plot_run_writes_five_non_empty_pngs(panda_robot, run_log, tmp_path):
+    import matplotlib.image
+
+    paths = plot_run(run_log, panda_robot, tmp_path / "figs", prefix="demo_")
+    assert [p.name for p in paths] == [
+        "demo_task_errors.png",
+        "demo_alpha_s.png",
+        "demo_modes_constraints.png",
+        "demo_motor_limits.png",
+        "demo_platform_path.png",
+    ]
+    for path in paths:
+        assert path.stat().st_size > 10_000
+        image = matplotlib.image.imread(path)
+        assert image.shape[0] > 300 and image.shape[1] > 500
+        assert image[..., :3].std() > 0.05  # something drawn, not a blank page
+
+
+def test_normalised_motor_rate_curves_peak_at_max_rate_over_limit(panda_robot, run_log):
+    rate = run_log.array("motor_rate")
+    limit = panda_robot.motor_velocity_limit
+    expected = np.max(np.abs(rate), axis=0) / limit  # (n_motors,)
+    fig = motor_limit_figure(run_log, panda_robot)
+    lines = fig.axes[0].get_lines()
+    assert [line.get_label() for line in lines[: len(limit)]] == list(
+        panda_robot.motor_names
+    )
+    plotted = np.array([np.max(line.get_ydata()) for line in lines[: len(limit)]])
+    np.testing.assert_allclose(plotted, expected, rtol=1e-12)
+    assert np.all(np.asarray(lines[len(limit)].get_ydata()) == 1.0)  # the limit line
+    # the saturation curve is the worst of every rate and torque ratio
+    torque_ratio = (
+        np.abs(run_log.array("motor_torque")) / panda_robot.motor_torque_limit
+    )
+    worst = np.max(np.maximum(np.abs(rate) / limit, torque_ratio), axis=1)
+    saturation_line = alpha_s_figure(run_log, panda_robot).axes[1].get_lines()[0]
+    np.testing.assert_allclose(saturation_line.get_ydata(), worst, rtol=1e-12)
+
+
+def test_motor_rates_are_rebuilt_from_q_and_u_when_not_logged(panda_robot, run_log):
+    bare = SimulationLog()
+    for q, u, t in zip(
+        run_log.array("q"), run_log.array("u"), run_log.array("t"), strict=True
+    ):
+        bare.record(t=t, q=q, u=u)
+    np.testing.assert_allclose(
+        normalised_motor_rates(bare, panda_robot),
+        np.abs(run_log.array("motor_rate")) / panda_robot.motor_velocity_limit,
+        atol=1e-12,
+    )
+    assert normalised_motor_torques(bare, panda_robot) is None
+
+
+def test_mode_bands_and_constraint_bars_cover_the_ticks_they_were_active(run_log):
+    fig = mode_constraint_figure(run_log)
+    ax_mode, ax_constraints = fig.axes
+    t = run_log.array("t")
+    bands = sorted((p.get_x(), p.get_x() + p.get_width()) for p in ax_mode.patches)
+    switch = t[np.argmax(np.array(run_log.values("mode")) == "reach")]
+    assert bands == [pytest.approx((0.0, switch)), pytest.approx((switch, t[-1] + DT))]
+    active_ticks = sum(
+        "motor_velocity" in a for a in run_log.values("active_constraints")
+    )
+    (bars,) = ax_constraints.collections
+    widths = [np.ptp(path.vertices[:, 0]) for path in bars.get_paths()]
+    assert sum(widths) == pytest.approx(active_ticks * DT)
+
+
+def test_segments_split_runs_of_equal_values():
+    assert segments(["a", "a", "b", "a"]) == [(0, 2, "a"), (2, 3, "b"), (3, 4, "a")]
+    assert segments([]) == []
+
+
+def test_plot_comparison_overlays_one_line_per_controller(panda_robot, tmp_path):
+    logs = {
+        name: fake_log(panda_robot, np.random.default_rng(seed))
+        for seed, name in enumerate(["closed_form", "weighted_qp", "hierarchical_qp"])
+    }
+    paths = plot_comparison(logs, panda_robot, tmp_path)
+    assert [p.name for p in paths] == [
+        "comparison_tracking_error.png",
+        "comparison_alpha_s.png",
+        "comparison_platform_path.png",
+    ]
+    assert all(p.stat().st_size > 10_000 for p in paths)
+    fig = comparison_error_figure(logs)
+    for ax in fig.axes:  # one panel per task: ee, posture
+        assert [line.get_label() for line in ax.get_lines()] == list(logs)
+    final_x = [
+        line.get_xdata()[-1]
+        for line in comparison_path_figure(logs, panda_robot).axes[0].get_lines()[::2]
+    ]
+    expected = [
+        panda_robot.platform_pose(log.array("q")[-1])[0] for log in logs.values()
+    ]
+    np.testing.assert_allclose(final_x, expected)
+    with pytest.raises(ValueError, match="at least one"):
+        plot_comparison({}, panda_robot, tmp_path)
