@@ -218,6 +218,14 @@ class Sustained(Condition):
         return f"{self.condition!r}.held_for({self.duration:g} s)"
 
 
+def _shown(value: float, threshold: float) -> str:
+    """``value`` with 4 significant digits, more if it would print as the threshold."""
+    text = f"{value:.4g}"
+    if value != threshold and text == f"{threshold:.4g}":
+        text = repr(float(value))
+    return text
+
+
 def _error_unit(task: Any) -> str:
     unit = getattr(task, "error_unit", "")
     return f" {unit}" if unit else ""
@@ -256,9 +264,10 @@ class TaskErrorBelow(Condition):
         unit = _error_unit(self.task)
         return ConditionResult(
             self._holds(error),
-            f"{self!r}: |e| = {error:.4g}{unit} {self._symbol} {self.tolerance:g}{unit}"
+            f"{self!r}: |e| = {_shown(error, self.tolerance)}{unit} {self._symbol} "
+            f"{self.tolerance:g}{unit}"
             if self._holds(error)
-            else f"{self!r}: |e| = {error:.4g}{unit}",
+            else f"{self!r}: |e| = {_shown(error, self.tolerance)}{unit}",
         )
 
     def __repr__(self) -> str:
@@ -310,7 +319,7 @@ class _ForceCondition(Condition):
         """Compare the measured force with the threshold."""
         value = self._measure(context)
         holds = self._holds(value)
-        text = f"{self!r}: f = {value:.4g} N"
+        text = f"{self!r}: f = {_shown(value, self.threshold)} N"
         if holds:
             text += f" {self._symbol} {self.threshold:g} N"
         return ConditionResult(holds, text)
@@ -365,7 +374,9 @@ class ElapsedTime(Condition):
     def check(self, context: MissionContext) -> ConditionResult:
         """Compare the time in mode with ``seconds``."""
         holds = context.time_in_mode >= self.seconds
-        return ConditionResult(holds, f"{self!r}: {context.time_in_mode:.4g} s in mode")
+        return ConditionResult(
+            holds, f"{self!r}: {_shown(context.time_in_mode, self.seconds)} s in mode"
+        )
 
     def __repr__(self) -> str:
         return f"ElapsedTime({self.seconds:g} s)"
@@ -409,7 +420,7 @@ class DistanceBelow(Condition):
         """Compare the distance with the threshold."""
         value = float(self.distance(context))
         holds = self._holds(value)
-        text = f"{self!r}: d = {value:.4g} m"
+        text = f"{self!r}: d = {_shown(value, self.threshold)} m"
         if holds:
             text += f" {self._symbol} {self.threshold:g} m"
         return ConditionResult(holds, text)
