@@ -70,6 +70,10 @@ class TaskDefinitionError(WbcError, ValueError):
     """A task was given a wrong parameter (gain, weight, target, axes)."""
 
 
+class TrajectoryDefinitionError(TaskDefinitionError):
+    """A trajectory was given a wrong parameter (pose, duration, radius, rate)."""
+
+
 class ConstraintDefinitionError(WbcError, ValueError):
     """A constraint was given a wrong parameter (limits, sizes, signs)."""
 
