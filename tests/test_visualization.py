@@ -459,3 +459,97 @@ def test_plot_comparison_overlays_one_line_per_controller(panda_robot, tmp_path)
     np.testing.assert_allclose(final_x, expected)
     with pytest.raises(ValueError, match="at least one"):
         plot_comparison({}, panda_robot, tmp_path)
+
+
+# ------------------------------------------------------------ environments, types
+def test_environment_obstacles_and_walls_are_drawn_where_they_are(
+    panda_robot, tmp_path
+):
+    from wbc.simulation.environment import ContactSurface, Environment, Obstacle
+
+    environment = Environment(
+        obstacles=[
+            Obstacle("pole", "cylinder", (0.05, 1.2), (1.0, -0.5, 0.6)),
+            Obstacle("crate", "box", (0.4, 0.2, 0.3), (2.0, 0.5, 0.15), yaw=0.7),
+        ],
+        surfaces=[
+            ContactSurface(
+                "wall",
+                point=(1.5, 0.0, 0.8),
+                normal=(-1.0, 0.0, 0.0),
+                frames=("panda_hand",),
+            )
+        ],
+    )
+    rng = np.random.default_rng(42)
+    times, qs, _ = make_run(panda_robot, rng, steps=10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", WbcWarning)
+        path = write_playback_html(
+            panda_robot, (times, qs), tmp_path / "env.html", environment=environment
+        )
+    commands = decoded_commands(path.read_text(encoding="utf-8"))
+    transforms = {
+        c["path"]: np.array(c["matrix"]).reshape(4, 4).T
+        for c in commands
+        if c["type"] == "set_transform"
+    }
+    crate = environment.obstacles[1].placement().homogeneous
+    np.testing.assert_allclose(
+        transforms["/meshcat/wbc/obstacles/crate"], crate, atol=1e-12
+    )
+    wall = transforms["/meshcat/wbc/obstacles/wall"]
+    np.testing.assert_allclose(wall[:3, 2], [-1.0, 0.0, 0.0], atol=1e-12)  # z = normal
+    # the plate's front face (half a thickness along z) passes through the point
+    front = wall[:3, 3] + 0.005 * wall[:3, 2]
+    assert np.dot(front - [1.5, 0.0, 0.8], [-1.0, 0.0, 0.0]) == pytest.approx(0.0)
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert "/meshcat/wbc/obstacles/pole/shape" in objects
+    log = fake_log(panda_robot, rng)
+    figure = plot_run(log, panda_robot, tmp_path, environment=environment)[-1]
+    assert figure.name == "platform_path.png" and figure.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "campion_type", [(3, 0), (2, 0), (2, 1), (1, 1), (1, 2)], ids=str
+)
+def test_wheels_are_animated_with_their_spin_and_steering_frames(
+    campion_type, tmp_path
+):
+    from conftest import make_test_robot
+
+    robot = make_test_robot(*campion_type)
+    rng = np.random.default_rng(42)
+    q, times, qs = robot.random_configuration(rng), [], []
+    for k in range(25):
+        times.append(k * 0.04)
+        qs.append(q)
+        u = rng.normal(0.0, 0.5, robot.nu)
+        q = pin.integrate(robot.model, q, robot.S(q) @ u * 0.04)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", WbcWarning)
+        path = write_playback_html(
+            robot, (np.array(times), np.array(qs)), tmp_path / "w.html"
+        )
+    clips = {
+        a["path"]: a["clip"]
+        for a in decoded_commands(path.read_text())[-1]["animations"]
+    }
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, qs[-1])
+    axle = pin.SE3(
+        pin.utils.rotate("y", math.pi / 2), np.zeros(3)
+    )  # cylinder z -> axle x
+    for wheel in robot.platform.wheels:
+        tracks = {
+            t["name"]: t["keys"]
+            for t in clips[f"/meshcat/wbc/robot/{wheel.name}_wheel_visual"]["tracks"]
+        }
+        expected = data.oMf[robot.model.getFrameId(f"{wheel.name}_wheel")] * axle
+        np.testing.assert_allclose(
+            tracks[".position"][-1]["value"], expected.translation, atol=1e-9
+        )
+        x, y, z, w = tracks[".quaternion"][-1]["value"]
+        np.testing.assert_allclose(
+            pin.Quaternion(w, x, y, z).toRotationMatrix(), expected.rotation, atol=1e-9
+        )

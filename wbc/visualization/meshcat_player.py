@@ -35,14 +35,21 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from wbc.exceptions import WbcWarning
-from wbc.visualization.scene_items import FORCE_COLOR, ForceArrow, ObstacleShape
+from wbc.visualization.scene_items import (
+    FORCE_COLOR,
+    ForceArrow,
+    ObstacleShape,
+    as_obstacle_shape,
+    surface_plate,
+)
 
 if TYPE_CHECKING:
     from wbc.model.robot import MobileManipulator
     from wbc.simulation.log import SimulationLog
 
 Run = Union["SimulationLog", tuple[npt.ArrayLike, npt.ArrayLike]]
-ObstacleLike = Union[ObstacleShape, tuple[Any, pin.SE3]]  # noqa: UP007 (py3.10)
+# ObstacleShape, (coal shape, pin.SE3), or any object with kind, size, placement()
+ObstacleLike = Union[ObstacleShape, tuple[Any, pin.SE3], Any]  # noqa: UP007
 
 ROOT = "wbc"
 TARGET_RADIUS = 0.03  # [m]
@@ -210,9 +217,10 @@ class MeshcatPlayer:
         self._geometry_nodes: list[str] = []
         self._targets: dict[str, str] = {}
         self._forces: dict[str, str] = {}
+        self._obstacle_keys: set[str] = set()
         self._load_robot()
-        for k, obstacle in enumerate(obstacles):
-            self.add_obstacle(obstacle, index=k)
+        for obstacle in obstacles:
+            self.add_obstacle(obstacle)
         if background is not None:
             top, bottom = background
             self.visualizer["/Background"].set_property("top_color", [*map(float, top)])
@@ -262,20 +270,21 @@ class MeshcatPlayer:
                 self.visualizer[f"{node}/scaled"].set_transform(np.diag([*scale, 1.0]))
         self.display(self.robot.neutral())
 
-    def add_obstacle(self, obstacle: ObstacleLike, index: int = 0) -> str:
+    def add_obstacle(self, obstacle: ObstacleLike, index: int | None = None) -> str:
         """Draw a static obstacle; returns its node path.
 
         Args:
-            obstacle: An :class:`ObstacleShape` or a ``(coal shape, pin.SE3)`` pair.
-            index: Used for the default name ``obstacle_<index>``.
+            obstacle: An :class:`ObstacleShape`, a ``(coal shape, pin.SE3)`` pair,
+                or an object with ``kind``, ``size`` and ``placement()`` (such as
+                :class:`wbc.simulation.environment.Obstacle`).
+            index: Used for the default name ``obstacle_<index>`` (default: the
+                number of obstacles drawn so far).
         """
         import meshcat.geometry as mg
 
-        if not isinstance(obstacle, ObstacleShape):
-            shape, pose = obstacle
-            obstacle = ObstacleShape.from_coal(shape, pose)
-        name = obstacle.name or f"obstacle_{index}"
-        node = f"{ROOT}/obstacles/{_node_key(name, set())}"
+        index = len(self._obstacle_keys) if index is None else index
+        obstacle = as_obstacle_shape(obstacle, index)
+        node = f"{ROOT}/obstacles/{_node_key(obstacle.name, self._obstacle_keys)}"
         material = _material(obstacle.color)
         shape_node = self.visualizer[f"{node}/shape"]
         if obstacle.kind == "box":
@@ -625,6 +634,17 @@ def log_forces(log: SimulationLog) -> dict[str, ForceArrow]:
     return {}
 
 
+def environment_shapes(environment: Any) -> list[ObstacleShape]:
+    """An environment's obstacles and contact planes (as plates), or [] for None."""
+    if environment is None:
+        return []
+    shapes = [
+        as_obstacle_shape(o, k)
+        for k, o in enumerate(getattr(environment, "obstacles", ()))
+    ]
+    return shapes + [surface_plate(s) for s in getattr(environment, "surfaces", ())]
+
+
 def write_playback_html(
     robot: MobileManipulator,
     run: Run,
@@ -636,6 +656,7 @@ def write_playback_html(
     background: tuple[Sequence[float], Sequence[float]] | None = None,
     show_grid: bool = True,
     show_path: bool = True,
+    environment: Any = None,
 ) -> Path:
     """Write a self-contained HTML file that plays a run back in a browser.
 
@@ -661,6 +682,9 @@ def write_playback_html(
             if None.
         show_grid: Show the ground grid.
         show_path: Draw the platform path on the ground.
+        environment: A :class:`wbc.simulation.environment.Environment` (or any
+            object with ``obstacles`` and ``surfaces``): its obstacles are drawn
+            and its contact planes as thin plates.
 
     Returns:
         The path written.
@@ -669,8 +693,9 @@ def write_playback_html(
     if not isinstance(run, tuple):
         targets = log_targets(run) if targets is None else targets
         forces = log_forces(run) if forces is None else forces
+    shapes = [*(obstacles or ()), *environment_shapes(environment)]
     player = MeshcatPlayer(
-        robot, obstacles=obstacles or (), background=background, show_grid=show_grid
+        robot, obstacles=shapes, background=background, show_grid=show_grid
     )
     if len(qs) and show_path:
         player.add_platform_path(qs)

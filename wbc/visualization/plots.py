@@ -30,7 +30,6 @@ import numpy as np
 if TYPE_CHECKING:
     from wbc.model.robot import MobileManipulator
     from wbc.simulation.log import SimulationLog
-    from wbc.visualization.scene_items import ObstacleShape
 
 DPI = 110  # [dots per inch] of the PNG files
 HEADING_ARROWS = 12  # heading arrows along a platform path
@@ -289,10 +288,25 @@ def _path_and_heading(log: SimulationLog, robot: MobileManipulator) -> np.ndarra
     return np.array([robot.platform_pose(q) for q in log.array("q")])  # (T, 3)
 
 
-def _draw_obstacles(ax: Any, obstacles: Sequence[ObstacleShape]) -> None:
+def _draw_obstacles(ax: Any, obstacles: Sequence[Any], environment: Any) -> None:
+    """Footprints of obstacles and traces of vertical contact planes, from above."""
     from matplotlib.patches import Circle, Polygon
 
-    for obstacle in obstacles:
+    from wbc.visualization.scene_items import as_obstacle_shape
+
+    for surface in getattr(environment, "surfaces", ()) if environment else ():
+        normal = np.asarray(surface.normal, dtype=float)
+        if np.linalg.norm(normal[:2]) < 0.5 * np.linalg.norm(normal):
+            continue  # a floor or a table top: nothing to see from above
+        along = np.array([-normal[1], normal[0]]) / np.linalg.norm(normal[:2])
+        ends = np.asarray(surface.point, dtype=float)[:2] + np.outer([-1.0, 1.0], along)
+        ax.plot(ends[:, 0], ends[:, 1], color="0.3", linewidth=3, label=surface.name)
+    shapes = [
+        *obstacles,
+        *(getattr(environment, "obstacles", ()) if environment else ()),
+    ]
+    for k, item in enumerate(shapes):
+        obstacle = as_obstacle_shape(item, k)
         x, y = obstacle.pose.translation[:2]
         if obstacle.kind == "box":
             lx, ly = obstacle.size[0] / 2, obstacle.size[1] / 2
@@ -308,13 +322,19 @@ def _draw_obstacles(ax: Any, obstacles: Sequence[ObstacleShape]) -> None:
 def platform_path_figure(
     log: SimulationLog,
     robot: MobileManipulator,
-    obstacles: Sequence[ObstacleShape] = (),
+    obstacles: Sequence[Any] = (),
+    environment: Any = None,
 ) -> Any:
-    """Platform path (x, y) seen from above, with heading arrows and targets."""
+    """Platform path (x, y) seen from above, with heading arrows and targets.
+
+    Obstacles (any form :func:`~wbc.visualization.scene_items.as_obstacle_shape`
+    takes, and an environment's) are drawn as footprints, vertical contact
+    planes as thick lines.
+    """
     pose = _path_and_heading(log, robot)
     fig = _figure((6.5, 6.0))
     ax = fig.add_subplot()
-    _draw_obstacles(ax, obstacles)
+    _draw_obstacles(ax, obstacles, environment)
     ax.plot(pose[:, 0], pose[:, 1], color="C0", label="platform path")
     every = max(1, len(pose) // HEADING_ARROWS)
     marks = pose[::every]
@@ -355,7 +375,8 @@ def plot_run(
     robot: MobileManipulator,
     out_dir: str | Path,
     prefix: str = "",
-    obstacles: Sequence[ObstacleShape] = (),
+    obstacles: Sequence[Any] = (),
+    environment: Any = None,
 ) -> list[Path]:
     """Write the figures of one run as PNG files.
 
@@ -367,6 +388,7 @@ def plot_run(
         out_dir: Output directory (created).
         prefix: File name prefix, e.g. ``"reach_qp_"``.
         obstacles: Obstacle footprints for the path figure.
+        environment: Its obstacles and walls are drawn on the path figure.
 
     Returns:
         The PNG paths: ``task_errors``, ``alpha_s``, ``modes_constraints``,
@@ -379,7 +401,7 @@ def plot_run(
         ("alpha_s", alpha_s_figure(log, robot)),
         ("modes_constraints", mode_constraint_figure(log)),
         ("motor_limits", motor_limit_figure(log, robot)),
-        ("platform_path", platform_path_figure(log, robot, obstacles)),
+        ("platform_path", platform_path_figure(log, robot, obstacles, environment)),
     ]
     return [_save(fig, out / f"{prefix}{name}.png") for name, fig in figures]
 
@@ -435,12 +457,13 @@ def comparison_alpha_s_figure(
 def comparison_path_figure(
     logs: Mapping[str, SimulationLog],
     robot: MobileManipulator,
-    obstacles: Sequence[ObstacleShape] = (),
+    obstacles: Sequence[Any] = (),
+    environment: Any = None,
 ) -> Any:
     """Platform paths seen from above, one per controller."""
     fig = _figure((6.5, 6.0))
     ax = fig.add_subplot()
-    _draw_obstacles(ax, obstacles)
+    _draw_obstacles(ax, obstacles, environment)
     for k, (label, log) in enumerate(logs.items()):
         pose = _path_and_heading(log, robot)
         ax.plot(pose[:, 0], pose[:, 1], color=f"C{k % 10}", label=label)
@@ -459,7 +482,8 @@ def plot_comparison(
     robot: MobileManipulator,
     out_dir: str | Path,
     prefix: str = "comparison_",
-    obstacles: Sequence[ObstacleShape] = (),
+    obstacles: Sequence[Any] = (),
+    environment: Any = None,
 ) -> list[Path]:
     """Write figures overlaying several controllers' runs of one scenario.
 
@@ -469,6 +493,7 @@ def plot_comparison(
         out_dir: Output directory (created).
         prefix: File name prefix.
         obstacles: Obstacle footprints for the path figure.
+        environment: Its obstacles and walls are drawn on the path figure.
 
     Returns:
         The PNG paths: ``tracking_error``, ``alpha_s``, ``platform_path``.
@@ -483,6 +508,9 @@ def plot_comparison(
     figures = [
         ("tracking_error", comparison_error_figure(logs)),
         ("alpha_s", comparison_alpha_s_figure(logs, robot)),
-        ("platform_path", comparison_path_figure(logs, robot, obstacles)),
+        (
+            "platform_path",
+            comparison_path_figure(logs, robot, obstacles, environment),
+        ),
     ]
     return [_save(fig, out / f"{prefix}{name}.png") for name, fig in figures]

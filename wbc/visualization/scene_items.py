@@ -146,3 +146,71 @@ def _as_track(values: npt.ArrayLike, name: str) -> np.ndarray:
     if array.ndim != 2 or array.shape[1] != 3:
         raise ValueError(f"{name} must have shape (T, 3), got {array.shape}")
     return array
+
+
+SURFACE_COLOR = (0.55, 0.65, 0.8, 0.45)
+
+
+def as_obstacle_shape(obstacle: Any, index: int = 0) -> ObstacleShape:
+    """Any supported obstacle description as an :class:`ObstacleShape`.
+
+    Accepted: an :class:`ObstacleShape`; a ``(coal shape, pin.SE3)`` pair; or an
+    object with ``kind``, ``size`` and a ``placement()`` method returning a
+    ``pin.SE3`` (such as :class:`wbc.simulation.environment.Obstacle`).
+
+    Args:
+        obstacle: The description.
+        index: Used for the default name ``obstacle_<index>``.
+
+    Raises:
+        TypeError: for anything else.
+    """
+    if isinstance(obstacle, ObstacleShape):
+        shape = obstacle
+    elif isinstance(obstacle, tuple) and len(obstacle) == 2:
+        shape = ObstacleShape.from_coal(obstacle[0], obstacle[1])
+    elif hasattr(obstacle, "kind") and callable(getattr(obstacle, "placement", None)):
+        shape = ObstacleShape(
+            obstacle.kind,
+            tuple(obstacle.size),
+            obstacle.placement(),
+            name=str(getattr(obstacle, "name", "")),
+        )
+    else:
+        raise TypeError(
+            "an obstacle must be an ObstacleShape, a (coal shape, pin.SE3) pair or "
+            f"have kind, size and placement(), got {type(obstacle).__name__}"
+        )
+    if not shape.name:
+        shape = ObstacleShape(
+            shape.kind, shape.size, shape.pose, shape.color, f"obstacle_{index}"
+        )
+    return shape
+
+
+def surface_plate(
+    surface: Any, extent: float = 2.0, thickness: float = 0.01
+) -> ObstacleShape:
+    """A contact plane (``point``, ``normal``) drawn as a thin square plate.
+
+    The plate's face lies in the plane, centred on the point, its thickness
+    behind the plane (on the side opposite the normal).
+
+    Args:
+        surface: An object with ``point`` (3,) [m] and ``normal`` (3,), such as
+            :class:`wbc.simulation.environment.ContactSurface`.
+        extent: Side of the plate [m].
+        thickness: Thickness of the plate [m].
+    """
+    point = np.asarray(surface.point, dtype=float)
+    normal = np.asarray(surface.normal, dtype=float)
+    normal = normal / np.linalg.norm(normal)
+    rotation = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), normal)
+    centre = point - 0.5 * thickness * normal
+    return ObstacleShape(
+        "box",
+        (extent, extent, thickness),
+        pin.SE3(rotation.toRotationMatrix(), centre),
+        SURFACE_COLOR,
+        str(getattr(surface, "name", "")) or "surface",
+    )
