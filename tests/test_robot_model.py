@@ -183,3 +183,44 @@ def test_unknown_names_are_reported_with_close_matches(robot):
 def test_unknown_preset_lists_the_presets():
     with pytest.raises(PresetNotFound, match="tiago"):
         wbc.robots.load("tiagoo")
+
+
+def test_operational_jacobian_selects_axes_and_appends_steering(rng):
+    robot = wbc.robots.load("car_panda")
+    state = RobotState(
+        robot, robot.random_configuration(rng), rng.normal(size=robot.nu)
+    )
+    full = state.frame_jacobian_u("panda_hand")
+    mask = np.array([True, False, True, False, False, True])
+    B_bar = state.operational_jacobian("panda_hand", mask, with_steering=True)
+    np.testing.assert_array_equal(B_bar[:3], full[mask])
+    # z = [xi; beta_c]: the last row maps u to the steering rate, as S does
+    steer_rate = (state.S @ state.u)[
+        robot.idx_v_steer[robot.platform.centered_in_steered]
+    ]
+    np.testing.assert_allclose(B_bar[3:] @ state.u, steer_rate)
+    # the task rows do not see the steering command (eq. 17: B̄ is block diagonal)
+    np.testing.assert_array_equal(full[:, robot.idx_u_st], 0.0)
+
+
+def test_arm_from_urdf_path_is_mounted_with_meshes():
+    import example_robot_data as erd
+
+    from wbc.model import FixedWheel, MobileManipulator, Platform
+
+    ur5 = erd.load("ur5")
+    platform = Platform(
+        [
+            FixedWheel("l", alpha=np.pi / 2, ell=0.2),
+            FixedWheel("r", alpha=-np.pi / 2, ell=0.2, beta=np.pi),
+        ]
+    )
+    robot = MobileManipulator.from_arm(
+        platform,
+        ur5.urdf,
+        package_dirs=[
+            str(p) for p in __import__("pathlib").Path(ur5.urdf).resolve().parents
+        ][:6],
+    )
+    assert robot.n_arm == 6 and robot.platform.type == (2, 0)
+    assert len(robot.visual_model.geometryObjects) > len(platform.wheels) + 1

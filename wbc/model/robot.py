@@ -18,6 +18,7 @@ centred-steering coordinates of pinocchio's ``v``, and
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -388,24 +389,40 @@ class MobileManipulator:
     def from_arm(
         cls,
         platform: Platform,
-        arm_model: pin.Model,
+        arm_model: pin.Model | str | Path,
         placement: pin.SE3 | None = None,
         arm_visual_model: pin.GeometryModel | None = None,
         name: str = "robot",
+        package_dirs: Sequence[str] = (),
         **kwargs: object,
     ) -> MobileManipulator:
         """Mount an arm (any pinocchio model with a fixed base) on a platform.
 
         Args:
             platform: The wheeled platform.
-            arm_model: The arm, e.g. ``pin.buildModelFromUrdf(path)``.
+            arm_model: The arm: a pinocchio model with a fixed base, or the path
+                of its URDF (meshes then resolve from the URDF's folder and
+                ``package_dirs``).
             placement: Arm base in the platform frame; default 0.3 m above the
                 body top.
             arm_visual_model: The arm's visual geometry (optional).
             name: Robot name.
+            package_dirs: Where the arm URDF's ``package://`` meshes resolve.
             **kwargs: Passed to :class:`MobileManipulator`.
         """
         from wbc.model.builder import add_wheels, build_platform_model
+
+        if isinstance(arm_model, (str, Path)):
+            path = Path(arm_model)
+            if not path.is_file():
+                raise ModelDefinitionError(f"arm URDF {str(path)!r} does not exist")
+            dirs = [str(path.parent), *package_dirs]
+            arm_model = pin.buildModelFromUrdf(str(path))
+            if arm_visual_model is None:
+                arm_visual_model = pin.buildGeomFromUrdf(
+                    arm_model, str(path), pin.GeometryType.VISUAL, package_dirs=dirs
+                )
+            )
 
         base_model, base_visual = build_platform_model(platform)
         if placement is None:

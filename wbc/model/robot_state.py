@@ -134,6 +134,36 @@ class RobotState:
         r"""Reduced Jacobian :math:`\bar J = J S` on u, shape (6, nu) (eq. 16–17)."""
         return self.frame_jacobian(frame, local) @ self.S
 
+    def operational_jacobian(
+        self,
+        frame: str | int,
+        axes: npt.ArrayLike | None = None,
+        local: bool = False,
+        with_steering: bool = False,
+    ) -> np.ndarray:
+        r"""B̄ = B S on u for selected operational axes (eq. 14–17).
+
+        Args:
+            frame: The operational frame.
+            axes: Boolean mask over (x, y, z, rx, ry, rz), or row indices;
+                default all six.
+            local: Axes of the frame instead of the world's.
+            with_steering: Append the rows of the steering commands
+                :math:`\doteta_c = u_{st}` (z = [ξ; β_c] of eq. 14).
+
+        Returns:
+            B̄, shape (k [+ δ_st], nu).
+        """
+        J_bar = self.frame_jacobian_u(frame, local)
+        if axes is not None:
+            J_bar = J_bar[np.asarray(axes)]
+        if not with_steering:
+            return J_bar
+        robot = self.robot
+        steering_rows = np.zeros((robot.delta_st, robot.nu))
+        steering_rows[np.arange(robot.delta_st), robot.idx_u_st] = 1.0
+        return np.vstack([J_bar, steering_rows])
+
     def frame_velocity(self, frame: str | int, local: bool = False) -> np.ndarray:
         """Frame twist [linear m/s, angular rad/s], shape (6,)."""
         return self.frame_jacobian(frame, local) @ self.v
