@@ -422,7 +422,6 @@ class MobileManipulator:
                 arm_visual_model = pin.buildGeomFromUrdf(
                     arm_model, str(path), pin.GeometryType.VISUAL, package_dirs=dirs
                 )
-            )
 
         base_model, base_visual = build_platform_model(platform)
         if placement is None:
