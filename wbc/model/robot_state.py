@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from wbc.exceptions import ModelDefinitionError
 from wbc.model.robot import MobileManipulator
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -37,9 +38,13 @@ class RobotState:
         q_arr = np.array(q, dtype=float)
         u_arr = np.zeros(robot.nu) if u is None else np.array(u, dtype=float)
         if q_arr.shape != (robot.nq,):
-            raise ValueError(f"q must have shape ({robot.nq},), got {q_arr.shape}")
+            raise ModelDefinitionError(
+                f"q must have shape ({robot.nq},) for {robot.name!r}, got {q_arr.shape}"
+            )
         if u_arr.shape != (robot.nu,):
-            raise ValueError(f"u must have shape ({robot.nu},), got {u_arr.shape}")
+            raise ModelDefinitionError(
+                f"u must have shape ({robot.nu},) for {robot.name!r}, got {u_arr.shape}"
+            )
         q_arr.flags.writeable = False
         u_arr.flags.writeable = False
         self.q, self.u = q_arr, u_arr
