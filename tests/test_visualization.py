@@ -221,7 +221,7 @@ def test_playback_holds_every_mesh_and_one_animation_over_the_whole_run(
     assert clip["fps"] == 30
     times = [k["time"] for k in clip["tracks"][0]["keys"]]
     assert len(times) == expected_frames
-    assert times[-1] == pytest.approx(duration * 30)
+    assert times[-1] == pytest.approx(duration * 30, rel=1e-6)
 
 
 def test_last_keyframe_is_forward_kinematics_of_the_last_configuration(
@@ -247,9 +247,9 @@ def test_last_keyframe_is_forward_kinematics_of_the_last_configuration(
         position = tracks[".position"]["keys"][-1]["value"]
         x, y, z, w = tracks[".quaternion"]["keys"][-1]["value"]
         expected = data.oMf[model.getFrameId(frame)] * offset
-        np.testing.assert_allclose(position, expected.translation, atol=1e-9)
+        np.testing.assert_allclose(position, expected.translation, atol=1e-6)
         np.testing.assert_allclose(
-            pin.Quaternion(w, x, y, z).toRotationMatrix(), expected.rotation, atol=1e-9
+            pin.Quaternion(w, x, y, z).toRotationMatrix(), expected.rotation, atol=1e-6
         )
 
 
@@ -266,7 +266,9 @@ def test_targets_obstacles_and_force_arrows_come_from_the_log(panda_html):
     assert "/meshcat/wbc/forces/contact_force/shaft" in objects
     clips = {a["path"]: a["clip"] for a in commands[-1]["animations"]}
     goal = clips["/meshcat/wbc/targets/goal"]["tracks"][0]["keys"]
-    np.testing.assert_allclose(goal[-1]["value"], log.array("target/goal")[-1])
+    np.testing.assert_allclose(
+        goal[-1]["value"], log.array("target/goal")[-1], rtol=1e-6
+    )
     tracks = {
         t["name"]: t["keys"]
         for t in clips["/meshcat/wbc/forces/contact_force"]["tracks"]
@@ -274,11 +276,11 @@ def test_targets_obstacles_and_force_arrows_come_from_the_log(panda_html):
     force, point = log.array("contact_force")[-1], log.array("contact_point")[-1]
     x, y, z, w = tracks[".quaternion"][-1]["value"]
     axis = pin.Quaternion(w, x, y, z).toRotationMatrix()[:, 2]
-    np.testing.assert_allclose(axis, force / np.linalg.norm(force), atol=1e-12)
+    np.testing.assert_allclose(axis, force / np.linalg.norm(force), atol=1e-6)
     assert tracks[".scale"][-1]["value"][2] == pytest.approx(
-        0.01 * np.linalg.norm(force)
+        0.01 * np.linalg.norm(force), rel=1e-6
     )
-    np.testing.assert_allclose(tracks[".position"][-1]["value"], point)
+    np.testing.assert_allclose(tracks[".position"][-1]["value"], point, rtol=1e-6)
     assert tracks[".scale"][0]["value"][2] < 1e-5  # no force yet: a vanishing arrow
 
 
@@ -496,13 +498,15 @@ def test_environment_obstacles_and_walls_are_drawn_where_they_are(
     }
     crate = environment.obstacles[1].placement().homogeneous
     np.testing.assert_allclose(
-        transforms["/meshcat/wbc/obstacles/crate"], crate, atol=1e-12
+        transforms["/meshcat/wbc/obstacles/crate"], crate, atol=1e-6
     )
     wall = transforms["/meshcat/wbc/obstacles/wall"]
-    np.testing.assert_allclose(wall[:3, 2], [-1.0, 0.0, 0.0], atol=1e-12)  # z = normal
+    np.testing.assert_allclose(wall[:3, 2], [-1.0, 0.0, 0.0], atol=1e-6)  # z = normal
     # the plate's front face (half a thickness along z) passes through the point
     front = wall[:3, 3] + 0.005 * wall[:3, 2]
-    assert np.dot(front - [1.5, 0.0, 0.8], [-1.0, 0.0, 0.0]) == pytest.approx(0.0)
+    assert np.dot(front - [1.5, 0.0, 0.8], [-1.0, 0.0, 0.0]) == pytest.approx(
+        0.0, abs=1e-6
+    )
     objects = {c["path"] for c in commands if c["type"] == "set_object"}
     assert "/meshcat/wbc/obstacles/pole/shape" in objects
     log = fake_log(panda_robot, rng)
@@ -547,9 +551,39 @@ def test_wheels_are_animated_with_their_spin_and_steering_frames(
         }
         expected = data.oMf[robot.model.getFrameId(f"{wheel.name}_wheel")] * axle
         np.testing.assert_allclose(
-            tracks[".position"][-1]["value"], expected.translation, atol=1e-9
+            tracks[".position"][-1]["value"], expected.translation, atol=1e-6
         )
         x, y, z, w = tracks[".quaternion"][-1]["value"]
         np.testing.assert_allclose(
-            pin.Quaternion(w, x, y, z).toRotationMatrix(), expected.rotation, atol=1e-9
+            pin.Quaternion(w, x, y, z).toRotationMatrix(), expected.rotation, atol=1e-6
         )
+
+
+def test_follow_camera_shifts_the_scene_by_the_platform_position(panda_robot, tmp_path):
+    rng = np.random.default_rng(42)
+    times, qs, _ = make_run(panda_robot, rng, steps=40)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", WbcWarning)
+        follow = write_playback_html(
+            panda_robot, (times, qs), tmp_path / "f.html", camera="follow", fps=10
+        )
+        overview = write_playback_html(
+            panda_robot, (times, qs), tmp_path / "o.html", camera="overview"
+        )
+        with pytest.raises(ValueError, match="camera"):
+            write_playback_html(
+                panda_robot, (times, qs), tmp_path / "x.html", camera="top"
+            )
+    clips = {
+        a["path"]: a["clip"]
+        for a in decoded_commands(follow.read_text())[-1]["animations"]
+    }
+    samples, _ = MeshcatPlayer.frame_samples(times, 10)
+    for node in ("/meshcat/wbc", "/Grid", "/Axes"):
+        keys = clips[node]["tracks"][0]["keys"]
+        shift = np.array([k["value"] for k in keys])
+        xy = np.array([panda_robot.platform_pose(qs[i])[:2] for i in samples])
+        np.testing.assert_allclose(shift[:, :2], -xy, atol=1e-6)
+        assert np.ptp(shift[:, 2]) == 0.0 and shift[0, 2] < 0.0  # aim above the ground
+    overview_clips = decoded_commands(overview.read_text())[-1]["animations"]
+    assert "/meshcat/wbc" not in {a["path"] for a in overview_clips}

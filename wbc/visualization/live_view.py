@@ -96,7 +96,11 @@ class LiveView:
         forces: Mapping[str, tuple[npt.ArrayLike, npt.ArrayLike]] | None = None,
         force_scale: float = 0.01,
     ) -> None:
-        """Show the robot at q (call once per control tick, or less often).
+        """Show the robot at q.
+
+        Each geometry costs one round trip to the server (about 0.1 ms), so
+        call this at display rate (about 30 times per simulated second), not
+        at every 1 kHz control tick.
 
         Args:
             q: Configuration, shape (nq,).
@@ -172,7 +176,8 @@ def play_live(
     """Open a live view and stream a recorded run to it.
 
     The view stays open (the browser keeps showing the last frame) until the
-    caller closes it: ``play_live(...).close()``.
+    caller closes it: ``play_live(...).close()``. With ``open_browser`` the
+    call blocks until the page has connected, so that it sees the whole run.
 
     Args:
         robot: The robot.

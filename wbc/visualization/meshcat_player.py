@@ -56,6 +56,7 @@ TARGET_RADIUS = 0.03  # [m]
 ARROW_SHAFT_RADIUS = 0.008  # [m]
 ARROW_HEAD_RADIUS = 0.02  # [m]
 ARROW_HEAD_FRACTION = 0.2  # head length / arrow length
+FOLLOW_EXTENT = 2.0  # [m] platform paths longer than this: the camera follows
 _MIN_ARROW_SCALE = 1e-6  # arrow z scale for a zero force (three.js dislikes 0)
 _TARGET_COLORS = (
     (0.12, 0.47, 0.71, 1.0),
@@ -431,6 +432,7 @@ class MeshcatPlayer:
         fps: float = 30.0,
         play: bool = True,
         repetitions: int = 1,
+        follow_height: float | None = None,
     ) -> Any:
         r"""Record a run as a meshcat animation, subsampled to ``fps``.
 
@@ -445,6 +447,10 @@ class MeshcatPlayer:
             fps: Frames per second of the playback [1/s].
             play: Start playing when the page opens.
             repetitions: Number of times the animation plays.
+            follow_height: If given, the camera follows the platform, aiming
+                this high above its origin [m] (the scene, grid and axes are
+                shifted by :math:`-(x_p, y_p, h)` at every frame, see
+                :meth:`set_camera`).
 
         Returns:
             The ``meshcat.animation.Animation`` (already sent to the visualizer).
@@ -548,6 +554,15 @@ class MeshcatPlayer:
                     "scale": ("vector3", scales),
                 },
             )
+        # camera following the platform
+        if follow_height is not None:
+            shift = [
+                [-x, -y, -float(follow_height)]
+                for x, y, _ in (self.robot.platform_pose(qs[i]) for i in samples)
+            ]
+            for node in (ROOT, "/Grid", "/Axes"):
+                self.visualizer[node].set_transform(_translation(shift[0]))
+                add_clip(node, {"position": ("vector3", shift)})
         self.visualizer.set_animation(animation, play=play, repetitions=repetitions)
         return animation
 
@@ -657,6 +672,7 @@ def write_playback_html(
     show_grid: bool = True,
     show_path: bool = True,
     environment: Any = None,
+    camera: str = "auto",
 ) -> Path:
     """Write a self-contained HTML file that plays a run back in a browser.
 
@@ -685,6 +701,9 @@ def write_playback_html(
         environment: A :class:`wbc.simulation.environment.Environment` (or any
             object with ``obstacles`` and ``surfaces``): its obstacles are drawn
             and its contact planes as thin plates.
+        camera: ``"overview"`` (fixed, the whole platform path in view),
+            ``"follow"`` (moves with the platform) or ``"auto"`` (follow when
+            the path spans more than ``FOLLOW_EXTENT``).
 
     Returns:
         The path written.
@@ -708,8 +727,21 @@ def write_playback_html(
     extent = float(np.max(hi - lo))
     tops = [T[2, 3] for T in player.geometry_placements(qs[0])] if len(qs) else []
     height = max([*tops, 0.5])  # [m] highest geometry origin at the start
-    player.set_camera(
-        [*(lo + hi) / 2, 0.5 * height], distance=1.3 * height + 0.9 * extent + 0.3
+    if camera not in ("auto", "overview", "follow"):
+        raise ValueError(f"camera must be auto, overview or follow, got {camera!r}")
+    follow = camera == "follow" or (camera == "auto" and extent > FOLLOW_EXTENT)
+    if follow:
+        player.set_camera([*xy[0], 0.5 * height], distance=1.3 * height + 0.8)
+    else:
+        player.set_camera(
+            [*(lo + hi) / 2, 0.5 * height], distance=1.3 * height + 0.9 * extent + 0.3
+        )
+    player.animate(
+        times,
+        qs,
+        targets=targets,
+        forces=forces,
+        fps=fps,
+        follow_height=0.5 * height if follow else None,
     )
-    player.animate(times, qs, targets=targets, forces=forces, fps=fps)
     return player.save_html(path)

@@ -104,7 +104,9 @@ class StaticScene:
         import umsgpack
 
         data = command.lower()
-        packed = umsgpack.packb(data)
+        # float32 (1 µm at 10 m, 1e-7 rad) halves the page; numpy arrays such
+        # as mesh vertices are packed as they are
+        packed = umsgpack.packb(data, force_float_precision="single")
         kind = data["type"]
         path = [p for p in str(data.get("path", "")).split("/") if p]
         if kind == "set_animation":
