@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -278,3 +279,19 @@ def test_random_wheel_sets_are_feasible_with_DS_zero_or_explained(specs, seed):
     for _ in range(3):
         state = RobotState(robot, robot.random_configuration(rng))
         assert np.abs(state.D @ state.S).max() < 1e-12
+
+
+def test_wheel_visuals_follow_their_wheel_joints():
+    """Each wheel cylinder hangs on its spin joint, at the wheel centre."""
+    robot = bare_robot(dict(ALL_KINDS)["trike"])
+    data, geom_data = robot.model.createData(), robot.visual_model.createData()
+    q = robot.random_configuration(np.random.default_rng(3))
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateFramePlacements(robot.model, data)
+    pin.updateGeometryPlacements(robot.model, data, robot.visual_model, geom_data)
+    for wheel in robot.platform.wheels:
+        gid = robot.visual_model.getGeometryId(f"{wheel.name}_wheel_visual")
+        geometry = robot.visual_model.geometryObjects[gid]
+        assert geometry.parentJoint == robot.joint_id(wheel.spin_joint)
+        centre = data.oMf[robot.frame_id(f"{wheel.name}_wheel")].translation
+        np.testing.assert_allclose(geom_data.oMg[gid].translation, centre, atol=1e-12)

@@ -86,5 +86,9 @@ class MissionDefinitionError(WbcError, ValueError):
     """A mission names unknown modes, has no initial mode or bad thresholds."""
 
 
+class VisualizationError(WbcError, ValueError):
+    """A playback or figure was given a wrong input (shape, kind, camera)."""
+
+
 class QPBackendError(WbcError, RuntimeError):
     """A QP solver failed; controllers catch it and return a safe command."""

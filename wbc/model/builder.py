@@ -57,7 +57,7 @@ def build_platform_model(
     radius = max(w.radius for w in platform.wheels)
     placement = pin.SE3(np.eye(3), np.array([0.0, 0.0, radius + body_size[2] / 2]))
     box = pin.GeometryObject(
-        f"{platform.name}_body", frame, root, placement, coal.Box(*body_size)
+        f"{platform.name}_body", root, frame, placement, coal.Box(*body_size)
     )
     box.meshColor = _BODY_COLOR
     visual.addGeometryObject(box)
@@ -147,8 +147,8 @@ def add_wheels(
         if visual_model is not None:
             cylinder = pin.GeometryObject(
                 f"{wheel.name}_wheel_visual",
-                frame,
                 spin_id,
+                frame,
                 pin.SE3(pin.utils.rotate("y", math.pi / 2), np.zeros(3)),
                 coal.Cylinder(wheel.radius, wheel.width),
             )

@@ -21,7 +21,9 @@ class SimulationLog:
     - ``alpha_s`` []; ``ok`` (bool); ``solve_time`` [s]
     - ``task_error/<task name>`` (norm, in the task's unit)
     - ``mode`` (str); ``active_constraints`` (tuple of str); ``message`` (str)
-    - ``contact_force`` (3,) [N] world frame; ``min_obstacle_distance`` [m]
+    - ``contact_force`` (3,) [N] world frame, the force the robot applies on
+      the environment; ``contact_point`` (3,) [m] world position where it acts;
+      ``min_obstacle_distance`` [m]
     - ``target/<name>`` (3,) [m] world positions to draw
 
     Attributes:
