@@ -34,7 +34,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from wbc.exceptions import WbcWarning
+from wbc.exceptions import VisualizationError, WbcWarning
 from wbc.visualization.scene_items import (
     FORCE_COLOR,
     ForceArrow,
@@ -136,47 +136,6 @@ def run_arrays(run: Run) -> tuple[np.ndarray, np.ndarray]:
     return run.array("t").astype(float).reshape(-1), run.array("q").astype(float)
 
 
-def _checked_visual_model(robot: MobileManipulator) -> pin.GeometryModel | None:
-    """The robot's visual model, with swapped parent joint/frame indices repaired.
-
-    A geometry whose ``parentJoint`` is out of range (or disagrees with its
-    ``parentFrame``) while the swapped pair is consistent was built with the
-    arguments of ``pin.GeometryObject`` in the old (frame, joint) order;
-    pinocchio would read outside its joint arrays for it.
-    """
-    geometry = robot.visual_model
-    if geometry is None:
-        return None
-    model = robot.model
-
-    def consistent(joint: int, frame: int) -> bool:
-        return (
-            0 <= joint < model.njoints
-            and 0 <= frame < model.nframes
-            and model.frames[frame].parentJoint == joint
-        )
-
-    repaired = []
-    for obj in geometry.geometryObjects:
-        joint, frame = int(obj.parentJoint), int(obj.parentFrame)
-        if not consistent(joint, frame) and consistent(frame, joint):
-            repaired.append(obj.name)
-    if not repaired:
-        return geometry
-    warnings.warn(
-        f"visual geometries {repaired} have parentJoint and parentFrame swapped "
-        "(pin.GeometryObject takes (name, parent_joint, parent_frame, ...)); "
-        "drawing them with the indices swapped back",
-        WbcWarning,
-        stacklevel=3,
-    )
-    geometry = geometry.copy()
-    for obj in geometry.geometryObjects:
-        if obj.name in repaired:
-            obj.parentJoint, obj.parentFrame = obj.parentFrame, obj.parentJoint
-    return geometry
-
-
 class MeshcatPlayer:
     """A robot and its surroundings in a meshcat scene; shows a q or records a run.
 
@@ -211,7 +170,7 @@ class MeshcatPlayer:
             else visualizer
         )
         self._data = robot.model.createData()
-        self._geometry = _checked_visual_model(robot)
+        self._geometry = robot.visual_model
         self._geometry_data = (
             pin.GeometryData(self._geometry) if self._geometry is not None else None
         )
@@ -463,12 +422,12 @@ class MeshcatPlayer:
         times = np.asarray(times, dtype=float).reshape(-1)
         qs = np.asarray(qs, dtype=float)
         if qs.ndim != 2 or qs.shape != (len(times), self.robot.nq) or len(times) == 0:
-            raise ValueError(
+            raise VisualizationError(
                 f"need times (T,) and qs (T, {self.robot.nq}) with T >= 1, got "
                 f"{times.shape} and {qs.shape}"
             )
         if not (np.isfinite(fps) and fps > 0.0):
-            raise ValueError(f"fps must be > 0 [1/s], got {fps!r}")
+            raise VisualizationError(f"fps must be > 0 [1/s], got {fps!r}")
         samples, frames = self.frame_samples(times, fps)
         animation = Animation(default_framerate=fps)
         frame_list = frames.tolist()
@@ -509,7 +468,7 @@ class MeshcatPlayer:
                 self.visualizer[node].set_transform(_translation(track))
                 continue
             if track.shape != (len(times), 3):
-                raise ValueError(
+                raise VisualizationError(
                     f"target {name!r} must have shape (3,) or ({len(times)}, 3), got "
                     f"{track.shape}"
                 )
@@ -522,7 +481,7 @@ class MeshcatPlayer:
         # forces
         for name, arrow in (forces or {}).items():
             if len(arrow.force) != len(times):
-                raise ValueError(
+                raise VisualizationError(
                     f"force {name!r} has {len(arrow.force)} samples, the run "
                     f"{len(times)}"
                 )
@@ -728,7 +687,9 @@ def write_playback_html(
     tops = [T[2, 3] for T in player.geometry_placements(qs[0])] if len(qs) else []
     height = max([*tops, 0.5])  # [m] highest geometry origin at the start
     if camera not in ("auto", "overview", "follow"):
-        raise ValueError(f"camera must be auto, overview or follow, got {camera!r}")
+        raise VisualizationError(
+            f"camera must be auto, overview or follow, got {camera!r}"
+        )
     follow = camera == "follow" or (camera == "auto" and extent > FOLLOW_EXTENT)
     if follow:
         player.set_camera([*xy[0], 0.5 * height], distance=1.3 * height + 0.8)

@@ -27,6 +27,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from wbc.exceptions import VisualizationError
+
 if TYPE_CHECKING:
     from wbc.model.robot import MobileManipulator
     from wbc.simulation.log import SimulationLog
@@ -502,7 +504,7 @@ def plot_comparison(
         ValueError: if ``logs`` is empty.
     """
     if not logs:
-        raise ValueError("plot_comparison needs at least one log, got none")
+        raise VisualizationError("plot_comparison needs at least one log, got none")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figures = [

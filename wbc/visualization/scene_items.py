@@ -14,6 +14,8 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from wbc.exceptions import VisualizationError
+
 ObstacleKind = Literal["box", "cylinder", "sphere"]
 _SIZE_LENGTH = {"box": 3, "cylinder": 2, "sphere": 1}
 _OBSTACLE_COLOR = (0.85, 0.35, 0.25, 0.7)
@@ -45,7 +47,7 @@ class ObstacleShape:
 
     def __post_init__(self) -> None:
         if self.kind not in _SIZE_LENGTH:
-            raise ValueError(
+            raise VisualizationError(
                 f"obstacle kind must be one of {sorted(_SIZE_LENGTH)}, "
                 f"got {self.kind!r}"
             )
@@ -53,13 +55,13 @@ class ObstacleShape:
         if len(size) != _SIZE_LENGTH[self.kind] or not all(
             np.isfinite(s) and s > 0.0 for s in size
         ):
-            raise ValueError(
+            raise VisualizationError(
                 f"a {self.kind} needs {_SIZE_LENGTH[self.kind]} positive size(s) [m], "
                 f"got {self.size!r}"
             )
         object.__setattr__(self, "size", size)
         if len(self.color) != 4:
-            raise ValueError(f"color must be RGBA, got {self.color!r}")
+            raise VisualizationError(f"color must be RGBA, got {self.color!r}")
 
     @classmethod
     def from_coal(
@@ -91,7 +93,7 @@ class ObstacleShape:
             return cls("cylinder", size, pose, color, name)
         if isinstance(shape, coal.Sphere):
             return cls("sphere", (shape.radius,), pose, color, name)
-        raise ValueError(
+        raise VisualizationError(
             f"only coal Box, Cylinder and Sphere obstacles are drawn, got "
             f"{type(shape).__name__}"
         )
@@ -128,23 +130,25 @@ class ForceArrow:
         force = _as_track(self.force, "force")
         object.__setattr__(self, "force", force)
         if self.point is None and self.frame is None:
-            raise ValueError("a ForceArrow needs a point (T, 3) [m] or a frame name")
+            raise VisualizationError(
+                "a ForceArrow needs a point (T, 3) [m] or a frame name"
+            )
         if self.point is not None:
             point = _as_track(self.point, "point")
             if point.shape != force.shape:
-                raise ValueError(
+                raise VisualizationError(
                     f"point and force need the same shape, got {point.shape} and "
                     f"{force.shape}"
                 )
             object.__setattr__(self, "point", point)
         if not (np.isfinite(self.scale) and self.scale > 0.0):
-            raise ValueError(f"scale must be > 0 [m/N], got {self.scale!r}")
+            raise VisualizationError(f"scale must be > 0 [m/N], got {self.scale!r}")
 
 
 def _as_track(values: npt.ArrayLike, name: str) -> np.ndarray:
     array = np.asarray(values, dtype=float)
     if array.ndim != 2 or array.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (T, 3), got {array.shape}")
+        raise VisualizationError(f"{name} must have shape (T, 3), got {array.shape}")
     return array
 
 
@@ -177,7 +181,7 @@ def as_obstacle_shape(obstacle: Any, index: int = 0) -> ObstacleShape:
             name=str(getattr(obstacle, "name", "")),
         )
     else:
-        raise TypeError(
+        raise VisualizationError(
             "an obstacle must be an ObstacleShape, a (coal shape, pin.SE3) pair or "
             f"have kind, size and placement(), got {type(obstacle).__name__}"
         )
