@@ -1,0 +1,110 @@
+"""Controller: one call shape for every controller, and a command every tick.
+
+``compute_command(state, tasks, constraints, dt) -> (Command, Status)`` never
+raises: a non-finite state, a task that cannot be evaluated, or a solver
+failure gives the safe command of :mod:`wbc.controllers.safe_command` with
+``ok=False`` and a message naming the cause.
+"""
+
+from __future__ import annotations
+
+import abc
+import logging
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from wbc.constraints.constraint import Constraint
+from wbc.controllers.command import LEVELS, Command, Level, Status
+from wbc.controllers.safe_command import safe_command
+from wbc.exceptions import ControllerDefinitionError
+from wbc.model.robot_state import RobotState
+from wbc.tasks.task import Task
+
+logger = logging.getLogger(__name__)
+
+
+class Controller(abc.ABC):
+    """Base class: turns tasks and constraints into a command.
+
+    Args:
+        level: ``"velocity"`` (command u) or ``"torque"`` (command Γ).
+
+    Raises:
+        ControllerDefinitionError: for an unknown level.
+    """
+
+    def __init__(self, level: Level = "velocity") -> None:
+        if level not in LEVELS:
+            raise ControllerDefinitionError(
+                f"level must be one of {LEVELS}, got {level!r}"
+            )
+        self.level: Level = level
+
+    def compute_command(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status]:
+        """Command and status for the tick of length ``dt`` [s] from ``state``."""
+        start = time.perf_counter()
+        robot = state.robot
+        tasks, constraints = list(tasks), list(constraints)
+        try:
+            problem = self._check_inputs(state, dt)
+            if problem:
+                command, status = safe_command(
+                    robot, state, constraints, self.level, dt, problem
+                )
+            else:
+                command, status = self._compute(state, tasks, constraints, float(dt))
+                if not command.is_finite():
+                    command, status = safe_command(
+                        robot,
+                        state,
+                        constraints,
+                        self.level,
+                        dt,
+                        "non-finite command (check task targets and gains); braking",
+                    )
+        except Exception as exc:  # never raise in the loop
+            logger.warning(
+                "controller fell back on the safe command: %s", exc, exc_info=True
+            )
+            command, status = safe_command(
+                robot,
+                state,
+                constraints,
+                self.level,
+                dt,
+                f"{type(exc).__name__}: {exc}; braking",
+            )
+        return command, replace(status, solve_time=time.perf_counter() - start)
+
+    def _check_inputs(self, state: RobotState, dt: float) -> str:
+        try:
+            dt_ok = math.isfinite(float(dt)) and float(dt) > 0.0
+        except (TypeError, ValueError):
+            dt_ok = False
+        if not dt_ok:
+            return f"dt must be finite and > 0 [s], got {dt!r}; braking"
+        if not np.all(np.isfinite(state.q)):
+            return "non-finite configuration q; zero command"
+        if not np.all(np.isfinite(state.u)):
+            return "non-finite velocity u; braking"
+        return ""
+
+    @abc.abstractmethod
+    def _compute(
+        self,
+        state: RobotState,
+        tasks: list[Task],
+        constraints: list[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status]:
+        """The controller proper (may raise; the caller turns errors into a status)."""

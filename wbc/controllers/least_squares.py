@@ -1,0 +1,172 @@
+r"""Least-squares problems with hard inequalities, solved exactly when possible.
+
+Each controller level is
+
+.. math::
+
+    \min_z \|A z - r\|^2 + \lambda^2\|z\|^2 \quad \text{s.t.}\quad G z \le h .
+
+The unconstrained minimiser (an SVD) is tried first: if it satisfies the
+inequalities it is the answer, exact to rounding (this is what makes the QP
+controllers equal to the closed form when no limit is active). Otherwise the
+QP goes to the backend. The damping :math:`\lambda` grows near singularities
+only (Nakamura–Chiaverini):
+:math:`\lambda^2 = \lambda_{max}^2(1 - (\sigma_{min}/\sigma_0)^2)` when
+:math:`\sigma_{min} < \sigma_0`, else 0.
+
+When the hard inequalities have no common point, :func:`relax_constraints`
+softens the lowest-priority relaxable constraint by the least amount
+(:math:`\min\|s\|^2` with :math:`G z - s \le h`), then the next one, until the
+rest is feasible.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from wbc.constraints.constraint import Constraint
+from wbc.controllers.qp_backend import QPBackend
+from wbc.exceptions import QPBackendError
+
+FEASIBILITY_TOLERANCE = 1e-10  # [unit of h] accepted excess of G z over h
+QP_REGULARIZATION = 1e-12  # added to the Hessian diagonal of every QP
+RELAXATION_TOLERANCE = 1e-8  # slack below this is not reported as a relaxation
+
+
+def adaptive_damping(sigma_min: float, damping: float, threshold: float) -> float:
+    r""":math:`\lambda^2` for the smallest singular value ``sigma_min``."""
+    if damping <= 0.0 or threshold <= 0.0 or sigma_min >= threshold:
+        return 0.0
+    return damping**2 * (1.0 - (sigma_min / threshold) ** 2)
+
+
+def damped_solve(A: np.ndarray, r: np.ndarray, damping2: float) -> np.ndarray:
+    r"""Minimum-norm :math:`\arg\min\|Az - r\|^2 + \lambda^2\|z\|^2` by SVD."""
+    n = A.shape[1]
+    if A.shape[0] == 0:
+        return np.zeros(n)
+    U, sigma, Vt = np.linalg.svd(A, full_matrices=False)
+    tol = max(A.shape) * np.finfo(float).eps * (sigma[0] if len(sigma) else 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(sigma > tol, sigma / (sigma**2 + damping2), 0.0)
+    return Vt.T @ (inv * (U.T @ r))
+
+
+@dataclass
+class SolveResult:
+    """A level's solution and whether the QP backend was needed."""
+
+    z: np.ndarray
+    used_qp: bool
+
+
+def solve_constrained(
+    backend: QPBackend,
+    A: np.ndarray,
+    r: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    damping2: float,
+    key: object = None,
+) -> SolveResult:
+    """Solve one level (see module docstring).
+
+    Raises:
+        QPBackendError: if the QP is needed and fails (e.g. infeasible).
+    """
+    z = damped_solve(A, r, damping2)
+    if G.shape[0] == 0 or np.all(
+        G @ z <= h + FEASIBILITY_TOLERANCE * (1.0 + np.abs(h))
+    ):
+        return SolveResult(z, used_qp=False)
+    n = A.shape[1]
+    P = A.T @ A + (damping2 + QP_REGULARIZATION) * np.eye(n)
+    q = -(A.T @ r)
+    return SolveResult(backend.solve(P, q, G, h, key=key), used_qp=True)
+
+
+@dataclass
+class Relaxation:
+    """Bounds after relaxing, and which constraints moved (by how much)."""
+
+    h: list[np.ndarray]
+    relaxed: dict[str, float]
+
+
+def relax_constraints(
+    backend: QPBackend,
+    constraints: Sequence[Constraint],
+    G: Sequence[np.ndarray],
+    h: Sequence[np.ndarray],
+    n: int,
+) -> Relaxation:
+    """Soften constraints, lowest priority first, until the rest is feasible.
+
+    Args:
+        backend: QP solver.
+        constraints: One per block of rows.
+        G: Rows on z per block.
+        h: Bounds per block.
+        n: Size of z.
+
+    Returns:
+        New bounds (each relaxed block's h raised by its least slack) and the
+        relaxed names with their largest slack.
+
+    Raises:
+        QPBackendError: if no relaxation of the relaxable constraints helps.
+    """
+    order = sorted(
+        (i for i, c in enumerate(constraints) if c.relaxable),
+        key=lambda i: (constraints[i].priority, i),
+        reverse=True,
+    )
+    soft: list[int] = []
+    for i in order:
+        soft.append(i)
+        hard = [j for j in range(len(constraints)) if j not in soft]
+        m_soft = sum(G[j].shape[0] for j in soft)
+        G_hard = np.vstack([G[j] for j in hard] + [np.zeros((0, n))])
+        G_hard = np.hstack([G_hard, np.zeros((G_hard.shape[0], m_soft))])
+        G_soft = np.hstack([np.vstack([G[j] for j in soft]), -np.eye(m_soft)])
+        G_all = np.vstack([G_hard, G_soft])
+        h_all = np.concatenate([h[j] for j in hard] + [h[j] for j in soft])
+        P = np.diag(np.concatenate([np.full(n, 1e-8), np.ones(m_soft)]))
+        try:
+            x = backend.solve(P, np.zeros(n + m_soft), G_all, h_all, key=("relax", i))
+        except QPBackendError:
+            continue
+        slack = np.maximum(x[n:], 0.0)
+        new_h = [np.array(b, dtype=float) for b in h]
+        relaxed: dict[str, float] = {}
+        start = 0
+        for j in soft:
+            m = G[j].shape[0]
+            s = slack[start : start + m]
+            start += m
+            if np.max(s, initial=0.0) > RELAXATION_TOLERANCE:
+                new_h[j] = new_h[j] + s + 1e-9
+                name = constraints[j].name
+                relaxed[name] = max(relaxed.get(name, 0.0), float(np.max(s)))
+        return Relaxation(new_h, relaxed)
+    raise QPBackendError(
+        "the hard constraints stay infeasible with every relaxable one relaxed"
+    )
+
+
+def largest_feasible_fraction(
+    G: np.ndarray, h: np.ndarray, start: np.ndarray, end: np.ndarray
+) -> float:
+    r"""Largest :math:`\alpha\in[0,1]` with :math:`G(s + \alpha(e - s)) \le h`."""
+    if G.shape[0] == 0:
+        return 1.0
+    base = G @ start - h
+    if np.any(base > 1e-9):
+        return 0.0
+    rate = G @ (end - start)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        limits = np.where(rate > 1e-15, -base / rate, np.inf)
+    return float(np.clip(np.min(limits), 0.0, 1.0))

@@ -1,0 +1,218 @@
+r"""The one module that imports the QP solvers: solve a dense QP by solver name.
+
+.. math::
+
+    \min_x \tfrac12 x^T P x + q^T x \quad \text{s.t.}\quad G x \le h
+
+``"proxqp"`` is driven directly through ``proxsuite.proxqp.dense`` (one QP
+object per problem key and size, warm-started from its previous result);
+every other name goes through ``qpsolvers.solve_problem``. Tolerances are
+tight (1e-9) because the unknowns can be small (millimetres per tick), and
+proxqp's infeasibility thresholds are lowered so that tight, feasible
+problems are not declared infeasible, and its duality gap is checked (warm
+started from a previous result, proxqp otherwise reports some far-from-optimal
+points as solved). Rows of G are scaled to unit norm; rows that
+are numerically zero are dropped (or reported infeasible if their bound is
+negative). Every solution is polished on its active set (:func:`polish`). A solution
+that is not found but satisfies every row to 1e-9 is accepted; anything else
+raises :class:`wbc.exceptions.QPBackendError`, which the controllers catch.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+
+from wbc.exceptions import ControllerDefinitionError, QPBackendError
+
+DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    "proxqp": {
+        "eps_abs": 1e-9,
+        "eps_rel": 0.0,
+        "eps_primal_inf": 1e-14,
+        "eps_dual_inf": 1e-14,
+        "check_duality_gap": True,  # without it warm starts stop at wrong points
+        "eps_duality_gap_abs": 1e-9,
+        "eps_duality_gap_rel": 0.0,
+        "max_iter": 1000,
+    },
+    "osqp": {
+        "eps_abs": 1e-10,
+        "eps_rel": 1e-10,
+        "max_iter": 400000,
+        "polish": True,
+        "verbose": False,
+    },
+    "daqp": {},
+}
+ACCEPT_TOLERANCE = 1e-9  # a not-"found" x within this of every bound is accepted
+_SPARSE_SOLVERS = {"osqp", "scs", "clarabel", "ecos", "highs", "piqp", "qpalm"}
+_INFINITY = 1e20
+
+
+def polish(
+    P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray
+) -> np.ndarray:
+    r"""Refine an approximate solution on its active set (exact to rounding).
+
+    Rows within 1e-7 of their bound are taken as active and the KKT system
+    :math:`[P, G_a^T; G_a, 0][x; \mu] = [-q; h_a]` is solved (least
+    squares); its x replaces the given one only if it is feasible and its
+    cost is not higher.
+    """
+    n = q.shape[0]
+    slack = h - G @ x
+    active = slack < 1e-7 * (1.0 + np.abs(h))
+    G_a = G[active]
+    m_a = G_a.shape[0]
+    K = np.block([[P, G_a.T], [G_a, np.zeros((m_a, m_a))]])
+    rhs = np.concatenate([-q, h[active]])
+    try:
+        x_p = np.linalg.lstsq(K, rhs, rcond=None)[0][:n]
+    except np.linalg.LinAlgError:
+        return x
+    if not np.all(np.isfinite(x_p)) or np.any(G @ x_p > h + 1e-12 * (1.0 + np.abs(h))):
+        return x
+
+    def cost(y: np.ndarray) -> float:
+        return float(0.5 * y @ P @ y + q @ y)
+
+    c_x = cost(x)
+    return x_p if cost(x_p) <= c_x + 1e-12 * (1.0 + abs(c_x)) else x
+
+
+def available_solvers() -> list[str]:
+    """Names of the QP solvers installed (``qpsolvers.available_solvers``)."""
+    return list(qpsolvers.available_solvers)
+
+
+class QPBackend:
+    """A named QP solver with warm start.
+
+    Args:
+        solver: Any name in :func:`available_solvers`; ``"proxqp"`` by default.
+        **options: Solver options, overriding :data:`DEFAULT_OPTIONS`.
+
+    Raises:
+        ControllerDefinitionError: if the solver is not installed.
+    """
+
+    def __init__(self, solver: str = "proxqp", **options: Any) -> None:
+        if solver not in qpsolvers.available_solvers:
+            raise ControllerDefinitionError(
+                f"QP solver {solver!r} is not available; installed: "
+                f"{sorted(qpsolvers.available_solvers)}"
+            )
+        self.solver = solver
+        self.options = {**DEFAULT_OPTIONS.get(solver, {}), **options}
+        self._warm: dict[object, np.ndarray] = {}
+        self._proxqp: dict[object, Any] = {}
+        self.calls = 0  # QPs solved (for benchmarks)
+
+    def solve(
+        self,
+        P: np.ndarray,
+        q: np.ndarray,
+        G: np.ndarray | None = None,
+        h: np.ndarray | None = None,
+        key: object = None,
+    ) -> np.ndarray:
+        """Solve the QP; ``key`` names the problem for warm starting.
+
+        Raises:
+            QPBackendError: if the solver finds no (finite, feasible) solution.
+        """
+        self.calls += 1
+        n = q.shape[0]
+        if G is None or h is None or G.shape[0] == 0:
+            G, h = np.zeros((0, n)), np.zeros(0)
+        norms = np.linalg.norm(G, axis=1)
+        empty = norms <= 1e-12 * max(1.0, float(np.max(norms, initial=0.0)))
+        if np.any(h[empty] < -ACCEPT_TOLERANCE):
+            raise QPBackendError(
+                f"{self.solver}: a zero row has a negative bound (infeasible)"
+            )
+        G, h = G[~empty] / norms[~empty, None], h[~empty] / norms[~empty]
+        try:
+            if self.solver == "proxqp":
+                x, found = self._solve_proxqp(P, q, G, h, key)
+            else:
+                x, found = self._solve_qpsolvers(P, q, G, h, key)
+        except QPBackendError:
+            raise
+        except Exception as exc:  # a solver crash is reported, never propagated raw
+            raise QPBackendError(f"{self.solver} failed: {exc}") from exc
+        if x is None or x.shape != (n,) or not np.all(np.isfinite(x)):
+            raise QPBackendError(
+                f"{self.solver} found no solution (infeasible or failed)"
+            )
+        if not found and np.any(G @ x > h + ACCEPT_TOLERANCE * (1.0 + np.abs(h))):
+            raise QPBackendError(
+                f"{self.solver} found no solution (infeasible or failed)"
+            )
+        x = polish(P, q, G, h, x)
+        self._warm[key] = x
+        return x
+
+    def _solve_proxqp(
+        self, P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, key: object
+    ) -> tuple[np.ndarray | None, bool]:
+        import proxsuite
+
+        n, m = q.shape[0], G.shape[0]
+        cache_key = (key, n, m)
+        qp = self._proxqp.get(cache_key)
+        lower = np.full(m, -_INFINITY)
+        G_in = G if m else None
+        bounds = (lower, h) if m else (None, None)
+        if qp is None:
+            qp = proxsuite.proxqp.dense.QP(n, 0, m)
+            for name, value in self.options.items():
+                setattr(qp.settings, name, value)
+            qp.init(P, q, None, None, G_in, *bounds)
+            qp.solve()
+            # warm start from the previous result only once there is one
+            # (setting it before the first solve crashes proxsuite 0.8)
+            qp.settings.initial_guess = (
+                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            )
+            self._proxqp[cache_key] = qp
+        else:
+            qp.update(P, q, None, None, G_in, *bounds, update_preconditioner=True)
+            qp.solve()
+        status = qp.results.info.status
+        x = np.array(qp.results.x, dtype=float)
+        return x, status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+
+    def _solve_qpsolvers(
+        self, P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, key: object
+    ) -> tuple[np.ndarray | None, bool]:
+        n = q.shape[0]
+        warm = self._warm.get(key)
+        initvals = warm if warm is not None and warm.shape == (n,) else None
+        G_opt: Any = G if G.shape[0] else None
+        h_opt = h if G.shape[0] else None
+        P_in: Any = P
+        if self.solver in _SPARSE_SOLVERS:
+            P_in = sp.csc_matrix(P)
+            G_opt = None if G_opt is None else sp.csc_matrix(G_opt)
+        problem = qpsolvers.Problem(P_in, q, G_opt, h_opt)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            solution = qpsolvers.solve_problem(
+                problem, solver=self.solver, initvals=initvals, **self.options
+            )
+        x = None if solution.x is None else np.asarray(solution.x, dtype=float)
+        return x, bool(solution.found)
+
+    def reset(self) -> None:
+        """Forget the warm-start data and the cached solver objects."""
+        self._warm.clear()
+        self._proxqp.clear()
+
+    def __repr__(self) -> str:
+        return f"QPBackend({self.solver!r})"
