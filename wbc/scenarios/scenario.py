@@ -1,0 +1,224 @@
+"""Scenario: a robot preset, an environment and a mission, for any controller.
+
+A :class:`Scenario` names a preset, says which controllers and control levels
+it supports and how long it lasts, and builds an
+:class:`~wbc.simulation.runner.Episode` (robot, initial configuration,
+environment, mission, per-tick hook). Its ``quick`` version is a shorter but
+complete mission (fewer targets, a shorter wipe), for tests.
+
+Controllers are chosen by name (:data:`CONTROLLER_NAMES`) and built by
+:func:`make_controller`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from wbc.controllers import (
+    LEVELS,
+    ClosedFormController,
+    Controller,
+    HierarchicalQPController,
+    WeightedQPController,
+)
+from wbc.exceptions import ControllerDefinitionError, NameNotFound
+from wbc.model.robot import MobileManipulator
+from wbc.simulation.log import SimulationLog
+from wbc.simulation.runner import Episode, ProgressCallback, run_episode
+
+CONTROLLERS: dict[str, type[Controller]] = {
+    "closed_form": ClosedFormController,
+    "weighted_qp": WeightedQPController,
+    "hierarchical_qp": HierarchicalQPController,
+}
+CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLERS)
+
+
+class ScenarioNotFound(NameNotFound):
+    """A scenario name is unknown."""
+
+    kind = "scenario"
+
+
+class ControllerNotFound(NameNotFound):
+    """A controller name is unknown."""
+
+    kind = "controller"
+
+
+class LevelNotFound(NameNotFound):
+    """A control level is unknown or not supported by a scenario."""
+
+    kind = "control level"
+
+
+def make_controller(name: str, level: str = "velocity", **options: Any) -> Controller:
+    """Build a controller by name.
+
+    Args:
+        name: One of :data:`CONTROLLER_NAMES`.
+        level: ``"velocity"`` or ``"torque"``.
+        **options: Passed to the controller's constructor (``damping``,
+            ``solver``, ...).
+
+    Raises:
+        ControllerNotFound: for an unknown name (lists the known ones).
+        LevelNotFound: for an unknown level.
+        ControllerDefinitionError: for bad options.
+    """
+    if name not in CONTROLLERS:
+        raise ControllerNotFound(name, CONTROLLERS)
+    if level not in LEVELS:
+        raise LevelNotFound(level, LEVELS)
+    try:
+        return CONTROLLERS[name](level=level, **options)  # type: ignore[arg-type, call-arg]
+    except TypeError as exc:
+        raise ControllerDefinitionError(f"{name}: {exc}") from exc
+
+
+BuildFunction = Callable[..., Episode]
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Control period and simulator substeps of one level.
+
+    Attributes:
+        dt: Control period [s].
+        substeps: Simulator integration steps per control period.
+    """
+
+    dt: float
+    substeps: int = 1
+
+
+DEFAULT_TIMING: dict[str, Timing] = {
+    "velocity": Timing(0.01),
+    "torque": Timing(0.002, 2),
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A runnable scenario.
+
+    Attributes:
+        name: Registry name.
+        summary: One line for listings.
+        robot: Robot preset name (:func:`wbc.robots.load`).
+        build: ``build(robot, level=..., quick=..., **params) -> Episode``.
+        duration: Longest run of the full mission [s].
+        quick_duration: Longest run of the quick mission [s].
+        levels: Supported control levels, the default first.
+        controllers: Supported controller names.
+        timing: Control period and substeps per level.
+        params: Default tunables passed to ``build`` (overridable per run).
+    """
+
+    name: str
+    summary: str
+    robot: str
+    build: BuildFunction
+    duration: float
+    quick_duration: float
+    levels: tuple[str, ...] = ("velocity",)
+    controllers: tuple[str, ...] = CONTROLLER_NAMES
+    timing: Mapping[str, Timing] = field(default_factory=lambda: dict(DEFAULT_TIMING))
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def default_level(self) -> str:
+        """The first supported level."""
+        return self.levels[0]
+
+    def check(self, controller: str | None = None, level: str | None = None) -> None:
+        """Raise if the controller or the level is not supported here.
+
+        Raises:
+            ControllerNotFound: for a controller the scenario does not list.
+            LevelNotFound: for a level the scenario does not support.
+        """
+        if controller is not None and controller not in self.controllers:
+            raise ControllerNotFound(controller, self.controllers)
+        if level is not None and level not in self.levels:
+            raise LevelNotFound(level, self.levels)
+
+    def load_robot(self) -> MobileManipulator:
+        """The scenario's preset robot (cached)."""
+        import wbc.robots
+
+        return wbc.robots.load(self.robot)
+
+    def episode(
+        self, level: str | None = None, quick: bool = False, **params: Any
+    ) -> Episode:
+        """Build a fresh episode (new mission and tasks).
+
+        Args:
+            level: Control level; the default level if None.
+            quick: The reduced mission (for tests).
+            **params: Overrides of :attr:`params`.
+        """
+        level = level or self.default_level
+        self.check(level=level)
+        unknown = sorted(set(params) - set(self.params))
+        if unknown:
+            raise NameNotFound(unknown[0], self.params)
+        merged = {**self.params, **params}
+        episode = self.build(self.load_robot(), level=level, quick=quick, **merged)
+        episode.metadata.update(scenario=self.name, quick=quick, params=merged)
+        return episode
+
+    def run(
+        self,
+        controller: str = "closed_form",
+        level: str | None = None,
+        quick: bool = False,
+        duration: float | None = None,
+        controller_options: Mapping[str, Any] | None = None,
+        progress: ProgressCallback | None = None,
+        live: Any = None,
+        **params: Any,
+    ) -> SimulationLog:
+        """Run the scenario under one controller and return the log.
+
+        Args:
+            controller: Controller name.
+            level: Control level (default: :attr:`default_level`).
+            quick: The reduced mission.
+            duration: Longest run [s] (default: the scenario's).
+            controller_options: Passed to :func:`make_controller`.
+            progress: ``progress(t, t_end)`` callback.
+            live: A live view (``update(q, targets=...)``).
+            **params: Scenario tunables (see :attr:`params`).
+
+        Raises:
+            ControllerNotFound: for an unsupported controller.
+            LevelNotFound: for an unsupported level.
+        """
+        level = level or self.default_level
+        self.check(controller, level)
+        options = dict(controller_options or {})
+        make_controller(controller, level, **options)  # fail early on bad options
+        episode = self.episode(level=level, quick=quick, **params)
+        timing = self.timing[level]
+        if duration is None:
+            duration = self.quick_duration if quick else self.duration
+        log = run_episode(
+            episode,
+            lambda: make_controller(controller, level, **options),
+            level=level,  # type: ignore[arg-type]
+            dt=timing.dt,
+            duration=duration,
+            substeps=timing.substeps,
+            progress=progress,
+            live=live,
+        )
+        log.metadata.update(
+            controller_name=controller,
+            controller_options=options,
+            label=f"{controller}/{level}",
+        )
+        return log
