@@ -8,7 +8,9 @@ Levels are the distinct task priorities (0 first). With :math:`x = x_0 + Z_0 z`
     \min_{z_k} \|W_k^{1/2}(A_k(x_{k-1} + Z_{k-1}z_k) - b_k)\|^2 + \lambda_k^2\|z_k\|^2
     \quad\text{s.t.}\quad G(x_{k-1} + Z_{k-1}z_k) \le h,
 
-then :math:`x_k = x_{k-1} + Z_{k-1}z_k` and
+(the damping :math:`\lambda_k^2` acting on the part of the whole command that
+level k can still change, so the result does not depend on which optimum the
+higher levels returned), then :math:`x_k = x_{k-1} + Z_{k-1}z_k` and
 :math:`Z_k = Z_{k-1}\,\mathrm{null}(A_kZ_{k-1})`: every lower level moves
 only where :math:`A_k x` keeps its optimum, so it can never increase a higher
 level's residual (the "equality" form of the hierarchy, exact since the
@@ -92,6 +94,7 @@ class HierarchicalQPController(QPController):
                     h_level,
                     lam2,
                     key=("level", index, basis.shape[1]),
+                    center=-(basis.T @ z),
                 ).z
             except QPBackendError as exc:
                 if index == 0:

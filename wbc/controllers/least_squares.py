@@ -71,20 +71,28 @@ def solve_constrained(
     h: np.ndarray,
     damping2: float,
     key: object = None,
+    center: np.ndarray | None = None,
 ) -> SolveResult:
-    """Solve one level (see module docstring).
+    r"""Solve one level: :math:`\min\|Az - r\|^2 + \lambda^2\|z - z_c\|^2`, Gz <= h.
+
+    ``center`` :math:`z_c` (default 0) is where the damping pulls; the
+    hierarchy passes the point that makes the damping act on the absolute
+    command, so that a level's result does not depend on which of the
+    higher levels' optima was returned.
 
     Raises:
         QPBackendError: if the QP is needed and fails (e.g. infeasible).
     """
-    z = damped_solve(A, r, damping2)
+    n = A.shape[1]
+    c = np.zeros(n) if center is None else center
+    z = c + damped_solve(A, r - A @ c, damping2)
     if G.shape[0] == 0 or np.all(
         G @ z <= h + FEASIBILITY_TOLERANCE * (1.0 + np.abs(h))
     ):
         return SolveResult(z, used_qp=False)
-    n = A.shape[1]
-    P = A.T @ A + (damping2 + QP_REGULARIZATION) * np.eye(n)
-    q = -(A.T @ r)
+    weight = damping2 + QP_REGULARIZATION
+    P = A.T @ A + weight * np.eye(n)
+    q = -(A.T @ r) - weight * c
     return SolveResult(backend.solve(P, q, G, h, key=key), used_qp=True)
 
 

@@ -6,20 +6,26 @@ r"""The one module that imports the QP solvers: solve a dense QP by solver name.
 
 ``"proxqp"`` is driven directly through ``proxsuite.proxqp.dense`` (one QP
 object per problem key and size, warm-started from its previous result);
-every other name goes through ``qpsolvers.solve_problem``. Tolerances are
-tight (1e-9) because the unknowns can be small (millimetres per tick), and
-proxqp's infeasibility thresholds are lowered so that tight, feasible
-problems are not declared infeasible, and its duality gap is checked (warm
-started from a previous result, proxqp otherwise reports some far-from-optimal
-points as solved). Rows of G are scaled to unit norm; rows that
-are numerically zero are dropped (or reported infeasible if their bound is
-negative). Every solution is polished on its active set (:func:`polish`). A solution
-that is not found but satisfies every row to 1e-9 is accepted; anything else
-raises :class:`wbc.exceptions.QPBackendError`, which the controllers catch.
+every other name goes through ``qpsolvers.solve_problem``.
+
+- Tolerances are tight (1e-9) because the unknowns can be small
+  (millimetres per tick). proxqp's infeasibility thresholds are lowered so
+  that tight, feasible problems are not declared infeasible, and its duality
+  gap is checked (warm-started, proxqp otherwise reports some far-from-optimal
+  points as solved).
+- Rows of G are scaled to unit norm; numerically zero rows are dropped (or
+  reported infeasible if their bound is negative).
+- Every solution is polished by a few active-set steps (:func:`polish`); a
+  solution that is not "found" but satisfies every row to 1e-9 once polished
+  is accepted.
+- If the named solver still fails, the fallback solvers are tried (counted in
+  ``QPBackend.fallback_count``); otherwise
+  :class:`wbc.exceptions.QPBackendError` is raised, which the controllers catch.
 """
 
 from __future__ import annotations
 
+import logging
 import warnings
 from typing import Any
 
@@ -28,6 +34,8 @@ import qpsolvers
 import scipy.sparse as sp
 
 from wbc.exceptions import ControllerDefinitionError, QPBackendError
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "proxqp": {
@@ -40,49 +48,81 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
         "eps_duality_gap_rel": 0.0,
         "max_iter": 1000,
     },
-    "osqp": {
-        "eps_abs": 1e-10,
-        "eps_rel": 1e-10,
-        "max_iter": 400000,
+    "osqp": {  # ADMM stalls at tight tolerances here; polishing gives the rest
+        "eps_abs": 1e-5,
+        "eps_rel": 1e-5,
+        "max_iter": 20000,
         "polish": True,
+        "polish_refine_iter": 10,
         "verbose": False,
     },
-    "daqp": {},
+    "daqp": {"primal_tol": 1e-10, "dual_tol": 1e-10},
 }
+FALLBACK_SOLVERS = ("daqp", "proxqp")  # tried, in order, when the solver fails
+WARM_STARTED = {"proxqp", "qpoases", "quadprog"}  # a primal guess helps these
 ACCEPT_TOLERANCE = 1e-9  # a not-"found" x within this of every bound is accepted
 _SPARSE_SOLVERS = {"osqp", "scs", "clarabel", "ecos", "highs", "piqp", "qpalm"}
 _INFINITY = 1e20
 
 
 def polish(
-    P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray
+    P: np.ndarray,
+    q: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    x: np.ndarray,
+    guess_tolerance: float = 1e-5,
+    rounds: int | None = None,
 ) -> np.ndarray:
-    r"""Refine an approximate solution on its active set (exact to rounding).
+    r"""Refine an approximate solution by a few active-set steps (exact to rounding).
 
-    Rows within 1e-7 of their bound are taken as active and the KKT system
-    :math:`[P, G_a^T; G_a, 0][x; \mu] = [-q; h_a]` is solved (least
-    squares); its x replaces the given one only if it is feasible and its
-    cost is not higher.
+    Rows within ``guess_tolerance`` of their bound (or within twice the
+    largest violation of x, if larger) start as active; each round
+    solves the KKT system :math:`[P, G_a^T; G_a, 0][x; \mu] = [-q; h_a]`
+    (least squares), adds the most violated row or drops the row with the most
+    negative multiplier, and stops when the point is primal and dual feasible.
+    The refined point replaces x only if it is feasible and no costlier.
     """
     n = q.shape[0]
-    slack = h - G @ x
-    active = slack < 1e-7 * (1.0 + np.abs(h))
-    G_a = G[active]
-    m_a = G_a.shape[0]
-    K = np.block([[P, G_a.T], [G_a, np.zeros((m_a, m_a))]])
-    rhs = np.concatenate([-q, h[active]])
-    try:
-        x_p = np.linalg.lstsq(K, rhs, rcond=None)[0][:n]
-    except np.linalg.LinAlgError:
-        return x
-    if not np.all(np.isfinite(x_p)) or np.any(G @ x_p > h + 1e-12 * (1.0 + np.abs(h))):
-        return x
+    scale = 1.0 + np.abs(h)
+    slack = (h - G @ x) / scale
+    tolerance = max(guess_tolerance, -2.0 * float(np.min(slack, initial=0.0)))
+    active = slack < tolerance
+    rounds = 2 * n + 5 if rounds is None else rounds
+    best = x
 
     def cost(y: np.ndarray) -> float:
         return float(0.5 * y @ P @ y + q @ y)
 
+    for _ in range(rounds):
+        index = np.flatnonzero(active)
+        G_a = G[index]
+        m_a = len(index)
+        K = np.block([[P, G_a.T], [G_a, np.zeros((m_a, m_a))]])
+        rhs = np.concatenate([-q, h[index]])
+        try:
+            solution = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        except np.linalg.LinAlgError:
+            break
+        x_p, mu = solution[:n], solution[n:]
+        if not np.all(np.isfinite(solution)):
+            break
+        excess = (G @ x_p - h) / scale
+        if np.any(excess > 1e-12):
+            active[int(np.argmax(excess))] = True
+            continue
+        if m_a and np.min(mu) < -1e-9 * (1.0 + np.max(np.abs(mu))):
+            active[index[int(np.argmin(mu))]] = False
+            continue
+        best = x_p
+        break
+    if best is x:
+        return x
     c_x = cost(x)
-    return x_p if cost(x_p) <= c_x + 1e-12 * (1.0 + abs(c_x)) else x
+    feasible_x = bool(np.all(G @ x <= h + 1e-9 * scale))
+    if not feasible_x or cost(best) <= c_x + 1e-9 * (1.0 + abs(c_x)):
+        return best
+    return x
 
 
 def available_solvers() -> list[str]:
@@ -95,13 +135,22 @@ class QPBackend:
 
     Args:
         solver: Any name in :func:`available_solvers`; ``"proxqp"`` by default.
+        fallback: If the solver fails on a problem, try :data:`FALLBACK_SOLVERS`
+            before raising (counted in ``fallback_count``). ADMM (osqp) can stall
+            on the degenerate lower levels of a hierarchy, whose feasible set
+            may have no interior.
         **options: Solver options, overriding :data:`DEFAULT_OPTIONS`.
 
     Raises:
         ControllerDefinitionError: if the solver is not installed.
     """
 
-    def __init__(self, solver: str = "proxqp", **options: Any) -> None:
+    def __init__(
+        self,
+        solver: str = "proxqp",
+        fallback: bool = True,
+        **options: Any,
+    ) -> None:
         if solver not in qpsolvers.available_solvers:
             raise ControllerDefinitionError(
                 f"QP solver {solver!r} is not available; installed: "
@@ -112,6 +161,21 @@ class QPBackend:
         self._warm: dict[object, np.ndarray] = {}
         self._proxqp: dict[object, Any] = {}
         self.calls = 0  # QPs solved (for benchmarks)
+        self.fallback_count = 0  # QPs the fallback solvers had to solve
+        self.fallback_solvers = (
+            [
+                s
+                for s in FALLBACK_SOLVERS
+                if s != solver and s in qpsolvers.available_solvers
+            ]
+            if fallback
+            else []
+        )
+
+    def _options(self, solver: str) -> dict[str, Any]:
+        return (
+            self.options if solver == self.solver else DEFAULT_OPTIONS.get(solver, {})
+        )
 
     def solve(
         self,
@@ -138,24 +202,43 @@ class QPBackend:
             )
         G, h = G[~empty] / norms[~empty, None], h[~empty] / norms[~empty]
         try:
-            if self.solver == "proxqp":
+            x = self._solve_with(self.solver, P, q, G, h, key)
+        except QPBackendError as error:
+            for other in self.fallback_solvers:
+                try:
+                    x = self._solve_with(other, P, q, G, h, key)
+                except QPBackendError:
+                    continue
+                self.fallback_count += 1
+                logger.debug("%s; solved by the fallback %s", error, other)
+                break
+            else:
+                raise
+        self._warm[key] = x
+        return x
+
+    def _solve_with(
+        self,
+        solver: str,
+        P: np.ndarray,
+        q: np.ndarray,
+        G: np.ndarray,
+        h: np.ndarray,
+        key: object,
+    ) -> np.ndarray:
+        n = q.shape[0]
+        try:
+            if solver == "proxqp":
                 x, found = self._solve_proxqp(P, q, G, h, key)
             else:
-                x, found = self._solve_qpsolvers(P, q, G, h, key)
-        except QPBackendError:
-            raise
+                x, found = self._solve_qpsolvers(solver, P, q, G, h, key)
         except Exception as exc:  # a solver crash is reported, never propagated raw
-            raise QPBackendError(f"{self.solver} failed: {exc}") from exc
+            raise QPBackendError(f"{solver} failed: {exc}") from exc
         if x is None or x.shape != (n,) or not np.all(np.isfinite(x)):
-            raise QPBackendError(
-                f"{self.solver} found no solution (infeasible or failed)"
-            )
-        if not found and np.any(G @ x > h + ACCEPT_TOLERANCE * (1.0 + np.abs(h))):
-            raise QPBackendError(
-                f"{self.solver} found no solution (infeasible or failed)"
-            )
+            raise QPBackendError(f"{solver} found no solution (infeasible or failed)")
         x = polish(P, q, G, h, x)
-        self._warm[key] = x
+        if not found and np.any(G @ x > h + ACCEPT_TOLERANCE * (1.0 + np.abs(h))):
+            raise QPBackendError(f"{solver} found no solution (infeasible or failed)")
         return x
 
     def _solve_proxqp(
@@ -171,7 +254,7 @@ class QPBackend:
         bounds = (lower, h) if m else (None, None)
         if qp is None:
             qp = proxsuite.proxqp.dense.QP(n, 0, m)
-            for name, value in self.options.items():
+            for name, value in self._options("proxqp").items():
                 setattr(qp.settings, name, value)
             qp.init(P, q, None, None, G_in, *bounds)
             qp.solve()
@@ -189,22 +272,30 @@ class QPBackend:
         return x, status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 
     def _solve_qpsolvers(
-        self, P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, key: object
+        self,
+        solver: str,
+        P: np.ndarray,
+        q: np.ndarray,
+        G: np.ndarray,
+        h: np.ndarray,
+        key: object,
     ) -> tuple[np.ndarray | None, bool]:
         n = q.shape[0]
         warm = self._warm.get(key)
         initvals = warm if warm is not None and warm.shape == (n,) else None
+        if solver not in WARM_STARTED:
+            initvals = None
         G_opt: Any = G if G.shape[0] else None
         h_opt = h if G.shape[0] else None
         P_in: Any = P
-        if self.solver in _SPARSE_SOLVERS:
+        if solver in _SPARSE_SOLVERS:
             P_in = sp.csc_matrix(P)
             G_opt = None if G_opt is None else sp.csc_matrix(G_opt)
         problem = qpsolvers.Problem(P_in, q, G_opt, h_opt)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             solution = qpsolvers.solve_problem(
-                problem, solver=self.solver, initvals=initvals, **self.options
+                problem, solver=solver, initvals=initvals, **self._options(solver)
             )
         x = None if solution.x is None else np.asarray(solution.x, dtype=float)
         return x, bool(solution.found)
