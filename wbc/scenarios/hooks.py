@@ -25,7 +25,7 @@ from wbc.controllers.command import Status
 from wbc.mission.adaptation import TrajectoryAdaptation
 from wbc.model.robot_state import RobotState
 from wbc.simulation.runner import EpisodeHook, Tick
-from wbc.trajectories import TimeScaling, Trajectory
+from wbc.trajectories import TimeScaling, Trajectory, TrajectorySample
 
 TrajectorySource = Trajectory | Callable[[RobotState], Trajectory]
 
@@ -42,6 +42,10 @@ class TrajectoryFollower(EpisodeHook):
             task's name.
         final_marker: Also draw the trajectory's end point as
             ``target/<label>_goal``.
+        apply: ``apply(sample)`` sets the task's target from a
+            :class:`~wbc.trajectories.TrajectorySample`; default
+            ``task.set_target(sample.pose, sample.velocity, sample.acceleration)``
+            (see :func:`platform_target` for a platform task).
 
     Attributes:
         clock: The running clock, None before the task is first weighted.
@@ -54,13 +58,18 @@ class TrajectoryFollower(EpisodeHook):
         adaptation: TrajectoryAdaptation | None = None,
         label: str | None = None,
         final_marker: bool = False,
+        apply: Callable[[TrajectorySample], None] | None = None,
     ) -> None:
         self.task = task
+        self.apply = apply or self._set_frame_target
         self.source = trajectory
         self.adaptation = adaptation
         self.label = label or str(task.name)
         self.final_marker = final_marker
         self.reset(None)
+
+    def _set_frame_target(self, sample: TrajectorySample) -> None:
+        self.task.set_target(sample.pose, sample.velocity, sample.acceleration)
 
     def reset(self, state: RobotState | None) -> None:
         """Forget the clock (the trajectory is rebuilt on first use).
@@ -73,7 +82,7 @@ class TrajectoryFollower(EpisodeHook):
         self._goal = np.full(3, np.nan)
         self._weighted = False
         frame = getattr(self.task, "frame_index", None)
-        if state is not None and frame is not None:
+        if state is not None and frame is not None and apply_is_default(self):
             pose = state.frame_placement(frame)
             self.task.set_target(pin.SE3(pose))
             self._point = np.array(pose.translation)
@@ -115,7 +124,7 @@ class TrajectoryFollower(EpisodeHook):
         if self.clock is None:
             return
         sample = self.clock.sample()
-        self.task.set_target(sample.pose, sample.velocity, sample.acceleration)
+        self.apply(sample)
         self._point = np.array(sample.position)
 
     def after_control(self, tick: Tick, status: Status) -> None:
@@ -132,6 +141,32 @@ class TrajectoryFollower(EpisodeHook):
 
     def __repr__(self) -> str:
         return f"TrajectoryFollower({self.label!r}, clock={self.clock!r})"
+
+
+def apply_is_default(follower: TrajectoryFollower) -> bool:
+    """True if the follower sets a frame task's target (no custom ``apply``)."""
+    return getattr(follower.apply, "__func__", None) is (
+        TrajectoryFollower._set_frame_target
+    )
+
+
+def platform_target(task: Any) -> Callable[[TrajectorySample], None]:
+    r"""``apply`` for a :class:`~wbc.tasks.PlatformTask` following a trajectory.
+
+    The sample's position gives (x, y), its rotation the heading
+    :math:`\theta = \mathrm{atan2}(R_{10}, R_{00})`, its linear and angular
+    velocity the feed-forward :math:`(\dot x, \dot y, \dot\theta)`.
+    """
+
+    def apply(sample: TrajectorySample) -> None:
+        R = sample.rotation
+        theta = float(np.arctan2(R[1, 0], R[0, 0]))
+        v, w = sample.linear_velocity, sample.angular_velocity
+        task.set_target(
+            [sample.position[0], sample.position[1], theta], [v[0], v[1], w[2]]
+        )
+
+    return apply
 
 
 class HookGroup(EpisodeHook):

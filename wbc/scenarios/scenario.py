@@ -171,7 +171,7 @@ class Scenario:
         episode.metadata.update(scenario=self.name, quick=quick, params=merged)
         return episode
 
-    def run(
+    def simulate(
         self,
         controller: str = "closed_form",
         level: str | None = None,
@@ -181,8 +181,8 @@ class Scenario:
         progress: ProgressCallback | None = None,
         live: Any = None,
         **params: Any,
-    ) -> SimulationLog:
-        """Run the scenario under one controller and return the log.
+    ) -> ScenarioRun:
+        """Run the scenario under one controller; return the episode and its log.
 
         Args:
             controller: Controller name.
@@ -221,4 +221,47 @@ class Scenario:
             controller_options=options,
             label=f"{controller}/{level}",
         )
-        return log
+        return ScenarioRun(self, episode, log)
+
+    def run(
+        self,
+        controller: str = "closed_form",
+        level: str | None = None,
+        quick: bool = False,
+        duration: float | None = None,
+        controller_options: Mapping[str, Any] | None = None,
+        progress: ProgressCallback | None = None,
+        live: Any = None,
+        **params: Any,
+    ) -> SimulationLog:
+        """Like :meth:`simulate`, returning only the log."""
+        return self.simulate(
+            controller,
+            level,
+            quick,
+            duration,
+            controller_options,
+            progress,
+            live,
+            **params,
+        ).log
+
+
+@dataclass(frozen=True)
+class ScenarioRun:
+    """One run of a scenario.
+
+    Attributes:
+        scenario: The scenario.
+        episode: The episode that ran (robot, environment, mission).
+        log: Its log.
+    """
+
+    scenario: Scenario
+    episode: Episode
+    log: SimulationLog
+
+    @property
+    def label(self) -> str:
+        """``"<controller>/<level>"``."""
+        return str(self.log.metadata.get("label", ""))

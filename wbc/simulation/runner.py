@@ -30,8 +30,9 @@ torque level), ``motor_command`` (the motors' share: :math:`M(q)u` or Γ),
 ``solve_time`` [s], ``message``, ``mode``, ``beta``, ``active_constraints``,
 ``task_error/<name>`` (error norm of each non-potential task while weighted,
 NaN otherwise), ``tracking_error`` [m] (position error of the active mode's
-tracked task), ``rate`` (trajectory speed ratio), ``contact_force`` (3,) [N],
-``contact_point`` (3,) [m], ``min_obstacle_distance`` [m] (NaN without
+tracked task), ``rate`` (trajectory speed ratio), ``contact_force`` (3,) [N] and
+``contact_point`` (3,) [m] (when the environment has contact surfaces),
+``min_obstacle_distance`` [m] (NaN without
 obstacles), ``target/<name>`` (3,) [m].
 """
 
@@ -299,6 +300,7 @@ def run_episode(
         if callable(getattr(task, "set_measured_force", None))
         and getattr(task, "surface_point", None) is None
     ]
+    has_contact = bool(environment.surfaces) or episode.contact_frame is not None
     log = SimulationLog(robot_name=robot.name, dt=dt)
     log.metadata.update(episode.metadata)
     controller_label = repr(controller) if isinstance(controller, Controller) else ""
@@ -323,7 +325,10 @@ def run_episode(
         if episode.contact_frame is not None:
             point = state.frame_placement(episode.contact_frame).translation
         for task in force_tasks:
-            task.set_measured_force(float(force @ task.normal))
+            if callable(getattr(task, "set_measured_wrench", None)):
+                task.set_measured_wrench(force)
+            else:
+                task.set_measured_force(float(force @ task.normal))
         distance = math.nan
         if episode.distances is not None:
             pairs = episode.distances.compute(state)
@@ -409,12 +414,13 @@ def run_episode(
             "rate": (
                 1.0 if episode.adaptation is None else float(episode.adaptation.rate)
             ),
-            "contact_force": force,
             "min_obstacle_distance": distance,
         }
+        if has_contact:
+            row["contact_force"] = force
         if level == "torque":
             row["motor_torque"] = motor_command
-        if point is not None or episode.contact_frame is not None:
+        if has_contact:
             row["contact_point"] = (
                 np.asarray(point, dtype=float) if point is not None else np.zeros(3)
             )
