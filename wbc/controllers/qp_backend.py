@@ -46,7 +46,8 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
         "check_duality_gap": True,  # without it warm starts stop at wrong points
         "eps_duality_gap_abs": 1e-9,
         "eps_duality_gap_rel": 0.0,
-        "max_iter": 1000,
+        "max_iter": 200,  # bounded work; a not-converged point is polished
+        "max_iter_in": 50,
     },
     "osqp": {  # ADMM stalls at tight tolerances here; polishing gives the rest
         "eps_abs": 1e-5,
@@ -267,9 +268,11 @@ class QPBackend:
         else:
             qp.update(P, q, None, None, G_in, *bounds, update_preconditioner=True)
             qp.solve()
-        status = qp.results.info.status
+        solved = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         x = np.array(qp.results.x, dtype=float)
-        return x, status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        if not solved:  # never warm-start from a failed result
+            del self._proxqp[cache_key]
+        return x, solved
 
     def _solve_qpsolvers(
         self,
