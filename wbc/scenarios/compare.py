@@ -9,8 +9,10 @@ robot's rated motor limits); nothing is typed in. Per run:
   ticks where a tracked task is active;
 - **completion** [s]: time of the last transition, when completed;
 - **motor excess** [%]: :math:`100\max(0, \max_{t,i} \max(|\dot q_i|/\dot
-  q_{max,i}, |\Gamma_i|/\Gamma_{max,i}) - 1)` over the rated limits (0: every
-  limit held);
+  q_{max,i}, |\Gamma_i|/\Gamma_{max,i}) - 1)` over the rated limits, with the
+  commanded rates (velocity level) or commanded torques and measured rates
+  (torque level): 0 when the controller never asked for more than a motor
+  can give;
 - **joint margin** [%]: the smallest distance of an arm joint to one of its
   limits, in percent of its range (negative: a limit was crossed);
 - **obstacle distance** [m]: the smallest robot–obstacle distance (``—``
@@ -111,12 +113,20 @@ def _nan_stat(values: np.ndarray, fn: Any) -> float:
 
 
 def motor_usage(log: SimulationLog, robot: MobileManipulator) -> np.ndarray:
-    """Per tick, the largest motor rate or torque over its rated limit, (T,)."""
-    usage = np.abs(log.array("motor_rate")) / robot.motor_velocity_limit
-    if "motor_torque" in log:
+    """Per tick, the largest motor demand over its rated limit, (T,).
+
+    Velocity level: the commanded motor rates (``motor_command``) over the
+    rated speeds. Torque level: the commanded torques over the rated torques,
+    and the motors' rates (``motor_rate``) over the rated speeds. Commands are
+    what the controller asked for, before any actuator saturation.
+    """
+    if log.metadata.get("level") == "torque":
         usage = np.maximum(
-            usage, np.abs(log.array("motor_torque")) / robot.motor_torque_limit
+            np.abs(log.array("motor_command")) / robot.motor_torque_limit,
+            np.abs(log.array("motor_rate")) / robot.motor_velocity_limit,
         )
+    else:
+        usage = np.abs(log.array("motor_command")) / robot.motor_velocity_limit
     return np.max(usage, axis=1)
 
 

@@ -24,6 +24,7 @@ import pinocchio as pin
 from wbc.controllers.command import Status
 from wbc.mission.adaptation import TrajectoryAdaptation
 from wbc.model.robot_state import RobotState
+from wbc.simulation.log import SimulationLog
 from wbc.simulation.runner import EpisodeHook, Tick
 from wbc.trajectories import TimeScaling, Trajectory, TrajectorySample
 
@@ -200,3 +201,15 @@ class HookGroup(EpisodeHook):
         for hook in self.hooks:
             out.update(hook.targets())
         return out
+
+    def extras(self) -> Mapping[str, Any]:
+        """Every hook's extra values."""
+        out: dict[str, Any] = {}
+        for hook in self.hooks:
+            out.update(hook.extras())
+        return out
+
+    def finish(self, log: SimulationLog) -> None:
+        """Every hook's :meth:`finish`."""
+        for hook in self.hooks:
+            hook.finish(log)

@@ -25,8 +25,9 @@ early with ``metadata["diverged"] = True``.
 
 Log keys, per tick (see :class:`~wbc.simulation.log.SimulationLog`): ``t``,
 ``q``, ``u``, ``command`` (u [rad/s, m/s] at velocity level, Γ [N·m, N] at
-torque level), ``motor_command`` (the motors' share: :math:`M(q)u` or Γ),
-``motor_rate``, ``motor_torque`` (torque level), ``alpha_s``, ``ok``,
+torque level, as the controller asked), ``motor_command`` (the motors'
+share of it: :math:`M(q)u` or Γ), ``motor_rate`` (the rates the motors ran
+at), ``motor_torque`` (torque level: the torques applied), ``alpha_s``, ``ok``,
 ``solve_time`` [s], ``message``, ``mode``, ``beta``, ``active_constraints``,
 ``task_error/<name>`` (error norm of each non-potential task while weighted,
 NaN otherwise), ``tracking_error`` [m] (position error of the active mode's
@@ -115,6 +116,13 @@ class EpisodeHook:
         """Points to log as ``target/<name>`` [m], (3,) each; same keys every tick."""
         return {}
 
+    def extras(self) -> Mapping[str, Any]:
+        """Other values to log this tick, by key; same keys every tick."""
+        return {}
+
+    def finish(self, log: SimulationLog) -> None:  # noqa: B027 (optional hook)
+        """Called once at the end of the run with its log."""
+
 
 @dataclass
 class Episode:
@@ -132,6 +140,12 @@ class Episode:
         success_modes: Terminal modes that mean the mission was completed;
             empty: any terminal mode.
         contact_frame: Robot frame whose contact force is drawn, or None.
+        actuator_saturation: The simulated motors cannot exceed their rated
+            limits: at velocity level the command is scaled down uniformly,
+            :math:`u \leftarrow u / \max(1, \max_i |M_i u| / \dot q_{max,i})`
+            (its direction kept), at torque level each torque is clipped to
+            :math:`\pm\Gamma_{max,i}`. The log's ``command`` and
+            ``motor_command`` keep what the controller asked for.
         distances: Robot bodies against the obstacles, for
             ``min_obstacle_distance``; None: no obstacle.
         metadata: Copied into the log's metadata.
@@ -146,6 +160,7 @@ class Episode:
     tracked_tasks: tuple[str, ...] = ()
     success_modes: tuple[str, ...] = ()
     contact_frame: str | None = None
+    actuator_saturation: bool = False
     distances: DistanceModel | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
 
@@ -385,14 +400,21 @@ def run_episode(
 
         M = state.motor_rate_map  # (n_motors, nu)
         if level == "velocity":
-            u_cmd = blended
-            command_vector = u_cmd
-            motor_command = M @ u_cmd
-            motor_rate = motor_command
+            command_vector = blended
+            motor_command = M @ blended
+            applied = blended
+            if episode.actuator_saturation:
+                usage = np.max(np.abs(motor_command) / robot.motor_velocity_limit)
+                if np.isfinite(usage) and usage > 1.0:
+                    applied = blended / usage
+            motor_rate = M @ applied
         else:
-            torque = blended[robot.nu :]
-            command_vector = torque
-            motor_command = torque
+            command_vector = blended[robot.nu :]
+            motor_command = command_vector
+            applied = command_vector
+            if episode.actuator_saturation:
+                limit = robot.motor_torque_limit
+                applied = np.clip(command_vector, -limit, limit)
             motor_rate = state.motor_rates
         row: dict[str, Any] = {
             "t": t,
@@ -419,7 +441,7 @@ def run_episode(
         if has_contact:
             row["contact_force"] = force
         if level == "torque":
-            row["motor_torque"] = motor_command
+            row["motor_torque"] = applied
         if has_contact:
             row["contact_point"] = (
                 np.asarray(point, dtype=float) if point is not None else np.zeros(3)
@@ -433,6 +455,7 @@ def run_episode(
             )
         for name, position in hook.targets().items():
             row[f"target/{name}"] = np.asarray(position, dtype=float)
+        row.update(hook.extras())
         log.record(**row)
 
         if live is not None and k % live_every == 0:
@@ -444,9 +467,9 @@ def run_episode(
         if progress is not None and k % progress_every == 0:
             progress(t, duration)
         if level == "velocity":
-            sim.step(u_cmd)
+            sim.step(applied)
         else:
-            sim.step(blended[robot.nu :])
+            sim.step(applied)
         if output.finished and finished_at is None:
             finished_at = t
         if finished_at is not None and t - finished_at >= linger - 1e-12:
@@ -478,4 +501,5 @@ def run_episode(
     )
     if episode.contact_frame is not None:
         log.metadata.setdefault("contact_frame", episode.contact_frame)
+    hook.finish(log)
     return log
