@@ -9,8 +9,10 @@ Each controller level is
 The unconstrained minimiser (an SVD) is tried first: if it satisfies the
 inequalities it is the answer, exact to rounding (this is what makes the QP
 controllers equal to the closed form when no limit is active). Otherwise the
-QP goes to the backend. The damping :math:`\lambda` grows near singularities
-only (Nakamura–Chiaverini):
+QP goes to the backend; if the backend fails on a level whose current point
+is feasible (always so below the first level of a hierarchy),
+:func:`primal_active_set` solves it from that point. The damping
+:math:`\lambda` grows near singularities only (Nakamura–Chiaverini):
 :math:`\lambda^2 = \lambda_{max}^2(1 - (\sigma_{min}/\sigma_0)^2)` when
 :math:`\sigma_{min} < \sigma_0`, else 0.
 
@@ -22,6 +24,7 @@ rest is feasible.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -30,6 +33,8 @@ import numpy as np
 from wbc.constraints.constraint import Constraint
 from wbc.controllers.qp_backend import QPBackend
 from wbc.exceptions import QPBackendError
+
+logger = logging.getLogger(__name__)
 
 FEASIBILITY_TOLERANCE = 1e-10  # [unit of h] accepted excess of G z over h
 QP_REGULARIZATION = 1e-12  # added to the Hessian diagonal of every QP
@@ -93,7 +98,73 @@ def solve_constrained(
     weight = damping2 + QP_REGULARIZATION
     P = A.T @ A + weight * np.eye(n)
     q = -(A.T @ r) - weight * c
-    return SolveResult(backend.solve(P, q, G, h, key=key), used_qp=True)
+    try:
+        return SolveResult(backend.solve(P, q, G, h, key=key), used_qp=True)
+    except QPBackendError:
+        if np.any(h < -FEASIBILITY_TOLERANCE * (1.0 + np.abs(h))):
+            raise  # z = 0 is not feasible either: let the caller relax
+        logger.debug("QP backend failed on a feasible level; primal active set")
+        return SolveResult(primal_active_set(P, q, G, h, np.zeros(n)), used_qp=True)
+
+
+def primal_active_set(
+    P: np.ndarray,
+    q: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    x0: np.ndarray,
+    max_iterations: int | None = None,
+) -> np.ndarray:
+    r"""Primal active-set method from a feasible point (Nocedal–Wright, alg. 16.3).
+
+    :math:`\min \tfrac12 x^TPx + q^Tx` s.t. :math:`Gx \le h`. Every iterate
+    stays feasible, so stopping early (iteration cap, degeneracy) still returns
+    a feasible point no worse than ``x0``. Used when the QP backend fails on a
+    level whose current point is feasible.
+    """
+    n, m = q.shape[0], G.shape[0]
+    norms = np.linalg.norm(G, axis=1)
+    keep = norms > 1e-12
+    G, h = G[keep] / norms[keep, None], h[keep] / norms[keep]
+    m = G.shape[0]
+    x = np.array(x0, dtype=float)
+    working = [int(i) for i in np.flatnonzero(G @ x >= h - 1e-12)]
+    # keep a linearly independent working set
+    independent: list[int] = []
+    for i in working:
+        rows = G[independent + [i]]
+        if np.linalg.matrix_rank(rows, tol=1e-10) == len(independent) + 1:
+            independent.append(i)
+    working = independent
+    limit = max_iterations or 10 * (n + m) + 20
+    for _ in range(limit):
+        G_w = G[working]
+        k = len(working)
+        K = np.block([[P, G_w.T], [G_w, np.zeros((k, k))]])
+        rhs = np.concatenate([-(P @ x + q), np.zeros(k)])
+        solution = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        p, mu = solution[:n], solution[n:]
+        gradient = P @ x + q
+        decrease = -(gradient @ p + 0.5 * p @ P @ p)  # of the cost along p
+        cost = 0.5 * x @ P @ x + q @ x
+        if decrease <= 1e-13 * (1.0 + abs(cost)):  # stationary on the working set
+            if k == 0 or np.min(mu) >= -1e-10 * (1.0 + np.max(np.abs(mu))):
+                return x
+            working.pop(int(np.argmin(mu)))
+            continue
+        rate = G @ p
+        slack = h - G @ x
+        alpha, blocking = 1.0, -1
+        threshold = 1e-12 * np.linalg.norm(p)
+        candidates = [i for i in range(m) if i not in working and rate[i] > threshold]
+        for i in candidates:
+            step = max(slack[i], 0.0) / rate[i]
+            if step < alpha:
+                alpha, blocking = step, i
+        x = x + alpha * p
+        if blocking >= 0:
+            working.append(blocking)
+    return x
 
 
 @dataclass
