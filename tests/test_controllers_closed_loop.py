@@ -112,3 +112,40 @@ def test_closed_form_reaches_beyond_the_arm(robot, level):
     )
     assert errors[-1] < TOLERANCE
     assert worst_rate <= 1e-7
+
+
+def test_obstacle_damper_keeps_the_hand_off_an_obstacle_in_the_way():
+    """The straight path to the target crosses a ball: the hand goes around it."""
+    from conftest import make_test_robot
+
+    from wbc.constraints import ObstacleAvoidance
+    from wbc.tasks import Obstacle, RobotBody
+
+    robot = make_test_robot(3, 0)
+    q = arm_home(robot)
+    start = RobotState(robot, q).frame_placement("ee").translation
+    target = start + np.array([0.0, 0.6, 0.0])
+    ball = Obstacle.sphere(0.08, start + np.array([0.0, 0.3, 0.02]), name="ball")
+    hand = RobotBody("ee", radius=0.04)
+    damper = ObstacleAvoidance(
+        robot, [hand], [ball], safety_distance=0.02, influence_distance=0.2, gain=5.0
+    )
+    tasks = [
+        FrameTask(robot, "ee", target, axes="position", gain=2.0),
+        PostureTask(robot, target=robot.arm_positions(q), priority=1),
+    ]
+    constraints = [MotorVelocityLimit(robot), JointPositionLimit(robot), damper]
+    controller = HierarchicalQPController()
+    u = np.zeros(robot.nu)
+    closest, active = np.inf, 0
+    for _ in range(500):
+        state = RobotState(robot, q, u)
+        closest = min(closest, damper.distances.compute(state)[0].distance)
+        command, status = controller.compute_command(state, tasks, constraints, DT)
+        assert status.ok, status.message
+        active += "obstacle_avoidance" in status.active_constraints
+        u = command.u
+        q = pin.integrate(robot.model, q, state.S @ u * DT)
+    assert active > 10
+    assert closest >= 0.02 - 1e-3  # first order in dt: a small overshoot at most
+    assert np.linalg.norm(tasks[0].compute_error(RobotState(robot, q))) < 1e-2
