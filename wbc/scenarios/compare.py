@@ -323,6 +323,7 @@ def compare(
     controller_options: Mapping[str, Mapping[str, Any]] | None = None,
     progress: ProgressCallback | None = None,
     on_run: Any = None,
+    steps: int | None = None,
     **params: Any,
 ) -> Comparison:
     """Run ``scenario`` under several controllers, tabulate, write the files.
@@ -341,6 +342,7 @@ def compare(
         progress: ``progress(t, t_end)`` for each run.
         on_run: Called as ``on_run(index, count, controller, level)`` before
             each run (for a progress display).
+        steps: Run at most this many control ticks (overrides ``duration``).
         **params: Scenario tunables.
 
     Raises:
@@ -361,6 +363,7 @@ def compare(
                 duration=duration,
                 controller_options=options.get(name),
                 progress=progress,
+                steps=steps,
                 **params,
             )
         )

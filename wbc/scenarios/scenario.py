@@ -12,7 +12,7 @@ Controllers are chosen by name (:data:`CONTROLLER_NAMES`) and built by
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -78,6 +78,20 @@ def make_controller(name: str, level: str = "velocity", **options: Any) -> Contr
         raise ControllerDefinitionError(f"{name}: {exc}") from exc
 
 
+def _unsupported(
+    kind: type[NameNotFound], name: str, supported: Sequence[str], scenario: Scenario
+) -> NameNotFound:
+    """A not-found error that says when the name exists but this scenario lacks it."""
+    error = kind(name, supported)
+    known = CONTROLLER_NAMES if kind is ControllerNotFound else LEVELS
+    if name in known:
+        error.args = (
+            f"scenario {scenario.name!r} does not support {kind.kind} {name!r} "
+            f"(supported: {', '.join(supported)})",
+        )
+    return error
+
+
 BuildFunction = Callable[..., Episode]
 
 
@@ -141,9 +155,9 @@ class Scenario:
             LevelNotFound: for a level the scenario does not support.
         """
         if controller is not None and controller not in self.controllers:
-            raise ControllerNotFound(controller, self.controllers)
+            raise _unsupported(ControllerNotFound, controller, self.controllers, self)
         if level is not None and level not in self.levels:
-            raise LevelNotFound(level, self.levels)
+            raise _unsupported(LevelNotFound, level, self.levels, self)
 
     def load_robot(self) -> MobileManipulator:
         """The scenario's preset robot (cached)."""
@@ -180,6 +194,7 @@ class Scenario:
         controller_options: Mapping[str, Any] | None = None,
         progress: ProgressCallback | None = None,
         live: Any = None,
+        steps: int | None = None,
         **params: Any,
     ) -> ScenarioRun:
         """Run the scenario under one controller; return the episode and its log.
@@ -192,6 +207,8 @@ class Scenario:
             controller_options: Passed to :func:`make_controller`.
             progress: ``progress(t, t_end)`` callback.
             live: A live view (``update(q, targets=...)``).
+            steps: Run at most this many control ticks (overrides
+                ``duration``).
             **params: Scenario tunables (see :attr:`params`).
 
         Raises:
@@ -204,6 +221,8 @@ class Scenario:
         make_controller(controller, level, **options)  # fail early on bad options
         episode = self.episode(level=level, quick=quick, **params)
         timing = self.timing[level]
+        if steps is not None:
+            duration = max(int(steps), 1) * timing.dt
         if duration is None:
             duration = self.quick_duration if quick else self.duration
         log = run_episode(

@@ -261,7 +261,8 @@ def run_episode(
         dt: Control period [s].
         duration: Longest simulated time [s].
         substeps: Simulator steps per control period (torque level).
-        progress: Called as ``progress(t, t_end)`` about 100 times.
+        progress: Called as ``progress(t, t_end)`` about 100 times, and
+            once at the end as ``progress(t, t)`` with the time reached.
         live: An object with ``update(q, targets=...)`` (a
             :class:`~wbc.visualization.LiveView`), updated at 25 Hz of
             simulated time.
@@ -474,8 +475,9 @@ def run_episode(
             finished_at = t
         if finished_at is not None and t - finished_at >= linger - 1e-12:
             break
-    if progress is not None:
-        progress(min((k + 1) * dt, duration), duration)
+    if progress is not None:  # the run is over: full bar at the time reached
+        t_last = min((k + 1) * dt, duration)
+        progress(t_last, t_last)
 
     log.events = [tuple(event) for event in mission.events]  # type: ignore[misc]
     success = set(episode.success_modes)
