@@ -118,8 +118,9 @@ def primal_active_set(
     r"""Primal active-set method from a feasible point (Nocedal–Wright, alg. 16.3).
 
     :math:`\min \tfrac12 x^TPx + q^Tx` s.t. :math:`Gx \le h`. Every iterate
-    stays feasible, so stopping early (iteration cap, degeneracy) still returns
-    a feasible point no worse than ``x0``. Used when the QP backend fails on a
+    stays feasible, so stopping early (at ``max_iterations``, default 4n + 40)
+    still returns a feasible point no worse than ``x0``; Bland's rule after
+    degenerate steps prevents cycling. Used when the QP backend fails on a
     level whose current point is feasible.
     """
     n, m = q.shape[0], G.shape[0]
@@ -136,7 +137,8 @@ def primal_active_set(
         if np.linalg.matrix_rank(rows, tol=1e-10) == len(independent) + 1:
             independent.append(i)
     working = independent
-    limit = max_iterations or 10 * (n + m) + 20
+    limit = max_iterations or 4 * n + 40
+    degenerate = False  # last step was of length 0: use Bland's rule (no cycling)
     for _ in range(limit):
         G_w = G[working]
         k = len(working)
@@ -148,9 +150,14 @@ def primal_active_set(
         decrease = -(gradient @ p + 0.5 * p @ P @ p)  # of the cost along p
         cost = 0.5 * x @ P @ x + q @ x
         if decrease <= 1e-13 * (1.0 + abs(cost)):  # stationary on the working set
-            if k == 0 or np.min(mu) >= -1e-10 * (1.0 + np.max(np.abs(mu))):
+            tolerance = -1e-10 * (1.0 + np.max(np.abs(mu), initial=0.0))
+            if k == 0 or np.min(mu) >= tolerance:
                 return x
-            working.pop(int(np.argmin(mu)))
+            negative = np.flatnonzero(mu < tolerance)
+            if degenerate:  # smallest row index among the negative multipliers
+                working.pop(int(negative[np.argmin(np.array(working)[negative])]))
+            else:
+                working.pop(int(np.argmin(mu)))
             continue
         rate = G @ p
         slack = h - G @ x
@@ -162,6 +169,7 @@ def primal_active_set(
             if step < alpha:
                 alpha, blocking = step, i
         x = x + alpha * p
+        degenerate = alpha <= 0.0
         if blocking >= 0:
             working.append(blocking)
     return x

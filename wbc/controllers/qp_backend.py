@@ -57,8 +57,12 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
         "polish_refine_iter": 10,
         "verbose": False,
     },
-    "daqp": {"primal_tol": 1e-10, "dual_tol": 1e-10},
+    "daqp": {"primal_tol": 1e-9},
 }
+RETRY_OPTIONS: dict[str, list[dict[str, Any]]] = {
+    "daqp": [{}],  # daqp's own defaults (primal_tol 1e-6) succeed where 1e-9 fails
+}
+FOUND_TOLERANCE = 1e-7  # a "found" x may exceed a (unit-norm) row by this, no more
 FALLBACK_SOLVERS = ("daqp", "proxqp")  # tried, in order, when the solver fails
 WARM_STARTED = {"proxqp", "qpoases", "quadprog"}  # a primal guess helps these
 ACCEPT_TOLERANCE = 1e-9  # a not-"found" x within this of every bound is accepted
@@ -73,7 +77,7 @@ def polish(
     h: np.ndarray,
     x: np.ndarray,
     guess_tolerance: float = 1e-5,
-    rounds: int | None = None,
+    rounds: int = 8,
 ) -> np.ndarray:
     r"""Refine an approximate solution by a few active-set steps (exact to rounding).
 
@@ -89,7 +93,6 @@ def polish(
     slack = (h - G @ x) / scale
     tolerance = max(guess_tolerance, -2.0 * float(np.min(slack, initial=0.0)))
     active = slack < tolerance
-    rounds = 2 * n + 5 if rounds is None else rounds
     best = x
 
     def cost(y: np.ndarray) -> float:
@@ -228,19 +231,22 @@ class QPBackend:
         key: object,
     ) -> np.ndarray:
         n = q.shape[0]
-        try:
-            if solver == "proxqp":
-                x, found = self._solve_proxqp(P, q, G, h, key)
-            else:
-                x, found = self._solve_qpsolvers(solver, P, q, G, h, key)
-        except Exception as exc:  # a solver crash is reported, never propagated raw
-            raise QPBackendError(f"{solver} failed: {exc}") from exc
-        if x is None or x.shape != (n,) or not np.all(np.isfinite(x)):
-            raise QPBackendError(f"{solver} found no solution (infeasible or failed)")
-        x = polish(P, q, G, h, x)
-        if not found and np.any(G @ x > h + ACCEPT_TOLERANCE * (1.0 + np.abs(h))):
-            raise QPBackendError(f"{solver} found no solution (infeasible or failed)")
-        return x
+        attempts: list[dict[str, Any] | None] = [None, *RETRY_OPTIONS.get(solver, [])]
+        for options in attempts:
+            try:
+                if solver == "proxqp":
+                    x, found = self._solve_proxqp(P, q, G, h, key)
+                else:
+                    x, found = self._solve_qpsolvers(solver, P, q, G, h, key, options)
+            except Exception as exc:  # a solver crash is reported, never raw
+                raise QPBackendError(f"{solver} failed: {exc}") from exc
+            if x is None or x.shape != (n,) or not np.all(np.isfinite(x)):
+                continue
+            x = polish(P, q, G, h, x)
+            excess = float(np.max((G @ x - h) / (1.0 + np.abs(h)), initial=0.0))
+            if excess <= ACCEPT_TOLERANCE or (found and excess <= FOUND_TOLERANCE):
+                return x
+        raise QPBackendError(f"{solver} found no solution (infeasible or failed)")
 
     def _solve_proxqp(
         self, P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, key: object
@@ -282,6 +288,7 @@ class QPBackend:
         G: np.ndarray,
         h: np.ndarray,
         key: object,
+        options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray | None, bool]:
         n = q.shape[0]
         warm = self._warm.get(key)
@@ -298,7 +305,10 @@ class QPBackend:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             solution = qpsolvers.solve_problem(
-                problem, solver=solver, initvals=initvals, **self._options(solver)
+                problem,
+                solver=solver,
+                initvals=initvals,
+                **(self._options(solver) if options is None else options),
             )
         x = None if solution.x is None else np.asarray(solution.x, dtype=float)
         return x, bool(solution.found)
