@@ -43,6 +43,9 @@ class TrajectoryFollower(EpisodeHook):
             task's name.
         final_marker: Also draw the trajectory's end point as
             ``target/<label>_goal``.
+        delay: Time [s] the target holds the trajectory's start before the
+            clock runs (e.g. the mission's blend time, so that a motion starts
+            once the switch into its mode is complete).
         apply: ``apply(sample)`` sets the task's target from a
             :class:`~wbc.trajectories.TrajectorySample`; default
             ``task.set_target(sample.pose, sample.velocity, sample.acceleration)``
@@ -60,8 +63,10 @@ class TrajectoryFollower(EpisodeHook):
         label: str | None = None,
         final_marker: bool = False,
         apply: Callable[[TrajectorySample], None] | None = None,
+        delay: float = 0.0,
     ) -> None:
         self.task = task
+        self.delay = max(float(delay), 0.0)
         self.apply = apply or self._set_frame_target
         self.source = trajectory
         self.adaptation = adaptation
@@ -82,6 +87,7 @@ class TrajectoryFollower(EpisodeHook):
         self._point = np.full(3, np.nan)
         self._goal = np.full(3, np.nan)
         self._weighted = False
+        self._waited = 0.0
         frame = getattr(self.task, "frame_index", None)
         if state is not None and frame is not None and apply_is_default(self):
             pose = state.frame_placement(frame)
@@ -129,8 +135,11 @@ class TrajectoryFollower(EpisodeHook):
         self._point = np.array(sample.position)
 
     def after_control(self, tick: Tick, status: Status) -> None:
-        """Advance the clock by ``r dt`` while the task is weighted."""
+        """Advance the clock by ``r dt`` while the task is weighted, after the delay."""
         if self._weighted and self.clock is not None:
+            if self._waited < self.delay - 1e-12:
+                self._waited += tick.dt
+                return
             self.clock.advance(tick.dt)
 
     def targets(self) -> Mapping[str, np.ndarray]:
@@ -142,6 +151,34 @@ class TrajectoryFollower(EpisodeHook):
 
     def __repr__(self) -> str:
         return f"TrajectoryFollower({self.label!r}, clock={self.clock!r})"
+
+
+class TargetOnEntry(EpisodeHook):
+    """Set a task's target from the state when the task enters the active mode.
+
+    For example, hold the arm where it is when a mode starts:
+    ``TargetOnEntry(posture, lambda s: s.arm_positions)``.
+
+    Args:
+        task: Any task with ``set_target``.
+        capture: ``state -> target`` evaluated on entry.
+    """
+
+    def __init__(self, task: Any, capture: Callable[[RobotState], Any]) -> None:
+        self.task = task
+        self.capture = capture
+        self._active = False
+
+    def reset(self, state: RobotState) -> None:
+        """Not entered yet."""
+        self._active = False
+
+    def before_control(self, tick: Tick) -> None:
+        """Capture the target on the first tick of the task in the active mode."""
+        active = any(task is self.task for task in tick.output.mode.tasks)
+        if active and not self._active:
+            self.task.set_target(self.capture(tick.state))
+        self._active = active
 
 
 def apply_is_default(follower: TrajectoryFollower) -> bool:

@@ -17,12 +17,13 @@ modes, each switch logged with its reason:
    included);
 5. ``release``: the gripper pulls back 8 cm; the mode ends once the force has
    stayed under 0.2 N for 0.3 s;
-6. ``retreat``: the base drives back to its start, the arm holds its posture;
+6. ``retreat``: the base drives back to its start, the arm holds the posture
+   it has when the mode starts;
 7. ``done``.
 
 The left arm holds its posture throughout; a joint-limit potential with
 damping takes the rest of the redundancy. Quick version: a 15 cm wipe in 2 s
-instead of 30 cm in 4 s.
+instead of 30 cm in 4 s, and shorter approach, pull-back and retreat lines.
 """
 
 from __future__ import annotations
@@ -47,7 +48,12 @@ from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 from wbc.robots.presets import PRESETS, home_configuration
 from wbc.scenarios.building_blocks import frame_pose, motor_limits
-from wbc.scenarios.hooks import HookGroup, TrajectoryFollower, platform_target
+from wbc.scenarios.hooks import (
+    HookGroup,
+    TargetOnEntry,
+    TrajectoryFollower,
+    platform_target,
+)
 from wbc.scenarios.measured_force_task import MeasuredForceTask
 from wbc.scenarios.scenario import Scenario, Timing
 from wbc.simulation.environment import ContactSurface, Environment
@@ -77,6 +83,8 @@ WIPE_TIME = 4.0  # [s]
 QUICK_WIPE = (0.15, 2.0)  # [m], [s]
 APPROACH_TIME = 4.0  # [s]
 RETREAT_TIME = 3.0  # [s]
+PULL_TIME = 1.5  # [s]
+QUICK_TIMES = (3.0, 2.0, 1.0)  # [s] approach, retreat, pull back (quick version)
 PULL_BACK = 0.08  # [m]
 EE_GAIN = 6.0  # [1/s] (torque level: kp = 36 1/s^2, kd = 12 1/s)
 FORCE_GAIN = 8.0  # [1/s] of the force task (kp = 64 1/s^2)
@@ -133,6 +141,9 @@ def build(
     q0 = ready_configuration(robot)
     start = frame_pose(robot, q0, frame)
     wipe_length, wipe_time = QUICK_WIPE if quick else (WIPE_LENGTH, WIPE_TIME)
+    approach_time, retreat_time, pull_time = (
+        QUICK_TIMES if quick else (APPROACH_TIME, RETREAT_TIME, PULL_TIME)
+    )
     normal = np.array([1.0, 0.0, 0.0])  # direction the gripper pushes
     wall = ContactSurface(
         "wall",
@@ -195,7 +206,7 @@ def build(
     approach_ee = TrajectoryFollower(
         reach,
         lambda s: MinimumJerkTrajectory(
-            pin.SE3(s.frame_placement(frame)), pose(pre_contact), APPROACH_TIME
+            pin.SE3(s.frame_placement(frame)), pose(pre_contact), approach_time
         ),
         label="gripper",
     )
@@ -204,7 +215,7 @@ def build(
         lambda s: MinimumJerkTrajectory(
             pin.SE3(np.eye(3), np.array([*s.platform_pose[:2], 0.0])),
             pin.SE3(np.eye(3), base_goal),
-            APPROACH_TIME,
+            approach_time,
         ),
         apply=platform_target(platform),
         label="base",
@@ -218,6 +229,7 @@ def build(
             PUSH_TIME,
         ),
         label="push",
+        delay=BLEND_TIME,
     )
     hold = FrameTask(
         robot,
@@ -239,15 +251,17 @@ def build(
             wipe_time,
         ),
         label="wipe",
+        delay=BLEND_TIME,
         final_marker=True,
     )
     pull = FrameTask(robot, frame, gain=ee_gain, name="gripper_pull")
     pull_line = TrajectoryFollower(
         pull,
         lambda s: MinimumJerkTrajectory(
-            pose(current(s)), pose(current(s) - PULL_BACK * normal), 1.5
+            pose(current(s)), pose(current(s) - PULL_BACK * normal), pull_time
         ),
         label="pull",
+        delay=BLEND_TIME,
     )
     retreat_base = PlatformTask(
         robot, target=[0.0, 0.0, 0.0], gain=PLATFORM_GAIN, priority=1, name="retreat"
@@ -257,10 +271,11 @@ def build(
         lambda s: MinimumJerkTrajectory(
             pin.SE3(np.eye(3), np.array([*s.platform_pose[:2], 0.0])),
             pin.SE3(np.eye(3), np.zeros(3)),
-            RETREAT_TIME,
+            retreat_time,
         ),
         apply=platform_target(retreat_base),
         label="retreat",
+        delay=BLEND_TIME,
     )
 
     def covered(follower: TrajectoryFollower, name: str) -> FromCallable:
@@ -316,6 +331,7 @@ def build(
         environment=environment,
         hook=HookGroup(
             [
+                TargetOnEntry(arm_posture, lambda s: s.arm_positions),
                 approach_ee,
                 approach_base,
                 push_line,
