@@ -191,13 +191,6 @@ def make_test_robot(delta_mob: int, delta_st: int) -> MobileManipulator:
     )
 
 
-def random_states_q(
-    robot: MobileManipulator, rng: np.random.Generator, count: int
-) -> list[np.ndarray]:
-    """``count`` random configurations (arm within limits)."""
-    return [robot.random_configuration(rng) for _ in range(count)]
-
-
 def arm_home(robot: MobileManipulator) -> np.ndarray:
     """A configuration with the test arm bent (away from singularities)."""
     q = robot.neutral()

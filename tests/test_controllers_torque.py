@@ -201,3 +201,23 @@ def test_solvers_agree_at_torque_level(robot, rng, solver):
     backend = controller.backend  # the solver itself solved (nearly) every QP
     allowed = 0.2 if solver == "osqp" else 0.05  # ADMM stalls on degenerate levels
     assert backend.fallback_count <= allowed * max(backend.calls, 1)
+
+
+def test_closed_form_torque_alpha_s_keeps_torque_limits(robot, rng):
+    """Eq. 26 with alpha_s on torques: |Gamma| <= Gamma_max whenever |Gamma_op| is."""
+    limit = MotorTorqueLimit(robot, scale=0.5)
+    controller = ClosedFormController(level="torque", alpha_s_max=5.0)
+    kept = scaled = 0
+    for _ in range(60):
+        state = random_state(robot, rng, speed=0.1)
+        task = frame_task(robot, state, rng, gain=1.0)
+        potential = JointLimitPotential(robot, gain=400.0, priority=1)
+        operational, _ = controller.compute_command(state, [task], [limit], DT)
+        command, status = controller.compute_command(
+            state, [task, potential], [limit], DT
+        )
+        if np.all(np.abs(operational.torque) <= limit.torque_max):
+            assert np.all(np.abs(command.torque) <= limit.torque_max + 1e-9)
+            kept += 1
+            scaled += status.alpha_s < 5.0
+    assert kept > 20 and scaled > 5
