@@ -224,3 +224,12 @@ def test_arm_from_urdf_path_is_mounted_with_meshes():
     )
     assert robot.n_arm == 6 and robot.platform.type == (2, 0)
     assert len(robot.visual_model.geometryObjects) > len(platform.wheels) + 1
+
+
+def test_home_configuration_is_within_joint_limits(robot):
+    from wbc.robots.presets import home_configuration
+
+    q = home_configuration(robot)
+    lo, hi = robot.arm_position_limits
+    positions = robot.arm_positions(q)
+    assert np.all(positions >= lo) and np.all(positions <= hi)

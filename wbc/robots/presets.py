@@ -324,9 +324,9 @@ PRESETS: dict[str, PresetInfo] = {
             {
                 "torso_lift_joint": 0.15,
                 "arm_right_2_joint": 0.3,
-                "arm_right_4_joint": 1.2,
+                "arm_right_4_joint": 1.0,
                 "arm_left_2_joint": 0.3,
-                "arm_left_4_joint": 1.2,
+                "arm_left_4_joint": 1.0,
             },
         ),
         PresetInfo(
