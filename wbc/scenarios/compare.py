@@ -37,12 +37,7 @@ from typing import Any
 import numpy as np
 
 from wbc.model.robot import MobileManipulator
-from wbc.scenarios.scenario import (
-    ControllerNotFound,
-    LevelNotFound,
-    Scenario,
-    ScenarioRun,
-)
+from wbc.scenarios.scenario import Scenario, ScenarioRun
 from wbc.simulation.log import SimulationLog
 from wbc.simulation.runner import ProgressCallback
 
@@ -240,11 +235,9 @@ def parse_runs(
     runs: list[tuple[str, str]] = []
     for entry in names:
         name, _, level = entry.partition("/")
-        if name not in scenario.controllers:
-            raise ControllerNotFound(name, scenario.controllers)
+        scenario.check(controller=name)
         for lvl in [level] if level else default_levels:
-            if lvl not in scenario.levels:
-                raise LevelNotFound(lvl, scenario.levels)
+            scenario.check(level=lvl)
             if (name, lvl) not in runs:
                 runs.append((name, lvl))
     return runs
