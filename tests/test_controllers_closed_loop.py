@@ -64,11 +64,19 @@ def run(robot, controller, tasks, constraints, q, rate_scale=1.0):
     return np.array(errors), worst_rate, worst_joint, q, active
 
 
-@pytest.mark.parametrize("direction", ["ahead", "aside"])
-def test_hierarchy_reaches_beyond_the_arm_by_moving_the_base(robot, direction):
-    """Target 0.3 m beyond reach: ahead for every type, to the side for (3, 0)."""
-    if direction == "aside" and robot.platform.type != (3, 0):
-        pytest.skip("only an omnidirectional base can move sideways at once")
+def test_hierarchy_reaches_beyond_the_arm_ahead_by_moving_the_base(robot):
+    """Target 0.3 m beyond reach, ahead of the platform, for every type."""
+    reach_beyond_the_arm(robot, "ahead")
+
+
+def test_omnidirectional_base_reaches_beyond_the_arm_sideways():
+    """Target 0.3 m beyond reach to the side: only a (3, 0) base moves there at once."""
+    from conftest import make_test_robot
+
+    reach_beyond_the_arm(make_test_robot(3, 0), "aside")
+
+
+def reach_beyond_the_arm(robot, direction):
     q = arm_home(robot)
     target = reach_beyond(robot, q)
     if direction == "aside":
