@@ -52,7 +52,15 @@ with :math:`\dot u_0 = \sum_i(-K_{p,i}S^T\nabla\mathcal P_i - K_{d,i}u)`
 :math:`\bar A\dot u_{red}`) and :math:`\alpha_s` chosen as above on the
 motor torques against :math:`\Gamma_{max}`.
 
-The closed form cannot enforce other constraints: it reports any it violates
+Where eq. 27 fails (the task term alone breaks a limit), the task term is
+scaled down first, :math:`c_{op} \leftarrow s\,c_{op}` with the largest
+:math:`s\in[0,1]` that keeps every constraint row that holds at rest
+(:math:`u = 0`; torque level :math:`\dot u = 0`, the gravity-compensating
+torque), and :math:`\alpha_s = 0`: the robot slows down along the task
+direction instead of breaking a motor, joint or obstacle limit. Within that
+room, :math:`\alpha_s` is also bounded by those rows. Rows that do not hold at
+rest (an acceleration limit while moving fast, a joint already past its
+limit) cannot be enforced by the closed form: it reports any it violates
 (``ok=False``, named in the message).
 """
 
@@ -65,7 +73,10 @@ from wbc.constraints.constraint import Constraint
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller
 from wbc.controllers.formulation import Formulation
-from wbc.controllers.least_squares import adaptive_damping
+from wbc.controllers.least_squares import (
+    adaptive_damping,
+    largest_feasible_fraction,
+)
 from wbc.controllers.safe_command import torque_limits, velocity_limits
 from wbc.exceptions import ControllerDefinitionError
 from wbc.model.robot_state import RobotState
@@ -73,6 +84,7 @@ from wbc.tasks.potential import Potential
 from wbc.tasks.task import Task
 
 VIOLATION_TOLERANCE = 1e-7  # [unit of the constraint] reported above this
+HOLD_TOLERANCE = 1e-9  # [unit of the constraint] a row within this of h holds
 
 
 def redundancy_scaling(
@@ -90,6 +102,25 @@ def redundancy_scaling(
         return float(alpha_s_max)
     ratios = (c_max[moving] * np.sign(c_red[moving]) - c_op[moving]) / c_red[moving]
     return float(np.clip(np.min(ratios), 0.0, alpha_s_max))
+
+
+def _rows_holding_at(f: Formulation, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""The constraint rows :math:`Gx \le h` that the point x satisfies (to 1e-9)."""
+    if not f.inequalities:
+        return np.zeros((0, f.nx)), np.zeros(0)
+    G = np.vstack([rows.G for rows in f.inequalities])
+    h = np.concatenate([rows.h for rows in f.inequalities])
+    holds = G @ x - h <= HOLD_TOLERANCE
+    return G[holds], h[holds]
+
+
+def _largest_step(
+    G: np.ndarray, h: np.ndarray, x: np.ndarray, dx: np.ndarray, alpha_max: float
+) -> float:
+    r"""Largest :math:`\alpha\in[0,\alpha_{max}]` with :math:`G(x+\alpha dx)\le h`."""
+    if alpha_max <= 0.0:
+        return 0.0
+    return alpha_max * largest_feasible_fraction(G, h, x, x + alpha_max * dx)
 
 
 def _metric(metric: str | npt.ArrayLike, nu: int) -> str | np.ndarray:
@@ -229,13 +260,19 @@ class ClosedFormController(Controller):
                 g = p.compute_reduced_gradient(state)
                 u0 -= p.gain * (projector.T @ g if self.project_gradient else g)
             c_red = projector @ u0
+            G, h = _rows_holding_at(f, f.x0)
+            fit = largest_feasible_fraction(G, h, f.x0, c_op)
+            c_op = fit * c_op  # eq. 27 restored: the task term slows down
             M = state.motor_rate_map
-            alpha = redundancy_scaling(
-                M @ c_op,
-                M @ c_red,
-                velocity_limits(state.robot, constraints, default=False),
-                self.alpha_s_max,
-            )
+            alpha = 0.0
+            if fit == 1.0:
+                alpha = redundancy_scaling(
+                    M @ c_op,
+                    M @ c_red,
+                    velocity_limits(state.robot, constraints, default=False),
+                    self.alpha_s_max,
+                )
+                alpha = min(alpha, _largest_step(G, h, c_op, c_red, alpha))
             x = c_op + alpha * c_red
             command = Command(u=x, level="velocity")
         else:
@@ -245,14 +282,30 @@ class ClosedFormController(Controller):
             for p in potentials:
                 u_dot0 += p.compute_desired_acceleration(state)
             u_dot_red = projector @ u_dot0
+            G, h = _rows_holding_at(f, f.x0)
+            x_op = f.x0 + f.Z[:, :nu] @ c_op  # (u_dot, torque), eq. 25 holds
+            fit = largest_feasible_fraction(G, h, f.x0, x_op)
+            c_op = fit * c_op  # eq. 27 restored: the task term slows down
             torque_op = f.M_star @ (dyn.A_bar @ c_op + dyn.n_bar + f.contact_force)
             torque_red = f.M_star @ (dyn.A_bar @ u_dot_red)
-            alpha = redundancy_scaling(
-                torque_op,
-                torque_red,
-                torque_limits(state.robot, constraints, default=False),
-                self.alpha_s_max,
-            )
+            alpha = 0.0
+            if fit == 1.0:
+                alpha = redundancy_scaling(
+                    torque_op,
+                    torque_red,
+                    torque_limits(state.robot, constraints, default=False),
+                    self.alpha_s_max,
+                )
+                alpha = min(
+                    alpha,
+                    _largest_step(
+                        G,
+                        h,
+                        np.concatenate([c_op, torque_op]),
+                        np.concatenate([u_dot_red, torque_red]),
+                        alpha,
+                    ),
+                )
             u_dot = c_op + alpha * u_dot_red
             torque = torque_op + alpha * torque_red
             x = np.concatenate([u_dot, torque])

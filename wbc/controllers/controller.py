@@ -64,25 +64,29 @@ class Controller(abc.ABC):
             else:
                 command, status = self._compute(state, tasks, constraints, float(dt))
                 if not command.is_finite():
+                    culprits = self._non_finite_inputs(state, tasks, constraints, dt)
+                    hint = culprits or "check task targets and gains"
                     command, status = safe_command(
                         robot,
                         state,
                         constraints,
                         self.level,
                         dt,
-                        "non-finite command (check task targets and gains); braking",
+                        f"non-finite command ({hint}); braking",
                     )
         except Exception as exc:  # never raise in the loop
             logger.warning(
                 "controller fell back on the safe command: %s", exc, exc_info=True
             )
+            culprits = self._non_finite_inputs(state, tasks, constraints, dt)
+            cause = f"{type(exc).__name__}: {exc}"
             command, status = safe_command(
                 robot,
                 state,
                 constraints,
                 self.level,
                 dt,
-                f"{type(exc).__name__}: {exc}; braking",
+                f"{culprits + ' (' + cause + ')' if culprits else cause}; braking",
             )
         return command, replace(status, solve_time=time.perf_counter() - start)
 
@@ -98,6 +102,45 @@ class Controller(abc.ABC):
         if not np.all(np.isfinite(state.u)):
             return "non-finite velocity u; braking"
         return ""
+
+    def _non_finite_inputs(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> str:
+        """Name the tasks and constraints whose rows hold NaN or inf ("" if none).
+
+        Called only after a failure, to say what caused it.
+        """
+        bad: list[str] = []
+        for task in tasks:
+            try:
+                J = np.asarray(task.compute_jacobian(state), dtype=float)
+                b = np.asarray(
+                    task.compute_desired_velocity(state)
+                    if self.level == "velocity"
+                    else task.compute_desired_acceleration(state),
+                    dtype=float,
+                )
+                w = np.asarray(task.weight, dtype=float)
+            except Exception:  # its own error message says more
+                continue
+            if not (np.all(np.isfinite(J)) and np.all(np.isfinite(b))):
+                bad.append(f"task {task.name!r} gives NaN or inf")
+            elif not np.all(np.isfinite(w)):
+                bad.append(f"task {task.name!r} has a NaN or inf weight")
+        for constraint in constraints:
+            try:
+                rows = constraint.compute_inequalities(state, dt)
+            except Exception:
+                continue
+            if rows is not None and not (
+                np.all(np.isfinite(rows.G)) and np.all(np.isfinite(rows.h))
+            ):
+                bad.append(f"constraint {constraint.name!r} gives NaN or inf")
+        return "; ".join(bad)
 
     @abc.abstractmethod
     def _compute(

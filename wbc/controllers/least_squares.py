@@ -239,8 +239,12 @@ def relax_constraints(
                 name = constraints[j].name
                 relaxed[name] = max(relaxed.get(name, 0.0), float(np.max(s)))
         return Relaxation(new_h, relaxed)
+    fixed = sorted({c.name for c in constraints if not c.relaxable})
+    soft_names = sorted({c.name for c in constraints if c.relaxable})
     raise QPBackendError(
-        "the hard constraints stay infeasible with every relaxable one relaxed"
+        "no point keeps the constraints that may not be relaxed "
+        f"({', '.join(fixed) or 'none'}), even with "
+        f"{', '.join(soft_names) or 'nothing'} relaxed"
     )
 
 

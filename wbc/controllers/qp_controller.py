@@ -5,7 +5,10 @@ Subclasses implement ``_solve_z(f, G, h, constrained)`` returning z (with
 per-level failures. ``QPBackendError`` from it means the hard constraints
 may be infeasible: the lowest-priority relaxable constraints are relaxed
 (:func:`~wbc.controllers.least_squares.relax_constraints`) and the problem
-solved again; if that fails too, the base class brakes.
+solved again; if that fails too, the base class brakes. A solution that
+violates a hard constraint it was not allowed to relax (by more than
+:data:`SOLUTION_TOLERANCE`) is treated as a backend failure, so the robot
+brakes rather than follow it.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from wbc.controllers.qp_backend import QPBackend
 from wbc.exceptions import ControllerDefinitionError, QPBackendError
 from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
+
+SOLUTION_TOLERANCE = 1e-7  # [unit of the constraint] accepted excess of a solution
 
 
 def _non_negative(value: float, name: str) -> float:
@@ -115,7 +120,12 @@ class QPController(Controller):
         except QPBackendError as first_error:
             if not G_blocks:
                 raise
-            relaxation = relax_constraints(self.backend, owners, G_blocks, h_blocks, nz)
+            try:
+                relaxation = relax_constraints(
+                    self.backend, owners, G_blocks, h_blocks, nz
+                )
+            except QPBackendError as error:  # say what failed first, then why
+                raise QPBackendError(f"{first_error}; {error}") from error
             relaxed = relaxation.relaxed
             G, h = stack(relaxation.h)
             if not relaxed:
@@ -124,6 +134,16 @@ class QPController(Controller):
         messages += [f"relaxed {name!r} by {s:.3g}" for name, s in relaxed.items()]
         messages += failures
         x = f.x0 + f.Z @ z
+        if not np.all(np.isfinite(x)):
+            raise QPBackendError(f"{self.solver} returned a non-finite point")
+        broken = {  # a backend may return a wrong point: never pass it on
+            name: value
+            for name, value in f.violations(x).items()
+            if name not in relaxed and value > SOLUTION_TOLERANCE
+        }
+        if broken:
+            shown = ", ".join(f"{n!r} by {v:.3g}" for n, v in broken.items())
+            raise QPBackendError(f"{self.solver} returned a point violating {shown}")
         active = f.active(x)
         alpha = 1.0
         if active:

@@ -60,6 +60,15 @@ def torque_limits(
     return found
 
 
+def _tick_length(dt: object) -> float:
+    """``dt`` [s] as a float, 0 if it is not a finite positive number."""
+    try:
+        tick = float(dt)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return 0.0
+    return tick if np.isfinite(tick) and tick > 0.0 else 0.0
+
+
 def safe_command(
     robot: MobileManipulator,
     state: RobotState | None,
@@ -69,6 +78,7 @@ def safe_command(
     message: str,
 ) -> tuple[Command, Status]:
     """A braking command within the motor limits, and a status with ok=False."""
+    dt = _tick_length(dt)
     zeros = np.zeros(robot.nu)
     finite_q = state is not None and bool(np.all(np.isfinite(state.q)))
     u_prev = state.u if state is not None and np.all(np.isfinite(state.u)) else zeros
@@ -79,7 +89,7 @@ def safe_command(
             rates = np.abs(M @ u_prev)
             a_max = _limit(constraints, MotorAccelerationLimit, "acceleration_max")
             scale = 0.0
-            if a_max is not None and np.isfinite(dt) and dt > 0:
+            if a_max is not None and dt > 0:
                 with np.errstate(divide="ignore"):
                     step = np.where(rates > 0, a_max * dt / rates, np.inf)
                 scale = max(0.0, 1.0 - float(np.min(step)))
@@ -96,7 +106,7 @@ def safe_command(
             try:
                 braking = RobotState(robot, state.q, u_prev)
                 dyn = reduced_dynamics(braking)
-                u_dot = -u_prev / max(BRAKING_TIME, dt if np.isfinite(dt) else 0.0)
+                u_dot = -u_prev / max(BRAKING_TIME, dt)
                 tau_max = torque_limits(robot, constraints)
                 M_star = weighted_inverse(dyn.M_bar, 1.0 / tau_max**2)
                 torque = np.clip(
@@ -106,8 +116,7 @@ def safe_command(
                     torque, u_dot = np.zeros(robot.n_motors), zeros
             except Exception:  # the fallback must not fail
                 torque, u_dot = np.zeros(robot.n_motors), zeros
-        tick = float(dt) if np.isfinite(dt) else 0.0
         command = Command(
-            u=u_prev + tick * u_dot, level="torque", u_dot=u_dot, torque=torque
+            u=u_prev + dt * u_dot, level="torque", u_dot=u_dot, torque=torque
         )
     return command, Status(ok=False, message=message, alpha_s=0.0)
