@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from test_scenarios import quick_run  # one cached run per worker
 
 from wbc.mission import ElapsedTime, Mission, Mode, Transition
 from wbc.model import RobotState
@@ -31,10 +31,9 @@ from wbc.tasks import (
 pytestmark = pytest.mark.slow
 
 
-@functools.cache
 def wipe_run() -> ScenarioRun:
     """The reduced wipe_the_wall mission, torque level, strict hierarchy."""
-    return get("wipe_the_wall").simulate("hierarchical_qp", "torque", quick=True)
+    return quick_run("wipe_the_wall", "hierarchical_qp", "torque")
 
 
 def blended_ticks(log, blend_time: float) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -92,7 +91,7 @@ def test_blended_switches_jump_at_most_twice_as_much_as_ordinary_ticks(source):
     if source == "wipe_torque":
         run = wipe_run()
     else:
-        run = get("reach_on_the_move").simulate("closed_form", "velocity", quick=True)
+        run = quick_run("reach_on_the_move", "closed_form", "velocity")
     log, robot = run.log, run.episode.robot
     jumps = command_jumps(log, robot)  # per motor, relative to its rated limit
     blended = blended_ticks(log, run.episode.mission.blend_time)
