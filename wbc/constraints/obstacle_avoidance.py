@@ -65,7 +65,8 @@ class ObstacleAvoidance(Constraint):
         )
         if self.influence_distance <= self.safety_distance:
             raise ConstraintDefinitionError(
-                "influence_distance must exceed safety_distance"
+                f"influence_distance [m] must exceed safety_distance, got "
+                f"{influence_distance} <= {safety_distance}"
             )
         self.gain = as_positive(gain, "gain [1/s]", ConstraintDefinitionError)
 

@@ -69,9 +69,10 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from wbc._validation import as_positive
 from wbc.constraints.constraint import Constraint
 from wbc.controllers.command import Command, Level, Status
-from wbc.controllers.controller import Controller
+from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import Formulation
 from wbc.controllers.least_squares import (
     adaptive_damping,
@@ -130,15 +131,24 @@ def _metric(metric: str | npt.ArrayLike, nu: int) -> str | np.ndarray:
                 f"metric must be 'identity', 'inertia' or an array, got {metric!r}"
             )
         return metric
-    W = np.array(metric, dtype=float)
+    try:
+        W = np.array(metric, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ControllerDefinitionError(
+            f"metric must be 'identity', 'inertia' or an array, got {metric!r}"
+        ) from exc
     if W.shape == (nu,):
         W = np.diag(W)
     if W.ndim != 2 or W.shape[0] != W.shape[1] or not np.all(np.isfinite(W)):
         raise ControllerDefinitionError(
-            f"metric must be (nu,) or (nu, nu), got {W.shape}"
+            f"metric must be finite, shape (nu,) or (nu, nu) with nu = {nu}, got "
+            f"shape {W.shape}"
         )
     if not np.allclose(W, W.T) or np.any(np.linalg.eigvalsh(W) <= 0):
-        raise ControllerDefinitionError("metric must be symmetric positive definite")
+        raise ControllerDefinitionError(
+            "metric must be symmetric positive definite, got eigenvalues "
+            f"{np.round(np.linalg.eigvalsh(0.5 * (W + W.T)), 6)}"
+        )
     return W
 
 
@@ -174,25 +184,18 @@ class ClosedFormController(Controller):
     ) -> None:
         super().__init__(level)
         self._metric_spec = metric
-        if not (np.isfinite(damping) and damping >= 0):
-            raise ControllerDefinitionError(f"damping must be >= 0, got {damping}")
-        if not (np.isfinite(singular_threshold) and singular_threshold >= 0):
-            raise ControllerDefinitionError(
-                f"singular_threshold must be >= 0, got {singular_threshold}"
-            )
-        if not (np.isfinite(alpha_s_max) and alpha_s_max > 0):
-            raise ControllerDefinitionError(
-                f"alpha_s_max must be > 0, got {alpha_s_max}"
-            )
-        self.damping = float(damping)
-        self.singular_threshold = float(singular_threshold)
-        self.alpha_s_max = float(alpha_s_max)
-        self.project_gradient = bool(project_gradient)
-        self.torque_weight = (
-            None if torque_weight is None else np.asarray(torque_weight, dtype=float)
+        err = ControllerDefinitionError
+        self.damping = as_positive(damping, "damping", err, strict=False)
+        self.singular_threshold = as_positive(
+            singular_threshold, "singular_threshold", err, strict=False
         )
+        self.alpha_s_max = as_positive(alpha_s_max, "alpha_s_max", err)
+        self.project_gradient = bool(project_gradient)
+        self.torque_weight = torque_weight_of(torque_weight)
         if isinstance(metric, str) or metric is None:
             _metric(metric or "identity", 1)
+        else:  # its size is checked against the robot's nu in the loop
+            _metric(metric, int(np.shape(metric)[0]) if np.ndim(metric) else 0)
 
     # ------------------------------------------------------------ pieces
     def _metric_inverse_factor(self, state: RobotState, f: Formulation) -> np.ndarray:

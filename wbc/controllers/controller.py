@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
+import numpy.typing as npt
 
 from wbc.constraints.constraint import Constraint
 from wbc.controllers.command import LEVELS, Command, Level, Status
@@ -25,6 +26,27 @@ from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
 
 logger = logging.getLogger(__name__)
+
+
+def torque_weight_of(value: npt.ArrayLike | None) -> np.ndarray | None:
+    """Check a torque weight W (n_motors,): None, or finite and > 0.
+
+    Raises:
+        ControllerDefinitionError: for a non-numeric, non-finite or non-positive W.
+    """
+    if value is None:
+        return None
+    try:
+        weight = np.atleast_1d(np.array(value, dtype=float))
+    except (TypeError, ValueError) as exc:
+        raise ControllerDefinitionError(
+            f"torque_weight must be numeric (one per motor), got {value!r}"
+        ) from exc
+    if weight.ndim != 1 or not np.all(np.isfinite(weight)) or np.any(weight <= 0):
+        raise ControllerDefinitionError(
+            f"torque_weight must be finite and > 0 (one per motor), got {value!r}"
+        )
+    return weight
 
 
 class Controller(abc.ABC):

@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from wbc.constraints.constraint import Constraint
 from wbc.controllers.command import Command, Level, Status
-from wbc.controllers.controller import Controller
+from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import Formulation
 from wbc.controllers.least_squares import largest_feasible_fraction, relax_constraints
 from wbc.controllers.qp_backend import QPBackend
@@ -33,7 +33,12 @@ SOLUTION_TOLERANCE = 1e-7  # [unit of the constraint] accepted excess of a solut
 
 
 def _non_negative(value: float, name: str) -> float:
-    number = float(value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ControllerDefinitionError(
+            f"{name} must be a number >= 0, got {value!r}"
+        ) from exc
     if not np.isfinite(number) or number < 0.0:
         raise ControllerDefinitionError(
             f"{name} must be finite and >= 0, got {value!r}"
@@ -80,9 +85,7 @@ class QPController(Controller):
         self.torque_regularization = _non_negative(
             torque_regularization, "torque_regularization"
         )
-        self.torque_weight = (
-            None if torque_weight is None else np.asarray(torque_weight, dtype=float)
-        )
+        self.torque_weight = torque_weight_of(torque_weight)
 
     @property
     def solver(self) -> str:

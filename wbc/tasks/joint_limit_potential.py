@@ -61,6 +61,12 @@ class JointLimitPotential(Potential):
                 raise JointNotFound(joint, arm)
         lo, hi = robot.arm_position_limits
         index = np.array([arm.index(j) for j in chosen], dtype=int)
+        inverted = [arm[i] for i in index if lo[i] > hi[i]]
+        if inverted:
+            raise TaskDefinitionError(
+                f"arm joints {inverted} have a lower position limit above the upper "
+                "one; fix the robot model's limits"
+            )
         finite = (
             np.isfinite(lo[index]) & np.isfinite(hi[index]) & (hi[index] > lo[index])
         )
