@@ -52,16 +52,17 @@ with :math:`\dot u_0 = \sum_i(-K_{p,i}S^T\nabla\mathcal P_i - K_{d,i}u)`
 :math:`\bar A\dot u_{red}`) and :math:`\alpha_s` chosen as above on the
 motor torques against :math:`\Gamma_{max}`.
 
-Where eq. 27 fails (the task term alone breaks a limit), the task term is
-scaled down first, :math:`c_{op} \leftarrow s\,c_{op}` with the largest
-:math:`s\in[0,1]` that keeps every constraint row that holds at rest
-(:math:`u = 0`; torque level :math:`\dot u = 0`, the gravity-compensating
-torque), and :math:`\alpha_s = 0`: the robot slows down along the task
-direction instead of breaking a motor, joint or obstacle limit. Within that
-room, :math:`\alpha_s` is also bounded by those rows. Rows that do not hold at
-rest (an acceleration limit while moving fast, a joint already past its
-limit) cannot be enforced by the closed form: it reports any it violates
-(``ok=False``, named in the message).
+Where eq. 27 fails (the task term alone breaks a motor limit), the task term
+is scaled down first, :math:`c_{op} \leftarrow s\,c_{op}` with the largest
+:math:`s\in[0,1]` that keeps every motor velocity and torque row
+(:class:`~wbc.constraints.MotorVelocityLimit`,
+:class:`~wbc.constraints.MotorTorqueLimit`) that holds at rest (:math:`u = 0`;
+torque level :math:`\dot u = 0` with the gravity-compensating torque), and
+:math:`\alpha_s = 0`: the robot slows down along the task direction instead
+of breaking a motor rating. Within that room :math:`\alpha_s` is also bounded
+by those rows. The closed form cannot enforce other constraints (joint and
+obstacle dampers, acceleration limits) or motor rows already broken at rest:
+it reports any it violates (``ok=False``, named in the message).
 """
 
 from __future__ import annotations
@@ -71,6 +72,8 @@ import numpy.typing as npt
 
 from wbc._validation import as_positive
 from wbc.constraints.constraint import Constraint
+from wbc.constraints.motor_torque_limit import MotorTorqueLimit
+from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import Formulation
@@ -105,12 +108,21 @@ def redundancy_scaling(
     return float(np.clip(np.min(ratios), 0.0, alpha_s_max))
 
 
-def _rows_holding_at(f: Formulation, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    r"""The constraint rows :math:`Gx \le h` that the point x satisfies (to 1e-9)."""
-    if not f.inequalities:
+def _motor_rows_holding_at(
+    f: Formulation, x: np.ndarray, wanted: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Motor velocity and torque rows :math:`Gx \le h` that x satisfies (to 1e-9)."""
+    if not wanted:
         return np.zeros((0, f.nx)), np.zeros(0)
-    G = np.vstack([rows.G for rows in f.inequalities])
-    h = np.concatenate([rows.h for rows in f.inequalities])
+    motor = [
+        rows
+        for rows in f.inequalities
+        if isinstance(rows.constraint, (MotorVelocityLimit, MotorTorqueLimit))
+    ]
+    if not motor:
+        return np.zeros((0, f.nx)), np.zeros(0)
+    G = np.vstack([rows.G for rows in motor])
+    h = np.concatenate([rows.h for rows in motor])
     holds = G @ x - h <= HOLD_TOLERANCE
     return G[holds], h[holds]
 
@@ -167,6 +179,9 @@ class ClosedFormController(Controller):
             False uses :math:`-K S^T\nabla\mathcal P` (velocity level).
         torque_weight: W of :math:`\bar M^\star` (n_motors,); default
             :math:`1/\Gamma_{max}^2`.
+        scale_task_term: Where eq. 27 fails, scale the task term into the
+            motor limits (default); False gives the closed form as written,
+            whose command then exceeds them (reported, ``ok=False``).
 
     Raises:
         ControllerDefinitionError: for bad parameters.
@@ -181,8 +196,10 @@ class ClosedFormController(Controller):
         alpha_s_max: float = 1.0,
         project_gradient: bool = True,
         torque_weight: npt.ArrayLike | None = None,
+        scale_task_term: bool = True,
     ) -> None:
         super().__init__(level)
+        self.scale_task_term = bool(scale_task_term)
         self._metric_spec = metric
         err = ControllerDefinitionError
         self.damping = as_positive(damping, "damping", err, strict=False)
@@ -263,8 +280,8 @@ class ClosedFormController(Controller):
                 g = p.compute_reduced_gradient(state)
                 u0 -= p.gain * (projector.T @ g if self.project_gradient else g)
             c_red = projector @ u0
-            G, h = _rows_holding_at(f, f.x0)
-            fit = largest_feasible_fraction(G, h, f.x0, c_op)
+            G, h = _motor_rows_holding_at(f, f.x0, self.scale_task_term)
+            fit = largest_feasible_fraction(G, h, f.x0, c_op) if G.size else 1.0
             c_op = fit * c_op  # eq. 27 restored: the task term slows down
             M = state.motor_rate_map
             alpha = 0.0
@@ -285,9 +302,9 @@ class ClosedFormController(Controller):
             for p in potentials:
                 u_dot0 += p.compute_desired_acceleration(state)
             u_dot_red = projector @ u_dot0
-            G, h = _rows_holding_at(f, f.x0)
+            G, h = _motor_rows_holding_at(f, f.x0, self.scale_task_term)
             x_op = f.x0 + f.Z[:, :nu] @ c_op  # (u_dot, torque), eq. 25 holds
-            fit = largest_feasible_fraction(G, h, f.x0, x_op)
+            fit = largest_feasible_fraction(G, h, f.x0, x_op) if G.size else 1.0
             c_op = fit * c_op  # eq. 27 restored: the task term slows down
             torque_op = f.M_star @ (dyn.A_bar @ c_op + dyn.n_bar + f.contact_force)
             torque_red = f.M_star @ (dyn.A_bar @ u_dot_red)
