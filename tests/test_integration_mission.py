@@ -16,7 +16,11 @@ from wbc.scenarios import get, make_controller
 from wbc.scenarios.building_blocks import frame_pose, motor_limits, with_platform_pose
 from wbc.scenarios.compare import command_jumps
 from wbc.scenarios.scenario import ScenarioRun
-from wbc.scenarios.too_fast import gripper_positions, path_direction_error
+from wbc.scenarios.too_fast import (
+    SPEED_MARGIN,
+    gripper_positions,
+    path_direction_error,
+)
 from wbc.scenarios.wipe_the_wall import WALL_X, ready_configuration
 from wbc.simulation.environment import ContactSurface, Environment
 from wbc.simulation.runner import Episode, run_episode
@@ -212,10 +216,12 @@ def test_trajectory_adaptation_keeps_limits_and_direction_and_without_it_error_g
     assert np.max(angle) < math.radians(1.0)
     assert adapted.metadata["completion_time"] > nominal
     assert np.min(adapted.array("rate")) < 0.8  # it did slow down
-    # without: alpha_s falls to 0, the motors saturate and the error grows
+    # without: alpha_s falls to 0, the wheels run at the controllers' speed limit
+    # (90 % of the rated speed) and the reference runs away: the error grows
     free = runs[False].log
     assert np.min(free.array("alpha_s")) == 0.0
-    assert np.max(np.abs(free.array("motor_command")) / limit) > 1.5
+    speed_limit = SPEED_MARGIN * limit
+    assert np.max(np.abs(free.array("motor_command")) / speed_limit) >= 1.0 - 1e-6
     error = free.array("tracking_error")
     t = free.array("t")
     early = error[(t > 0.1 * nominal) & (t < 0.25 * nominal)]
