@@ -221,3 +221,49 @@ def test_steer_and_reach_translates_along_the_steered_bearing():
     t_steered = run.log.events[0][0]
     before = run.log.array("t") < t_steered
     assert np.max(np.abs(poses[before, :2])) < 1e-3
+
+
+NEW_SCENARIO = """
+import numpy as np
+import pinocchio as pin
+
+from wbc.mission import FromCallable, Mission, Mode, TaskErrorBelow, Transition
+from wbc.robots.presets import home_configuration
+from wbc.scenarios import Scenario
+from wbc.scenarios.building_blocks import frame_pose, motor_limits
+from wbc.scenarios.hooks import TrajectoryFollower
+from wbc.simulation.runner import Episode
+from wbc.tasks import FrameTask, JointLimitPotential
+from wbc.trajectories import MinimumJerkTrajectory
+
+
+def build(robot, level="velocity", quick=False, **params):
+    q0 = home_configuration(robot)
+    start = frame_pose(robot, q0, "panda_hand")
+    goal = pin.SE3(start.rotation, start.translation + np.array([1.0, 0.4, 0.0]))
+    hand = FrameTask(robot, "panda_hand", gain=4.0, name="hand")
+    line = TrajectoryFollower(hand, MinimumJerkTrajectory(start, goal, 4.0))
+    limits = motor_limits(robot, level)
+    tasks = [hand, JointLimitPotential(robot, priority=1)]
+    arrived = FromCallable(lambda c: line.finished) & TaskErrorBelow(hand, 0.01)
+    mission = Mission(
+        [Mode("reach", tasks, limits), Mode("done", tasks, limits)],
+        [Transition("reach", "done", when=arrived)],
+        initial="reach",
+    )
+    return Episode(robot, q0, mission, hook=line, tracked_tasks=("hand",))
+
+
+reach = Scenario("reach", "trike_panda: 1 m ahead", "trike_panda", build, 10.0, 10.0)
+"""
+
+
+def test_a_new_scenario_takes_under_30_lines_and_runs_under_every_controller():
+    code = [line for line in NEW_SCENARIO.split("\n") if line.strip()]
+    assert len(code) <= 30
+    namespace: dict = {}
+    exec(compile(NEW_SCENARIO, "new_scenario", "exec"), namespace)
+    scenario = namespace["reach"]
+    result = compare(scenario, figures=False, playback=False)
+    assert [m.completed for m in result.metrics] == [True, True, True]
+    assert all(m.tracking_max < 0.01 for m in result.metrics)

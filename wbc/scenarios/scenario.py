@@ -25,6 +25,7 @@ from wbc.controllers import (
 )
 from wbc.exceptions import ControllerDefinitionError, NameNotFound
 from wbc.model.robot import MobileManipulator
+from wbc.scenarios.building_blocks import default_controller_options
 from wbc.simulation.log import SimulationLog
 from wbc.simulation.runner import Episode, ProgressCallback, run_episode
 
@@ -204,7 +205,9 @@ class Scenario:
             level: Control level (default: :attr:`default_level`).
             quick: The reduced mission.
             duration: Longest run [s] (default: the scenario's).
-            controller_options: Passed to :func:`make_controller`.
+            controller_options: Passed to :func:`make_controller`, over the
+                scenarios' defaults
+                (:func:`~wbc.scenarios.building_blocks.default_controller_options`).
             progress: ``progress(t, t_end)`` callback.
             live: A live view (``update(q, targets=...)``).
             steps: Run at most this many control ticks (overrides
@@ -217,9 +220,12 @@ class Scenario:
         """
         level = level or self.default_level
         self.check(controller, level)
-        options = dict(controller_options or {})
-        make_controller(controller, level, **options)  # fail early on bad options
+        make_controller(controller, level, **dict(controller_options or {}))
         episode = self.episode(level=level, quick=quick, **params)
+        options = {
+            **default_controller_options(controller, level, episode.robot, episode.q0),
+            **dict(controller_options or {}),
+        }
         timing = self.timing[level]
         if steps is not None:
             duration = max(int(steps), 1) * timing.dt
@@ -237,7 +243,7 @@ class Scenario:
         )
         log.metadata.update(
             controller_name=controller,
-            controller_options=options,
+            controller_options=dict(controller_options or {}),
             label=f"{controller}/{level}",
         )
         return ScenarioRun(self, episode, log)
