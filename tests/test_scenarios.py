@@ -244,7 +244,7 @@ def build(robot, level="velocity", quick=False, **params):
     hand = FrameTask(robot, "panda_hand", gain=4.0, name="hand")
     line = TrajectoryFollower(hand, MinimumJerkTrajectory(start, goal, 4.0))
     limits = motor_limits(robot, level)
-    tasks = [hand, JointLimitPotential(robot, priority=1)]
+    tasks = [hand, JointLimitPotential(robot, weight=1e-2, priority=1)]
     arrived = FromCallable(lambda c: line.finished) & TaskErrorBelow(hand, 0.01)
     mission = Mission(
         [Mode("reach", tasks, limits), Mode("done", tasks, limits)],
