@@ -142,7 +142,7 @@ SCENARIO = Scenario(
     build=build,
     duration=40.0,
     quick_duration=20.0,
-    levels=("velocity", "torque"),
+    levels=("velocity",),
     params={
         "ee_gain": EE_GAIN,
         "joint_limit_gain": JOINT_LIMIT_GAIN,
