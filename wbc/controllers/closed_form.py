@@ -53,25 +53,35 @@ with :math:`\dot u_0 = \sum_i(-K_{p,i}S^T\nabla\mathcal P_i - K_{d,i}u)`
 motor torques against :math:`\Gamma_{max}`.
 
 Where eq. 27 fails (the task term alone breaks a motor limit), the task term
-is scaled down first, :math:`c_{op} \leftarrow s\,c_{op}` with the largest
-:math:`s\in[0,1]` that keeps every motor velocity and torque row
+is scaled down first, :math:`c_{op} \leftarrow v_s + s\,(c_{op} - v_s)` with
+the largest :math:`s\in[0,1]` that keeps the motor velocity and torque rows
 (:class:`~wbc.constraints.MotorVelocityLimit`,
-:class:`~wbc.constraints.MotorTorqueLimit`) that holds at rest (:math:`u = 0`;
-torque level :math:`\dot u = 0` with the gravity-compensating torque), and
-:math:`\alpha_s = 0`: the robot slows down along the task direction instead
-of breaking a motor rating. Within that room :math:`\alpha_s` is also bounded
-by those rows. The closed form cannot enforce other constraints (joint and
-obstacle dampers, acceleration limits) or motor rows already broken at rest:
-it reports any it violates (``ok=False``, named in the message).
+:class:`~wbc.constraints.MotorTorqueLimit`), and :math:`\alpha_s = 0`: the
+robot slows down along the task direction instead of breaking a motor rating.
+:math:`v_s` is rest (:math:`u = 0`) at velocity level and, at torque level,
+the acceleration that brings u back within the motor velocity limits (they
+depend on q through the steering). Within that room :math:`\alpha_s` is also
+bounded by those rows. Last, at velocity level, each arm joint rate is
+clamped into its :class:`~wbc.constraints.JointPositionLimit` damper and its
+motor limit (a box, so the other joints keep the task going; at torque level
+the clamp would need torque the fixed structure of eq. 26 cannot find, so
+the dampers are only reported there). The closed form cannot enforce the
+other constraints (obstacle dampers, acceleration limits, joint dampers at
+torque level, torque limits broken by gravity alone): it reports any it
+violates (``ok=False``, named in the message). ``scale_task_term=False``
+gives the closed form as written.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
 
 from wbc._validation import as_positive
 from wbc.constraints.constraint import Constraint
+from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
 from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
 from wbc.controllers.command import Command, Level, Status
@@ -81,7 +91,11 @@ from wbc.controllers.least_squares import (
     adaptive_damping,
     largest_feasible_fraction,
 )
-from wbc.controllers.safe_command import torque_limits, velocity_limits
+from wbc.controllers.safe_command import (
+    BRAKING_TIME,
+    torque_limits,
+    velocity_limits,
+)
 from wbc.exceptions import ControllerDefinitionError
 from wbc.model.robot_state import RobotState
 from wbc.tasks.potential import Potential
@@ -108,12 +122,8 @@ def redundancy_scaling(
     return float(np.clip(np.min(ratios), 0.0, alpha_s_max))
 
 
-def _motor_rows_holding_at(
-    f: Formulation, x: np.ndarray, wanted: bool = True
-) -> tuple[np.ndarray, np.ndarray]:
-    r"""Motor velocity and torque rows :math:`Gx \le h` that x satisfies (to 1e-9)."""
-    if not wanted:
-        return np.zeros((0, f.nx)), np.zeros(0)
+def _motor_rows(f: Formulation) -> tuple[np.ndarray, np.ndarray]:
+    r"""Rows :math:`Gx \le h` of the motor velocity and torque limits."""
     motor = [
         rows
         for rows in f.inequalities
@@ -121,10 +131,59 @@ def _motor_rows_holding_at(
     ]
     if not motor:
         return np.zeros((0, f.nx)), np.zeros(0)
-    G = np.vstack([rows.G for rows in motor])
-    h = np.concatenate([rows.h for rows in motor])
-    holds = G @ x - h <= HOLD_TOLERANCE
-    return G[holds], h[holds]
+    return (
+        np.vstack([rows.G for rows in motor]),
+        np.concatenate([rows.h for rows in motor]),
+    )
+
+
+def _arm_boxes(
+    f: Formulation, constraints: list[Constraint]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""Bounds on v from the one-joint rows of the joint dampers and motor limits.
+
+    Returns ``(lower, upper)`` of the :class:`~wbc.constraints.JointPositionLimit`
+    rows and ``(lower, upper)`` of the one-coordinate
+    :class:`~wbc.constraints.MotorVelocityLimit` rows (the arm motors), each
+    shape (nu,), on u (velocity level) or on :math:`\dot u` with
+    :math:`u = u_{prev} + \Delta t\,\dot u` (torque level).
+    """
+    nu = f.nu
+    boxes = []
+    for kind in (JointPositionLimit, MotorVelocityLimit):
+        lower, upper = np.full(nu, -np.inf), np.full(nu, np.inf)
+        for c in constraints:
+            if not isinstance(c, kind):
+                continue
+            rows = c.compute_inequalities(f.state, f.dt)
+            single = np.count_nonzero(rows.G, axis=1) == 1
+            for g, b in zip(rows.G[single], rows.h[single], strict=True):
+                j = int(np.flatnonzero(g)[0])
+                bound = b / g[j]
+                if g[j] > 0:
+                    upper[j] = min(upper[j], bound)
+                else:
+                    lower[j] = max(lower[j], bound)
+        if f.level == "torque":  # bounds on u after the tick -> on u_dot
+            lower = (lower - f.state.u) / f.dt
+            upper = (upper - f.state.u) / f.dt
+        boxes += [lower, np.maximum(upper, lower)]
+    return boxes[0], boxes[1], boxes[2], boxes[3]
+
+
+def _into_velocity_limits(f: Formulation, constraints: list[Constraint]) -> np.ndarray:
+    r""":math:`\dot u` that scales u into the motor velocity limits in one tick.
+
+    And brakes on top, :math:`u^+ = s\,(1 - \Delta t/T_b)\,u`, so that the
+    task term, scaled from there, never finds a motor row already tight.
+    """
+    u = f.state.u
+    rates = np.abs(f.state.motor_rate_map @ u)
+    c_max = velocity_limits(f.state.robot, constraints, default=False)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fit = np.where(rates > c_max, c_max / rates, 1.0)
+    brake = max(0.0, 1.0 - f.dt / BRAKING_TIME)
+    return (float(np.min(fit, initial=1.0)) * brake - 1.0) * u / f.dt
 
 
 def _largest_step(
@@ -251,6 +310,53 @@ class ClosedFormController(Controller):
         B_star = L_inv_T @ (Vt.T * inv) @ U.T
         return B_star, np.eye(nu) - B_star @ B
 
+    # ------------------------------------------------------------ limits
+    def _within_limits(
+        self,
+        f: Formulation,
+        constraints: list[Constraint],
+        c_op: np.ndarray,
+        c_red: np.ndarray,
+        paper_alpha: Callable[[np.ndarray], float],
+    ) -> tuple[np.ndarray, float]:
+        r"""Combine the terms, :math:`v = c_{op} + \alpha_s c_{red}`, within the limits.
+
+        v is u (velocity level) or :math:`\dot u` (torque level), with
+        :math:`x = x_0 + Z_1 v` (:mod:`~wbc.controllers.formulation`). With
+        ``scale_task_term``: motor rows that hold at the start point
+        :math:`v_s` (rest; torque level: the acceleration that brings u within
+        the motor velocity limits) are kept, rows broken there get no worse;
+        the task term is scaled from :math:`v_s` if it breaks one (then
+        :math:`\alpha_s = 0`); finally (velocity level) the arm joints are
+        clamped into the joint-position dampers and their motor limits (a box
+        on u).
+        """
+        alpha = paper_alpha(c_op)
+        if not self.scale_task_term:
+            return c_op + alpha * c_red, alpha
+        nu = f.nu
+        Z1, x0 = f.Z[:, :nu], f.x0
+        G_x, h_x = _motor_rows(f)
+        G, h = G_x @ Z1, h_x - G_x @ x0  # rows on v
+        lower, upper, motor_lower, motor_upper = _arm_boxes(f, constraints)
+
+        def clamp(v: np.ndarray) -> np.ndarray:
+            return np.clip(np.clip(v, lower, upper), motor_lower, motor_upper)
+
+        v_s = np.zeros(nu)
+        if f.level == "torque":
+            v_s = _into_velocity_limits(f, constraints)
+        h = np.maximum(h, G @ v_s)  # rows broken at the start: no worse
+        fit = largest_feasible_fraction(G, h, v_s, c_op)
+        if fit < 1.0:  # eq. 27 fails: the task term slows down, no redundancy
+            v, alpha = v_s + fit * (c_op - v_s), 0.0
+        else:
+            alpha = min(alpha, _largest_step(G, h, c_op, c_red, alpha))
+            v = c_op + alpha * c_red
+        if f.level == "velocity":  # the arm motor rows are in the box: they hold
+            v = clamp(v)
+        return v, alpha
+
     # ------------------------------------------------------------ main
     def _compute(
         self,
@@ -280,21 +386,19 @@ class ClosedFormController(Controller):
                 g = p.compute_reduced_gradient(state)
                 u0 -= p.gain * (projector.T @ g if self.project_gradient else g)
             c_red = projector @ u0
-            G, h = _motor_rows_holding_at(f, f.x0, self.scale_task_term)
-            fit = largest_feasible_fraction(G, h, f.x0, c_op) if G.size else 1.0
-            c_op = fit * c_op  # eq. 27 restored: the task term slows down
             M = state.motor_rate_map
-            alpha = 0.0
-            if fit == 1.0:
-                alpha = redundancy_scaling(
+
+            def paper_alpha(c_op: np.ndarray) -> float:
+                return redundancy_scaling(
                     M @ c_op,
                     M @ c_red,
                     velocity_limits(state.robot, constraints, default=False),
                     self.alpha_s_max,
                 )
-                alpha = min(alpha, _largest_step(G, h, c_op, c_red, alpha))
-            x = c_op + alpha * c_red
-            command = Command(u=x, level="velocity")
+
+            u, alpha = self._within_limits(f, constraints, c_op, c_red, paper_alpha)
+            x = u
+            command = Command(u=u, level="velocity")
         else:
             assert f.dynamics is not None
             dyn = f.dynamics
@@ -302,35 +406,23 @@ class ClosedFormController(Controller):
             for p in potentials:
                 u_dot0 += p.compute_desired_acceleration(state)
             u_dot_red = projector @ u_dot0
-            G, h = _motor_rows_holding_at(f, f.x0, self.scale_task_term)
-            x_op = f.x0 + f.Z[:, :nu] @ c_op  # (u_dot, torque), eq. 25 holds
-            fit = largest_feasible_fraction(G, h, f.x0, x_op) if G.size else 1.0
-            c_op = fit * c_op  # eq. 27 restored: the task term slows down
-            torque_op = f.M_star @ (dyn.A_bar @ c_op + dyn.n_bar + f.contact_force)
             torque_red = f.M_star @ (dyn.A_bar @ u_dot_red)
-            alpha = 0.0
-            if fit == 1.0:
-                alpha = redundancy_scaling(
+
+            def paper_alpha(c_op: np.ndarray) -> float:
+                torque_op = f.M_star @ (dyn.A_bar @ c_op + dyn.n_bar + f.contact_force)
+                return redundancy_scaling(
                     torque_op,
                     torque_red,
                     torque_limits(state.robot, constraints, default=False),
                     self.alpha_s_max,
                 )
-                alpha = min(
-                    alpha,
-                    _largest_step(
-                        G,
-                        h,
-                        np.concatenate([c_op, torque_op]),
-                        np.concatenate([u_dot_red, torque_red]),
-                        alpha,
-                    ),
-                )
-            u_dot = c_op + alpha * u_dot_red
-            torque = torque_op + alpha * torque_red
-            x = np.concatenate([u_dot, torque])
+
+            u_dot, alpha = self._within_limits(
+                f, constraints, c_op, u_dot_red, paper_alpha
+            )
+            x = f.x0 + f.Z[:, :nu] @ u_dot  # (u_dot, torque): eq. 25 holds
             command = Command(
-                u=state.u + dt * u_dot, level="torque", u_dot=u_dot, torque=torque
+                u=state.u + dt * u_dot, level="torque", u_dot=u_dot, torque=x[nu:]
             )
         violations = f.violations(x)
         broken = {n: v for n, v in violations.items() if v > VIOLATION_TOLERANCE}
