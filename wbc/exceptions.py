@@ -66,6 +66,24 @@ class PresetNotFound(NameNotFound):
     kind = "robot preset"
 
 
+class ScenarioNotFound(NameNotFound):
+    """A scenario name is unknown."""
+
+    kind = "scenario"
+
+
+class ControllerNotFound(NameNotFound):
+    """A controller name is unknown."""
+
+    kind = "controller"
+
+
+class LevelNotFound(NameNotFound):
+    """A control level is unknown or not supported by a scenario."""
+
+    kind = "control level"
+
+
 class TaskDefinitionError(WbcError, ValueError):
     """A task was given a wrong parameter (gain, weight, target, axes)."""
 

@@ -23,7 +23,12 @@ from wbc.controllers import (
     HierarchicalQPController,
     WeightedQPController,
 )
-from wbc.exceptions import ControllerDefinitionError, NameNotFound
+from wbc.exceptions import (
+    ControllerDefinitionError,
+    ControllerNotFound,
+    LevelNotFound,
+    NameNotFound,
+)
 from wbc.model.robot import MobileManipulator
 from wbc.scenarios.building_blocks import default_controller_options
 from wbc.simulation.log import SimulationLog
@@ -35,24 +40,6 @@ CONTROLLERS: dict[str, type[Controller]] = {
     "hierarchical_qp": HierarchicalQPController,
 }
 CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLERS)
-
-
-class ScenarioNotFound(NameNotFound):
-    """A scenario name is unknown."""
-
-    kind = "scenario"
-
-
-class ControllerNotFound(NameNotFound):
-    """A controller name is unknown."""
-
-    kind = "controller"
-
-
-class LevelNotFound(NameNotFound):
-    """A control level is unknown or not supported by a scenario."""
-
-    kind = "control level"
 
 
 def make_controller(name: str, level: str = "velocity", **options: Any) -> Controller:
