@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wbc.exceptions import ControllerNotFound, LevelNotFound
 from wbc.scenarios import ScenarioNotFound, get, names
 from wbc.scenarios.compare import (
     COLUMNS,
@@ -19,7 +20,7 @@ from wbc.scenarios.compare import (
     parse_runs,
     run_metrics,
 )
-from wbc.scenarios.scenario import ControllerNotFound, LevelNotFound, ScenarioRun
+from wbc.scenarios.scenario import ScenarioRun
 from wbc.simulation.log import SimulationLog
 
 SCRIPTS = Path(__file__).parents[1] / "scenarios"

@@ -13,12 +13,10 @@ Example:
 
 from __future__ import annotations
 
+from wbc.exceptions import ControllerNotFound, LevelNotFound, ScenarioNotFound
 from wbc.scenarios.scenario import (
     CONTROLLER_NAMES,
-    ControllerNotFound,
-    LevelNotFound,
     Scenario,
-    ScenarioNotFound,
     Timing,
     make_controller,
 )
