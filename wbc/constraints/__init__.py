@@ -1,6 +1,6 @@
 """Constraints: hard linear inequalities on u, u_dot or the motor torques."""
 
-from wbc.constraints.constraint import VARIABLES, Constraint, Inequality
+from wbc.constraints.constraint import VARIABLES, Bounds, Constraint, Inequality
 from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
@@ -9,6 +9,7 @@ from wbc.constraints.obstacle_avoidance import ObstacleAvoidance
 
 __all__ = [
     "VARIABLES",
+    "Bounds",
     "Constraint",
     "Inequality",
     "JointPositionLimit",

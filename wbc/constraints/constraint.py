@@ -15,13 +15,19 @@ on one variable:
 into S and never appears as a constraint. When the hard constraints of a
 tick cannot all hold, controllers relax the lowest-priority relaxable one
 (largest ``priority`` number) by the least amount and name it.
+
+The controllers read the two-sided form ``Bounds(C, lower, upper, variable)``,
+:math:`l \le C x \le u`, from :meth:`Constraint.compute_bounds`: by default
+the rows of ``compute_inequalities`` with :math:`l = -\infty`; the built-in
+constraints give both sides of a row at once (half the rows for the solver,
+the same set).
 """
 
 from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 
@@ -70,6 +76,25 @@ class Inequality:
         return float(np.max(self.G @ x - self.h))
 
 
+class Bounds(NamedTuple):
+    r"""Two-sided rows :math:`l \le C x \le u` on one decision variable.
+
+    The same set as the :class:`Inequality` rows :math:`[C; -C]x \le [u; -l]`
+    (rows with an infinite bound dropped). No checks: built every tick.
+
+    Attributes:
+        C: Shape (m, n), n as in :class:`Inequality`.
+        lower: Shape (m,); ``-inf`` where a row has no lower bound.
+        upper: Shape (m,); ``inf`` where a row has no upper bound.
+        variable: ``"u"``, ``"u_dot"`` or ``"torque"``.
+    """
+
+    C: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    variable: Variable = "u"
+
+
 class Constraint(abc.ABC):
     """A set of hard linear inequalities, recomputed every tick.
 
@@ -97,6 +122,17 @@ class Constraint(abc.ABC):
     @abc.abstractmethod
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality | None:
         """Rows for this tick of length ``dt`` [s], or None."""
+
+    def compute_bounds(self, state: RobotState, dt: float) -> Bounds | None:
+        r"""The rows as :math:`l \le C x \le u` (what the controllers read), or None.
+
+        Default: ``compute_inequalities`` with :math:`l = -\infty`. Override to
+        give both sides of a row at once.
+        """
+        ineq = self.compute_inequalities(state, dt)
+        if ineq is None or ineq.G.shape[0] == 0:
+            return None
+        return Bounds(ineq.G, np.full(ineq.h.shape, -np.inf), ineq.h, ineq.variable)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, priority={self.priority})"

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from wbc._validation import as_positive
-from wbc.constraints.constraint import Constraint, Inequality
+from wbc.constraints.constraint import Bounds, Constraint, Inequality
 from wbc.exceptions import ConstraintDefinitionError, JointNotFound
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
@@ -86,6 +86,8 @@ class JointPositionLimit(Constraint):
         E = np.zeros((n, robot.nu))
         E[np.arange(n), robot.idx_u_arm[self._index]] = 1.0
         self._G = np.vstack([E, -E])
+        self._E = E
+        self._E.flags.writeable = False
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         """Damper rows on ``u`` for this tick."""
@@ -93,6 +95,12 @@ class JointPositionLimit(Constraint):
         q = state.arm_positions[self._index]
         h = np.concatenate([k * (self.upper - q), k * (q - self.lower)])
         return Inequality(G=self._G, h=h, variable="u")
+
+    def compute_bounds(self, state: RobotState, dt: float) -> Bounds:
+        r""":math:`-k(q - q_{min} - m) \le u_m \le k(q_{max} - m - q)`."""
+        k = min(self.gain, 1.0 / dt) if dt > 0 else self.gain
+        q = state.arm_positions[self._index]
+        return Bounds(self._E, k * (self.lower - q), k * (self.upper - q), "u")
 
     def __repr__(self) -> str:
         return f"JointPositionLimit(joints={list(self.joints)}, gain={self.gain})"

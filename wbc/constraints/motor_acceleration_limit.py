@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from wbc.constraints._limits import motor_limits
-from wbc.constraints.constraint import Constraint, Inequality
+from wbc.constraints.constraint import Bounds, Constraint, Inequality
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 
@@ -56,6 +56,12 @@ class MotorAccelerationLimit(Constraint):
             h=np.concatenate([a - drift, a + drift]),
             variable="u_dot",
         )
+
+    def compute_bounds(self, state: RobotState, dt: float) -> Bounds:
+        r""":math:`-a_{max} - \dot M u \le M\dot u \le a_{max} - \dot M u`."""
+        drift = state.S_dot[self._motor_v_index] @ state.u  # (n_motors,)
+        a = self.acceleration_max
+        return Bounds(state.motor_rate_map, -a - drift, a - drift, "u_dot")
 
     def __repr__(self) -> str:
         a = np.round(self.acceleration_max, 3)

@@ -11,7 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from wbc.constraints._limits import motor_limits
-from wbc.constraints.constraint import Constraint, Inequality
+from wbc.constraints.constraint import Bounds, Constraint, Inequality
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 
@@ -49,10 +49,15 @@ class MotorTorqueLimit(Constraint):
             h=np.concatenate([self.torque_max, self.torque_max]),
             variable="torque",
         )
+        self._bounds = Bounds(eye, -self.torque_max, self.torque_max, "torque")
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         r""":math:`[I; -I]\Gamma \le [\Gamma_{max}; \Gamma_{max}]`."""
         return self._inequality
+
+    def compute_bounds(self, state: RobotState, dt: float) -> Bounds:
+        r""":math:`-\Gamma_{max} \le \Gamma \le \Gamma_{max}`."""
+        return self._bounds
 
     def __repr__(self) -> str:
         return f"MotorTorqueLimit(torque_max={np.round(self.torque_max, 3)})"

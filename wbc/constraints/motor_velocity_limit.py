@@ -11,7 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from wbc.constraints._limits import motor_limits
-from wbc.constraints.constraint import Constraint, Inequality
+from wbc.constraints.constraint import Bounds, Constraint, Inequality
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 
@@ -44,11 +44,16 @@ class MotorVelocityLimit(Constraint):
             rate_max, robot.motor_velocity_limit, robot.n_motors, scale, name
         )
         self._h = np.concatenate([self.rate_max, self.rate_max])
+        self._lower = -self.rate_max
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         r""":math:`[M; -M] u \le [c_{max}; c_{max}]`."""
         M = state.motor_rate_map  # (n_motors, nu): arm, wheel spin, steering
         return Inequality(G=np.vstack([M, -M]), h=self._h, variable="u")
+
+    def compute_bounds(self, state: RobotState, dt: float) -> Bounds:
+        r""":math:`-c_{max} \le M u \le c_{max}`."""
+        return Bounds(state.motor_rate_map, self._lower, self.rate_max, "u")
 
     def __repr__(self) -> str:
         return f"MotorVelocityLimit(rate_max={np.round(self.rate_max, 3)})"

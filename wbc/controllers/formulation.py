@@ -18,44 +18,79 @@ eliminated once and for all: :math:`x = x_0 + Z z` with
 where :math:`\bar M^\star = W^{-1}\bar M^T(\bar M W^{-1}\bar M^T)^{-1}` (the
 torque-weighted inverse, :math:`W = \mathrm{diag}(1/\Gamma_{max}^2)`) and the
 columns of N span :math:`\ker\bar M` (over-actuated bases: torque
-distribution). At velocity level :math:`x_0 = 0, Z = I`.
+distribution). When the base is not over-actuated, :math:`\bar M` is square,
+:math:`\bar M^\star = \bar M^{-1}`, N is empty and z is just :math:`\dot u`.
+At velocity level :math:`x_0 = 0, Z = I`.
 
 Tasks become rows :math:`A x \approx b`: velocity level
 :math:`\bar J u = \dot\xi_d`; torque level
-:math:`\bar J\dot u = \ddot\xi_d - \dot{\bar J}u`. Constraints become rows
-:math:`G x \le h` (see :mod:`wbc.constraints.constraint` for the mapping of
-each variable).
+:math:`\bar J\dot u = \ddot\xi_d - \dot{\bar J}u`. Constraints become
+two-sided rows on z, :math:`l \le C z \le u` (see
+:mod:`wbc.constraints.constraint` for the mapping of each variable), stacked
+once per tick (:class:`ConstraintRows`).
+
+Speed: what does not change between ticks is computed once (S,
+:math:`\bar M`, :math:`\bar M^\star` and N of a robot without steered wheels),
+and the reduced dynamics use a pinocchio ``Data`` of their own so the
+kinematics the tasks read stay valid.
 """
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
-from wbc.constraints.constraint import Constraint
+from wbc.constraints.constraint import Bounds, Constraint
 from wbc.controllers.command import Level
 from wbc.model.dynamics import (
     ExternalWrench,
     ReducedDynamics,
     generalized_wrench_force,
-    reduced_dynamics,
 )
+from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 from wbc.tasks.potential import Potential
 from wbc.tasks.task import Task
 
 
-@dataclass
 class TaskRows:
-    r"""A task as rows on x: :math:`A x \approx b`, weights per row."""
+    r"""A task as rows on x: :math:`A x \approx b`, weights per row.
 
-    task: Task
-    A: np.ndarray  # (k, nx)
-    b: np.ndarray  # (k,)
-    weight: np.ndarray  # (k,)
-    jacobian: np.ndarray  # (k, nu)
+    Attributes:
+        task: The task.
+        jacobian: :math:`\bar J` on u, shape (k, nu); A is it padded with zeros
+            on the torques (torque level).
+        b: Desired velocity (or acceleration minus drift), shape (k,).
+        weight: Weight per row, shape (k,).
+    """
+
+    __slots__ = ("task", "jacobian", "b", "weight", "_nx")
+
+    def __init__(
+        self,
+        task: Task,
+        jacobian: np.ndarray,
+        b: np.ndarray,
+        weight: np.ndarray,
+        nx: int,
+    ) -> None:
+        self.task = task
+        self.jacobian = jacobian  # (k, nu)
+        self.b = b  # (k,)
+        self.weight = weight  # (k,)
+        self._nx = nx
+
+    @property
+    def A(self) -> np.ndarray:
+        """The rows on x, shape (k, nx)."""
+        J = self.jacobian
+        if J.shape[1] == self._nx:
+            return J
+        return np.hstack([J, np.zeros((J.shape[0], self._nx - J.shape[1]))])
 
     @property
     def is_potential(self) -> bool:
@@ -72,6 +107,69 @@ class InequalityRows:
     h: np.ndarray  # (m,)
 
 
+class ConstraintRows:
+    r"""Every constraint of a tick as stacked two-sided rows on z.
+
+    :math:`l \le C z \le u`; rows ``starts[i]:starts[i + 1]`` belong to
+    ``owners[i]``.
+    """
+
+    __slots__ = ("C", "lower", "upper", "owners", "starts")
+
+    def __init__(
+        self,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        owners: list[Constraint],
+        starts: list[int],
+    ) -> None:
+        self.C = C  # (m, nz)
+        self.lower = lower  # (m,)
+        self.upper = upper  # (m,)
+        self.owners = owners
+        self.starts = starts  # len(owners) + 1 entries
+
+    @property
+    def count(self) -> int:
+        """Number of rows m."""
+        return self.C.shape[0]
+
+    def one_sided_blocks(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        r"""Per owner, the rows as :math:`G z \le h` (finite bounds only)."""
+        G_blocks, h_blocks = [], []
+        for i in range(len(self.owners)):
+            rows = slice(self.starts[i], self.starts[i + 1])
+            C, lower, upper = self.C[rows], self.lower[rows], self.upper[rows]
+            up, low = np.isfinite(upper), np.isfinite(lower)
+            G_blocks.append(np.vstack([C[up], -C[low]]))
+            h_blocks.append(np.concatenate([upper[up], -lower[low]]))
+        return G_blocks, h_blocks
+
+    def one_sided(self) -> tuple[np.ndarray, np.ndarray]:
+        r"""All rows as :math:`G z \le h`."""
+        up, low = np.isfinite(self.upper), np.isfinite(self.lower)
+        G = np.vstack([self.C[up], -self.C[low]])
+        return G, np.concatenate([self.upper[up], -self.lower[low]])
+
+    def excess(self, z: np.ndarray) -> np.ndarray:
+        r""":math:`\max(Cz - u, l - Cz)` per row (<= 0 where a row holds)."""
+        value = self.C @ z
+        return np.maximum(value - self.upper, self.lower - value)
+
+    def violations(self, z: np.ndarray) -> dict[str, float]:
+        """Constraint name -> largest excess of its rows at z."""
+        out: dict[str, float] = {}
+        if not self.owners:
+            return out
+        per_owner = np.maximum.reduceat(self.excess(z), self.starts[:-1]).tolist()
+        for owner, value in zip(self.owners, per_owner, strict=True):
+            name = owner.name
+            previous = out.get(name)
+            out[name] = value if previous is None or value > previous else previous
+        return out
+
+
 def weighted_inverse(M: np.ndarray, weight: np.ndarray) -> np.ndarray:
     r""":math:`W^{-1}M^T(MW^{-1}M^T)^{-1}` for a full-row-rank M, diagonal W."""
     W_inv_MT = M.T / weight[:, None]  # (n, m)
@@ -86,6 +184,60 @@ def null_space(M: np.ndarray, tolerance: float = 1e-10) -> np.ndarray:
     _, sigma, Vt = np.linalg.svd(M, full_matrices=True)
     rank = int(np.sum(sigma > tolerance * max(1.0, sigma[0] if len(sigma) else 0.0)))
     return Vt[rank:].T
+
+
+# ---------------------------------------------------------------- per-robot caches
+class _RobotTerms:
+    """What the torque level reuses between ticks for one robot."""
+
+    def __init__(self, robot: MobileManipulator) -> None:
+        self.data = robot.model.createData()  # for CRBA/RNEA only
+        self.zero_acceleration = np.zeros(robot.model.nv)
+        self.default_weight = 1.0 / robot.motor_torque_limit**2
+        self.upper_only = self._crba_leaves_lower_triangle_zero(robot)
+        self.actuation: tuple[bytes, np.ndarray, np.ndarray] | None = None
+
+    def _crba_leaves_lower_triangle_zero(self, robot: MobileManipulator) -> bool:
+        A = pin.crba(robot.model, self.data, robot.neutral())
+        return bool(np.all(np.tril(A, -1) == 0.0))
+
+
+_ROBOT_TERMS: weakref.WeakKeyDictionary[MobileManipulator, _RobotTerms] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _robot_terms(robot: MobileManipulator) -> _RobotTerms:
+    terms = _ROBOT_TERMS.get(robot)
+    if terms is None:
+        terms = _ROBOT_TERMS[robot] = _RobotTerms(robot)
+    return terms
+
+
+def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
+    r""":func:`wbc.model.dynamics.reduced_dynamics`, on a pinocchio Data of its own.
+
+    The same terms (CRBA and one RNEA with :math:`\ddot q = \dot S u`); the
+    robot's shared Data, and so the state's kinematics, are left untouched.
+    """
+    robot = state.robot
+    terms = _robot_terms(robot)
+    model, data = robot.model, terms.data
+    A = pin.crba(model, data, state.q)  # upper triangle
+    if terms.upper_only:  # lower triangle is zero: A + A^T doubles the diagonal
+        A = A + A.T
+        A.flat[:: A.shape[0] + 1] *= 0.5
+    else:
+        A = np.triu(A) + np.triu(A, 1).T
+    S = state.S
+    constant_S = robot.platform.n_steered == 0
+    a = terms.zero_acceleration if constant_S else state.S_dot @ state.u
+    bias = pin.rnea(model, data, state.q, state.v, a)  # (nv,)
+    A_bar = S.T @ A @ S
+    A_bar = 0.5 * (A_bar + A_bar.T)
+    return ReducedDynamics(
+        A=A, A_bar=A_bar, n_bar=S.T @ bias, M_bar=state.motor_rate_map.T
+    )
 
 
 class Formulation:
@@ -113,80 +265,204 @@ class Formulation:
         robot = state.robot
         self.state, self.level, self.dt = state, level, dt
         self.nu, self.n_motors = robot.nu, robot.n_motors
+        self._terms = _robot_terms(robot) if level == "torque" else None
         self.torque_weight = (
-            1.0 / robot.motor_torque_limit**2
+            (
+                self._terms.default_weight
+                if self._terms is not None
+                else 1.0 / robot.motor_torque_limit**2
+            )
             if torque_weight is None
             else torque_weight
         )
         self.dynamics: ReducedDynamics | None = None
         self.wrenches: tuple[ExternalWrench, ...] = ()
-        self.contact_force = np.zeros(self.nu)  # B_bar^T f_c, reduced
+        self.n_null = 0  # columns of N (torque distribution)
         if level == "velocity":
-            self.nx = self.nu
+            self.nx = self.nz = self.nu
             self.x0 = np.zeros(self.nx)
             self.Z = np.eye(self.nx)
+            self._contact_force: np.ndarray | None = None
         else:
             self._setup_torque(state, tasks)
         self.tasks = [self._task_rows(t) for t in tasks]
-        self.inequalities = [r for c in constraints if (r := self._rows(c)) is not None]
+        self._blocks: list[tuple[Constraint, Bounds]] = []
+        self.rows = self._constraint_rows(constraints)
+        self._inequalities: list[InequalityRows] | None = None
+
+    @property
+    def contact_force(self) -> np.ndarray:
+        r""":math:`\bar B^T f_c` on u, shape (nu,)."""
+        if self._contact_force is None:
+            self._contact_force = np.zeros(self.nu)
+        return self._contact_force
 
     # ------------------------------------------------------------ torque level
     def _setup_torque(self, state: RobotState, tasks: Sequence[Task]) -> None:
         nu, n_m = self.nu, self.n_motors
-        dyn = reduced_dynamics(state)
+        robot = state.robot
+        dyn = fast_reduced_dynamics(state)
         self.dynamics = dyn
         self.wrenches = tuple(w for t in tasks for w in t.external_wrenches(state))
+        self._contact_force = None
         if self.wrenches:
-            self.contact_force = state.S.T @ generalized_wrench_force(
+            self._contact_force = state.S.T @ generalized_wrench_force(
                 state, self.wrenches
             )
-        self.M_star = weighted_inverse(dyn.M_bar, self.torque_weight)  # (n_m, nu)
-        N = null_space(dyn.M_bar)  # (n_m, n_m - nu)
+        self.M_star, N = self._actuation(robot, dyn.M_bar)  # (n_m, nu), (n_m, n_null)
+        self.n_null = N.shape[1]
         self.nx = nu + n_m
-        self.x0 = np.concatenate(
-            [np.zeros(nu), self.M_star @ (dyn.n_bar + self.contact_force)]
+        self.nz = nu + self.n_null
+        n_bar = (
+            dyn.n_bar
+            if self._contact_force is None
+            else dyn.n_bar + (self._contact_force)
         )
-        Z = np.zeros((self.nx, nu + N.shape[1]))
+        self.torque_offset = self.M_star @ n_bar  # Γ at u_dot = 0, (n_m,)
+        self.torque_map = self.M_star @ dyn.A_bar  # (n_m, nu)
+        if self.n_null:
+            self.torque_map = np.hstack([self.torque_map, N])  # (n_m, nz)
+        self.x0 = np.concatenate([np.zeros(nu), self.torque_offset])
+        Z = np.zeros((self.nx, self.nz))
         Z[:nu, :nu] = np.eye(nu)
-        Z[nu:, :nu] = self.M_star @ dyn.A_bar
-        Z[nu:, nu:] = N
+        Z[nu:] = self.torque_map
         self.Z = Z
+
+    def _actuation(
+        self, robot: MobileManipulator, M_bar: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        r""":math:`\bar M^\star` and N, reused while :math:`\bar M` is constant."""
+        terms = self._terms
+        assert terms is not None
+        constant = robot.platform.n_steered == 0  # then S, hence M_bar, are constant
+        key = self.torque_weight.tobytes()
+        if constant and terms.actuation is not None and terms.actuation[0] == key:
+            return terms.actuation[1], terms.actuation[2]
+        if M_bar.shape[0] == M_bar.shape[1]:  # not over-actuated: M* = M_bar^-1
+            M_star = np.linalg.inv(M_bar)
+            N = np.zeros((M_bar.shape[1], 0))
+        else:
+            M_star = weighted_inverse(M_bar, self.torque_weight)
+            N = null_space(M_bar)
+        if constant:
+            terms.actuation = (key, M_star, N)
+        return M_star, N
 
     # ------------------------------------------------------------ rows
     def _task_rows(self, task: Task) -> TaskRows:
         state = self.state
-        J = np.asarray(task.compute_jacobian(state), dtype=float)  # (k, nu)
+        J = task.compute_jacobian(state)  # (k, nu)
+        if type(J) is not np.ndarray or J.dtype != np.float64:
+            J = np.asarray(J, dtype=float)
         if self.level == "velocity":
-            A = J
-            b = np.asarray(task.compute_desired_velocity(state), dtype=float)
+            b = task.compute_desired_velocity(state)
         else:
-            A = np.hstack([J, np.zeros((J.shape[0], self.n_motors))])
             b = task.compute_desired_acceleration(state) - task.compute_drift(state)
-        return TaskRows(task, A, b, task.weight, J)
+        if type(b) is not np.ndarray or b.dtype != np.float64:
+            b = np.asarray(b, dtype=float)
+        return TaskRows(task, J, b, task.weight, self.nx)
 
-    def _rows(self, constraint: Constraint) -> InequalityRows | None:
-        ineq = constraint.compute_inequalities(self.state, self.dt)
-        if ineq is None or ineq.G.shape[0] == 0:
-            return None
-        G, h, var = ineq.G, ineq.h, ineq.variable
+    def _constraint_rows(self, constraints: Sequence[Constraint]) -> ConstraintRows:
+        state, dt = self.state, self.dt
+        velocity = self.level == "velocity"
+        C_list, lower_list, upper_list = [], [], []
+        owners: list[Constraint] = []
+        starts = [0]
+        for constraint in constraints:
+            bounds = constraint.compute_bounds(state, dt)
+            if bounds is None or bounds.C.shape[0] == 0:
+                continue
+            C, lower, upper, var = bounds
+            if velocity:
+                if var == "torque":
+                    continue  # torque rows do not apply at velocity level
+                if var == "u_dot":  # u_dot = (u - u_prev) / dt
+                    shift = (C @ state.u) / dt
+                    C, lower, upper = C / dt, lower + shift, upper + shift
+            elif var == "torque":  # Γ = Γ_0 + torque_map z
+                shift = C @ self.torque_offset
+                C, lower, upper = C @ self.torque_map, lower - shift, upper - shift
+            else:
+                if var == "u":  # u = u_prev + dt u_dot
+                    shift = C @ state.u
+                    C, lower, upper = dt * C, lower - shift, upper - shift
+                if self.n_null:
+                    C = np.hstack([C, np.zeros((C.shape[0], self.n_null))])
+            self._blocks.append((constraint, bounds))
+            owners.append(constraint)
+            C_list.append(C)
+            lower_list.append(lower)
+            upper_list.append(upper)
+            starts.append(starts[-1] + C.shape[0])
+        if not owners:
+            empty = np.zeros(0)
+            return ConstraintRows(np.zeros((0, self.nz)), empty, empty, [], starts)
+        if len(owners) == 1:
+            return ConstraintRows(
+                C_list[0], lower_list[0], upper_list[0], owners, starts
+            )
+        return ConstraintRows(
+            np.concatenate(C_list),
+            np.concatenate(lower_list),
+            np.concatenate(upper_list),
+            owners,
+            starts,
+        )
+
+    @property
+    def inequalities(self) -> list[InequalityRows]:
+        r"""Each constraint as one-sided rows on x, :math:`G x \le h`."""
+        if self._inequalities is None:
+            self._inequalities = [self._x_rows(c, b) for c, b in self._blocks]
+        return self._inequalities
+
+    def _x_rows(self, constraint: Constraint, bounds: Bounds) -> InequalityRows:
+        C, lower, upper, var = bounds
         u_prev = self.state.u
         if self.level == "velocity":
-            if var == "u":
-                return InequalityRows(constraint, G, h)
-            if var == "u_dot":  # u_dot = (u - u_prev) / dt
-                return InequalityRows(constraint, G / self.dt, h + G @ u_prev / self.dt)
-            return None  # torque rows do not apply at velocity level
-        G_x = np.zeros((G.shape[0], self.nx))
-        if var == "u":  # u = u_prev + dt u_dot
-            G_x[:, : self.nu] = self.dt * G
-            return InequalityRows(constraint, G_x, h - G @ u_prev)
-        if var == "u_dot":
-            G_x[:, : self.nu] = G
+            if var == "u_dot":
+                shift = (C @ u_prev) / self.dt
+                C, lower, upper = C / self.dt, lower + shift, upper + shift
+            G_x = C
         else:
-            G_x[:, self.nu :] = G
-        return InequalityRows(constraint, G_x, h)
+            G_x = np.zeros((C.shape[0], self.nx))
+            if var == "u":
+                G_x[:, : self.nu] = self.dt * C
+                shift = C @ u_prev
+                lower, upper = lower - shift, upper - shift
+            elif var == "u_dot":
+                G_x[:, : self.nu] = C
+            else:
+                G_x[:, self.nu :] = C
+        up, low = np.isfinite(upper), np.isfinite(lower)
+        return InequalityRows(
+            constraint,
+            np.vstack([G_x[up], -G_x[low]]),
+            np.concatenate([upper[up], -lower[low]]),
+        )
 
     # ------------------------------------------------------------ results
+    def x_of(self, z: np.ndarray) -> np.ndarray:
+        """x = x0 + Z z."""
+        if self.level == "velocity":
+            return z
+        return np.concatenate([z[: self.nu], self.torque_offset + self.torque_map @ z])
+
+    def z_of(self, x: np.ndarray) -> np.ndarray:
+        r"""z with x = x0 + Z z, for an x that satisfies eq. (25).
+
+        γ is read off the torques: :math:`N^T(\Gamma - \bar M^\star\bar A\dot u -
+        \Gamma_0)` (N orthonormal).
+        """
+        if self.level == "velocity":
+            return x
+        u_dot = x[: self.nu]
+        if not self.n_null:
+            return u_dot
+        N = self.torque_map[:, self.nu :]
+        rest = x[self.nu :] - self.torque_offset - self.torque_map[:, : self.nu] @ u_dot
+        return np.concatenate([u_dot, N.T @ rest])
+
     def split(
         self, x: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -199,6 +475,7 @@ class Formulation:
     def residuals(self, x: np.ndarray) -> dict[str, float]:
         r"""Task name -> :math:`\|A x - b\|` (unweighted)."""
         out: dict[str, float] = {}
+        x_u = x[: self.nu]
         for rows in self.tasks:
             name = rows.task.name
             if name in out:
@@ -206,14 +483,15 @@ class Formulation:
                 while f"{name}#{k}" in out:
                     k += 1
                 name = f"{name}#{k}"
-            out[name] = float(np.linalg.norm(rows.A @ x - rows.b))
+            r = rows.jacobian @ x_u - rows.b
+            out[name] = float(np.sqrt(r @ r))
         return out
 
     def violations(self, x: np.ndarray) -> dict[str, float]:
         """Constraint name -> largest :math:`(Gx - h)_i`."""
         out: dict[str, float] = {}
         for rows in self.inequalities:
-            value = float(np.max(rows.G @ x - rows.h))
+            value = float(np.max(rows.G @ x - rows.h, initial=-np.inf))
             name = rows.constraint.name
             out[name] = max(value, out.get(name, -np.inf))
         return out
@@ -221,3 +499,7 @@ class Formulation:
     def active(self, x: np.ndarray, tolerance: float = 1e-7) -> tuple[str, ...]:
         """Names of constraints with a row within ``tolerance`` of its bound."""
         return tuple(name for name, v in self.violations(x).items() if v > -tolerance)
+
+    def active_z(self, z: np.ndarray, tolerance: float = 1e-7) -> tuple[str, ...]:
+        """:meth:`active` at the point x0 + Z z, from the rows on z."""
+        return tuple(n for n, v in self.rows.violations(z).items() if v > -tolerance)

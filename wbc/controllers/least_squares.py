@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from wbc.constraints.constraint import Constraint
 from wbc.controllers.qp_backend import QPBackend
@@ -105,6 +106,60 @@ def solve_constrained(
             raise  # z = 0 is not feasible either: let the caller relax
         logger.debug("QP backend failed on a feasible level; primal active set")
         return SolveResult(primal_active_set(P, q, G, h, np.zeros(n)), used_qp=True)
+
+
+def holds(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, z: np.ndarray) -> bool:
+    r""":math:`l \le Cz \le u` to :data:`FEASIBILITY_TOLERANCE` (1 + |bound|)."""
+    if C.shape[0] == 0:
+        return True
+    value = C @ z
+    if (value <= upper).all() and (value >= lower).all():
+        return True
+    tol_u = FEASIBILITY_TOLERANCE * (1.0 + np.abs(upper))
+    tol_l = FEASIBILITY_TOLERANCE * (1.0 + np.abs(lower))
+    return bool((value <= upper + tol_u).all() and (value >= lower - tol_l).all())
+
+
+def cholesky(P: np.ndarray) -> np.ndarray | None:
+    """Lower Cholesky factor of a symmetric positive definite P, else None."""
+    L, info = lapack.dpotrf(P, lower=1)
+    return L if info == 0 else None
+
+
+def solve_bounded(
+    backend: QPBackend,
+    P: np.ndarray,
+    q: np.ndarray,
+    z_free: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    key: object = None,
+) -> SolveResult:
+    r"""One level with two-sided rows: :math:`\min \tfrac12 z^TPz + q^Tz`, l <= Cz <= u.
+
+    ``z_free`` :math:`= -P^{-1}q` (the unconstrained optimum) is the answer
+    if it satisfies the rows; otherwise the backend solves the QP. If the
+    backend fails while z = 0 is feasible, :func:`primal_active_set` solves
+    the level from there.
+
+    Raises:
+        QPBackendError: if the QP is needed and fails with z = 0 infeasible.
+    """
+    if holds(C, lower, upper, z_free):
+        return SolveResult(z_free, used_qp=False)
+    try:
+        z = backend.solve_bounds(P, q, C, lower, upper, key)
+        return SolveResult(z, used_qp=True)
+    except QPBackendError:
+        if not holds(C, lower, upper, np.zeros(q.shape[0])):
+            raise  # z = 0 is not feasible either: let the caller relax
+        logger.debug("QP backend failed on a feasible level; primal active set")
+        up, low = np.isfinite(upper), np.isfinite(lower)
+        G = np.concatenate([C[up], -C[low]])
+        h = np.concatenate([upper[up], -lower[low]])
+        zeros = np.zeros(q.shape[0])
+        return SolveResult(primal_active_set(P, q, G, h, zeros), used_qp=True)
 
 
 def primal_active_set(
@@ -246,6 +301,25 @@ def relax_constraints(
         f"({', '.join(fixed) or 'none'}), even with "
         f"{', '.join(soft_names) or 'nothing'} relaxed"
     )
+
+
+def largest_fraction_within(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, end: np.ndarray
+) -> float:
+    r"""Largest :math:`\alpha\in[0,1]` with :math:`l \le \alpha C e \le u`.
+
+    :func:`largest_feasible_fraction` from 0 on two-sided rows.
+    """
+    if C.shape[0] == 0:
+        return 1.0
+    if (upper < -1e-9).any() or (lower > 1e-9).any():
+        return 0.0
+    rate = C @ end
+    with np.errstate(divide="ignore", invalid="ignore"):
+        limits = np.where(
+            rate > 1e-15, upper / rate, np.where(rate < -1e-15, lower / rate, np.inf)
+        )
+    return float(min(max(limits.min(), 0.0), 1.0))
 
 
 def largest_feasible_fraction(

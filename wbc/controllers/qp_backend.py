@@ -21,6 +21,21 @@ every other name goes through ``qpsolvers.solve_problem``.
 - If the named solver still fails, the fallback solvers are tried (counted in
   ``QPBackend.fallback_count``); otherwise
   :class:`wbc.exceptions.QPBackendError` is raised, which the controllers catch.
+
+The controllers' hot path is :meth:`QPBackend.solve_bounds`, on two-sided rows
+:math:`l \le C x \le u` (half the rows of the one-sided form):
+
+1. Hot start: the active set of the previous solution with the same key is
+   tried first: one equality-constrained solve (:func:`kkt_point`, an LU of
+   the KKT system), accepted only if it is a
+   KKT point (every row within 1e-9 of its bounds, every multiplier of the
+   right sign), i.e. *the* optimum of the strictly convex QP. While the
+   active set does not change between ticks, this is all a tick costs.
+2. Otherwise the named solver: ``proxqp`` directly on the two-sided rows
+   (one QP object per key and size, updated and warm-started, preconditioner
+   kept), its active set then refined to the exact KKT point the same way;
+   any other solver, or a proxqp failure, goes through :meth:`QPBackend.solve`
+   above (with polish, retries and fallbacks).
 """
 
 from __future__ import annotations
@@ -32,6 +47,7 @@ from typing import Any
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 from wbc.exceptions import ControllerDefinitionError, QPBackendError
 
@@ -68,6 +84,77 @@ WARM_STARTED = {"proxqp", "qpoases", "quadprog"}  # a primal guess helps these
 ACCEPT_TOLERANCE = 1e-9  # a not-"found" x within this of every bound is accepted
 _SPARSE_SOLVERS = {"osqp", "scs", "clarabel", "ecos", "highs", "piqp", "qpalm"}
 _INFINITY = 1e20
+KKT_TOLERANCE = 1e-9  # [unit of the row] a KKT point may exceed a bound by this
+SOLVED_TOLERANCE = 1e-8  # [unit of the row] ... and a point proxqp calls solved
+ROUNDING = 1e-12  # and by this fraction of |bound| (bounds carry shifts like C u/dt)
+PIVOT_RATIO = 1e-8  # an LU pivot below this fraction of the largest: not trusted
+PRECONDITIONER_ITERATIONS = 30  # proxqp recomputes its preconditioner above this
+
+
+def _within(
+    value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tolerance: float
+) -> bool:
+    """lower <= value <= upper, to tolerance + ROUNDING |bound| (inf bounds hold)."""
+    return bool(
+        (value <= upper + (tolerance + ROUNDING * np.abs(upper))).all()
+        and (value >= lower - (tolerance + ROUNDING * np.abs(lower))).all()
+    )
+
+
+MULTIPLIER_TOLERANCE = 1e-10  # ... and have a multiplier this far of the wrong sign
+
+
+def kkt_point(
+    P: np.ndarray,
+    q: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    active: np.ndarray,
+    upper_side: np.ndarray,
+) -> np.ndarray | None:
+    r"""The optimum of :math:`\tfrac12 z^TPz + q^Tz` if ``active`` is its active set.
+
+    Solves the KKT system of the active rows :math:`C_a z = d_a`
+    (``upper_side``: at the upper bound, else the lower) by LU,
+
+    .. math::
+
+        \begin{bmatrix} P & C_a^T \\ C_a & 0 \end{bmatrix}
+        \begin{bmatrix} z \\ \mu \end{bmatrix} =
+        \begin{bmatrix} -q \\ d_a \end{bmatrix},
+
+    and returns z if the LU is well conditioned (:data:`PIVOT_RATIO`), z
+    satisfies every row (within :data:`KKT_TOLERANCE`) and every multiplier
+    has the sign of its side (:math:`\mu \ge 0` at an
+    upper bound, :math:`\le 0` at a lower one): then z is the unique optimum
+    of the strictly convex QP. Otherwise (or if the system is singular) None.
+    """
+    n, a = q.shape[0], active.shape[0]
+    K = np.zeros((n + a, n + a))
+    K[:n, :n] = P
+    C_a = C[active]
+    K[n:, :n] = C_a
+    K[:n, n:] = C_a.T
+    rhs = np.empty(n + a)
+    rhs[:n] = -q
+    rhs[n:] = np.where(upper_side, upper[active], lower[active])
+    lu, pivots, info = lapack.dgetrf(K)
+    if info != 0:
+        return None
+    pivot = np.abs(lu.diagonal())
+    if pivot.min() < PIVOT_RATIO * pivot.max():
+        return None  # near-singular (e.g. a null space of P no active row pins)
+    solution, info = lapack.dgetrs(lu, pivots, rhs)
+    if info != 0:
+        return None
+    z, mu = solution[:n], solution[n:]
+    signed = np.where(upper_side, mu, -mu)
+    if signed.min() < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
+        return None
+    if not np.isfinite(z).all() or not _within(C @ z, lower, upper, KKT_TOLERANCE):
+        return None
+    return z
 
 
 def polish(
@@ -164,8 +251,10 @@ class QPBackend:
         self.options = {**DEFAULT_OPTIONS.get(solver, {}), **options}
         self._warm: dict[object, np.ndarray] = {}
         self._proxqp: dict[object, Any] = {}
+        self._active_sets: dict[object, tuple[np.ndarray, np.ndarray]] = {}
         self.calls = 0  # QPs solved (for benchmarks)
         self.fallback_count = 0  # QPs the fallback solvers had to solve
+        self.hot_starts = 0  # QPs solved by the previous active set alone
         self.fallback_solvers = (
             [
                 s
@@ -220,6 +309,174 @@ class QPBackend:
                 raise
         self._warm[key] = x
         return x
+
+    def solve_bounds(
+        self,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        key: object = None,
+        feasible_start: bool = False,
+    ) -> np.ndarray:
+        r"""Solve the QP with two-sided rows :math:`l \le C x \le u`.
+
+        Args:
+            P: Hessian, shape (n, n), symmetric positive definite.
+            q: Linear term, shape (n,).
+            C: Rows, shape (m, n).
+            lower: Lower bounds, shape (m,); ``-inf`` for none.
+            upper: Upper bounds, shape (m,); ``inf`` for none.
+            key: Names the problem for warm and hot starts.
+            feasible_start: x = 0 satisfies every row (a lower level of a
+                hierarchy): if every solver fails, the primal active-set method
+                solves from there (every iterate feasible).
+
+        Raises:
+            QPBackendError: if the solver finds no (finite, feasible) solution.
+        """
+        guess = self._active_sets.get(key)
+        if guess is not None and guess[0].shape[0] <= q.shape[0]:
+            z = kkt_point(P, q, C, lower, upper, *guess)
+            if z is not None:
+                self.calls += 1
+                self.hot_starts += 1
+                self._warm[key] = z
+                return z
+        z = duals = None
+        if self.solver == "proxqp":
+            solved = self._solve_proxqp_bounds(P, q, C, lower, upper, key)
+            if solved is not None:
+                z, duals = solved
+                self.calls += 1
+        if z is None:  # the one-sided path: polish, retries, fallback solvers
+            up, low = np.isfinite(upper), np.isfinite(lower)
+            G = np.concatenate([C[up], -C[low]])
+            h = np.concatenate([upper[up], -lower[low]])
+            try:
+                z = self.solve(P, q, G, h, key=key)
+            except QPBackendError:
+                if not feasible_start:
+                    raise
+                from wbc.controllers.least_squares import primal_active_set
+
+                z = primal_active_set(P, q, G, h, np.zeros(q.shape[0]))
+        self._warm[key] = z
+        self._refine(P, q, C, lower, upper, key, z, duals)
+        return z
+
+    def _refine(
+        self,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        key: object,
+        z: np.ndarray,
+        duals: np.ndarray | None = None,
+    ) -> None:
+        """Replace z by the exact KKT point of its active set, kept for next time.
+
+        The active set is read off the solver's multipliers when given (rows
+        with a nonzero one: at most n independent rows even at a degenerate
+        vertex), else (or if that fails) off the rows within 1e-7 of a bound.
+        If neither gives a KKT point, :func:`polish` refines z.
+        """
+        guesses = []
+        if duals is not None and duals.shape == upper.shape:
+            strong = np.abs(duals) > 1e-8 * (1.0 + np.abs(duals).max(initial=0.0))
+            guesses.append((strong & (duals > 0.0), strong & (duals < 0.0)))
+        value = C @ z
+        with np.errstate(invalid="ignore"):  # inf - inf: never at that bound
+            at_upper = value >= upper - 1e-7 * (1.0 + np.abs(upper))
+            at_lower = value <= lower + 1e-7 * (1.0 + np.abs(lower))
+        guesses.append((at_upper, at_lower & ~at_upper))
+        tried: list[np.ndarray] = []
+        for at_upper, at_lower in guesses:
+            active = np.flatnonzero(at_upper | at_lower)
+            if active.shape[0] > z.shape[0] or any(
+                np.array_equal(active, other) for other in tried
+            ):
+                continue
+            tried.append(active)
+            guess = (active, at_upper[active])
+            exact = kkt_point(P, q, C, lower, upper, *guess)
+            if exact is not None:
+                self._active_sets[key] = guess
+                z[:] = exact
+                self._warm[key] = z
+                return
+        self._active_sets.pop(key, None)
+        if C.shape[0]:  # degenerate: a few active-set steps (lstsq) instead
+            up, low = np.isfinite(upper), np.isfinite(lower)
+            G = np.concatenate([C[up], -C[low]])
+            h = np.concatenate([upper[up], -lower[low]])
+            norms = np.sqrt(np.einsum("ij,ij->i", G, G))
+            norms[norms <= 1e-12] = 1.0
+            z[:] = polish(P, q, G / norms[:, None], h / norms, z)
+            self._warm[key] = z
+
+    def _solve_proxqp_bounds(
+        self,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        key: object,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """proxqp on the two-sided rows: (x, multipliers); None unless SOLVED.
+
+        Rows are scaled to unit norm (proxqp's tolerances then measure
+        distances); the preconditioner is kept between ticks unless the
+        previous solve needed many iterations.
+        """
+        import proxsuite
+
+        n, m = q.shape[0], C.shape[0]
+        cache_key = ("bounds", key, n, m)
+        qp = self._proxqp.get(cache_key)
+        if m:
+            norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+            norms[norms <= 1e-12] = 1.0
+            C_in = C / norms[:, None]
+            lo = np.maximum(lower / norms, -_INFINITY)
+            hi = np.minimum(upper / norms, _INFINITY)
+            rows: tuple[np.ndarray | None, ...] = (C_in, lo, hi)
+        else:
+            rows = (None, None, None)
+        try:
+            if qp is None:
+                qp = proxsuite.proxqp.dense.QP(n, 0, m)
+                for name, value in self._options("proxqp").items():
+                    setattr(qp.settings, name, value)
+                qp.init(P, q, None, None, *rows)
+                qp.solve()
+                qp.settings.initial_guess = (
+                    proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                )
+                self._proxqp[cache_key] = qp
+            else:
+                hard = qp.results.info.iter > PRECONDITIONER_ITERATIONS
+                qp.update(P, q, None, None, *rows, update_preconditioner=hard)
+                qp.solve()
+        except Exception:  # a solver crash: the robust path takes over
+            self._proxqp.pop(cache_key, None)
+            return None
+        results = qp.results
+        if results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            del self._proxqp[cache_key]  # never warm-start from a failed result
+            return None
+        x = np.array(results.x)
+        if x.shape != (n,) or not np.isfinite(x).all():
+            return None
+        if not m:
+            return x, np.zeros(0)
+        if not _within(C @ x, lower, upper, SOLVED_TOLERANCE):
+            return None
+        return x, np.array(results.z) / norms
 
     def _solve_with(
         self,
@@ -317,6 +574,7 @@ class QPBackend:
         """Forget the warm-start data and the cached solver objects."""
         self._warm.clear()
         self._proxqp.clear()
+        self._active_sets.clear()
 
     def __repr__(self) -> str:
         return f"QPBackend({self.solver!r})"

@@ -1,9 +1,12 @@
-"""Shared machinery of the QP controllers: solver, relaxation, status.
+r"""Shared machinery of the QP controllers: solver, relaxation, status.
 
-Subclasses implement ``_solve_z(f, G, h, constrained)`` returning z (with
-``x = x0 + Z z``, see :mod:`wbc.controllers.formulation`) and a list of
-per-level failures. ``QPBackendError`` from it means the hard constraints
-may be infeasible: the lowest-priority relaxable constraints are relaxed
+Subclasses implement ``_prepare(f)`` (the costs of the tick),
+``_solve_z(f, problem, C, lower, upper)`` returning z (with ``x = x0 + Z z``,
+see :mod:`wbc.controllers.formulation`) under the two-sided rows
+:math:`l \le C z \le u` and a list of per-level failures, and
+``_free_z(f, problem)``, z without rows (for :math:`\alpha_s`).
+``QPBackendError`` from ``_solve_z`` means the hard constraints may be
+infeasible: the lowest-priority relaxable constraints are relaxed
 (:func:`~wbc.controllers.least_squares.relax_constraints`) and the problem
 solved again; if that fails too, the base class brakes. A solution that
 violates a hard constraint it was not allowed to relax (by more than
@@ -23,13 +26,16 @@ from wbc.constraints.constraint import Constraint
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import Formulation
-from wbc.controllers.least_squares import largest_feasible_fraction, relax_constraints
+from wbc.controllers.least_squares import largest_fraction_within, relax_constraints
 from wbc.controllers.qp_backend import QPBackend
 from wbc.exceptions import ControllerDefinitionError, QPBackendError
 from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
 
 SOLUTION_TOLERANCE = 1e-7  # [unit of the constraint] accepted excess of a solution
+ACTIVE_TOLERANCE = (
+    1e-7  # [unit of the constraint] a row this close to a bound is active
+)
 
 
 def _non_negative(value: float, name: str) -> float:
@@ -93,10 +99,27 @@ class QPController(Controller):
         return self.backend.solver
 
     @abc.abstractmethod
+    def _prepare(self, f: Formulation) -> object:
+        """What the solves of this tick share (costs, factorisations), rows aside."""
+
+    @abc.abstractmethod
     def _solve_z(
-        self, f: Formulation, G: np.ndarray, h: np.ndarray, constrained: bool
+        self,
+        f: Formulation,
+        problem: object,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
     ) -> tuple[np.ndarray, list[str]]:
-        """z and failure messages; raises QPBackendError if the first QP fails."""
+        r"""z and failure messages under :math:`l \le C z \le u`.
+
+        Raises:
+            QPBackendError: if the first QP fails.
+        """
+
+    @abc.abstractmethod
+    def _free_z(self, f: Formulation, problem: object) -> np.ndarray:
+        """z without any constraint row (for alpha_s)."""
 
     def _compute(
         self,
@@ -106,54 +129,50 @@ class QPController(Controller):
         dt: float,
     ) -> tuple[Command, Status]:
         f = Formulation(state, tasks, constraints, dt, self.level, self.torque_weight)
-        owners = [rows.constraint for rows in f.inequalities]
-        G_blocks = [rows.G @ f.Z for rows in f.inequalities]
-        h_blocks = [rows.h - rows.G @ f.x0 for rows in f.inequalities]
-        nz = f.Z.shape[1]
+        rows = f.rows
+        problem = self._prepare(f)
+        nz = f.nz
         relaxed: dict[str, float] = {}
         messages: list[str] = []
-
-        def stack(h_list: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-            G = np.vstack(G_blocks + [np.zeros((0, nz))])
-            return G, np.concatenate(h_list + [np.zeros(0)])
-
-        G, h = stack(h_blocks)
+        C, lower, upper = rows.C, rows.lower, rows.upper
         try:
-            z, failures = self._solve_z(f, G, h, constrained=True)
+            z, failures = self._solve_z(f, problem, C, lower, upper)
         except QPBackendError as first_error:
-            if not G_blocks:
+            if not rows.owners:
                 raise
+            G_blocks, h_blocks = rows.one_sided_blocks()
             try:
                 relaxation = relax_constraints(
-                    self.backend, owners, G_blocks, h_blocks, nz
+                    self.backend, rows.owners, G_blocks, h_blocks, nz
                 )
             except QPBackendError as error:  # say what failed first, then why
                 raise QPBackendError(f"{first_error}; {error}") from error
             relaxed = relaxation.relaxed
-            G, h = stack(relaxation.h)
+            C = np.vstack(G_blocks + [np.zeros((0, nz))])
+            upper = np.concatenate(relaxation.h + [np.zeros(0)])
+            lower = np.full(upper.shape, -np.inf)
             if not relaxed:
                 messages.append(f"{first_error} on the first attempt; solved again")
-            z, failures = self._solve_z(f, G, h, constrained=True)
+            z, failures = self._solve_z(f, problem, C, lower, upper)
         messages += [f"relaxed {name!r} by {s:.3g}" for name, s in relaxed.items()]
         messages += failures
-        x = f.x0 + f.Z @ z
-        if not np.all(np.isfinite(x)):
+        x = f.x_of(z)
+        if not np.isfinite(x).all():
             raise QPBackendError(f"{self.solver} returned a non-finite point")
+        violations = rows.violations(z)
         broken = {  # a backend may return a wrong point: never pass it on
             name: value
-            for name, value in f.violations(x).items()
+            for name, value in violations.items()
             if name not in relaxed and value > SOLUTION_TOLERANCE
         }
         if broken:
             shown = ", ".join(f"{n!r} by {v:.3g}" for n, v in broken.items())
             raise QPBackendError(f"{self.solver} returned a point violating {shown}")
-        active = f.active(x)
+        active = tuple(n for n, v in violations.items() if v > -ACTIVE_TOLERANCE)
         alpha = 1.0
         if active:
-            z_free, _ = self._solve_z(
-                f, np.zeros((0, nz)), np.zeros(0), constrained=False
-            )
-            alpha = largest_feasible_fraction(G, h, np.zeros(nz), z_free)
+            z_free = self._free_z(f, problem)
+            alpha = largest_fraction_within(C, lower, upper, z_free)
         u, u_dot, torque = f.split(x)
         command = Command(u=u, level=self.level, u_dot=u_dot, torque=torque)
         status = Status(

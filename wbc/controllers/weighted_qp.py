@@ -13,15 +13,56 @@ Torque level (x = (u̇, Γ) with the dynamics eliminated, see
 over-actuated bases. Task priorities are ignored (use the hierarchical
 controller for strict priorities); potentials enter as
 :math:`\|u - u_0\|^2_{W}` with :math:`u_0 = -K S^T\nabla\mathcal P`.
+
+The damping :math:`\lambda` follows the smallest singular value
+:math:`\sigma_{min}` of the stacked, weighted task rows (see
+:func:`~wbc.controllers.least_squares.adaptive_damping`). Hot path: with
+:math:`A` those rows, one Cholesky factorisation of
+:math:`A^TA - \sigma_0^2 I` tells whether :math:`\sigma_{min} \ge \sigma_0`
+(no damping), and one of :math:`P = A^TA + (\epsilon + \lambda^2)I` gives the
+unconstrained optimum :math:`-P^{-1}q`, the answer whenever it keeps every
+row, and the factor of the QP's hot start. Near a singularity, or when P is
+too ill-conditioned for the normal equations (condition bound above
+:data:`CONDITION_LIMIT`), the SVD of the rows is used instead, as before.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy.linalg import lapack
 
 from wbc.controllers.formulation import Formulation
-from wbc.controllers.least_squares import adaptive_damping, solve_constrained
+from wbc.controllers.least_squares import (
+    QP_REGULARIZATION,
+    adaptive_damping,
+    cholesky,
+    damped_solve,
+    solve_bounded,
+)
 from wbc.controllers.qp_controller import QPController
+
+CONDITION_LIMIT = 1e9  # above this bound on cond(P), solve by SVD
+_PROBE_THRESHOLD = 0.02  # sigma_0 used to bound cond(P) when damping is off
+
+
+class _WeightedProblem:
+    """The QP of one tick without its rows: P, q and the unconstrained optimum."""
+
+    __slots__ = ("P", "q", "factor", "z_free")
+
+    def __init__(
+        self,
+        P: np.ndarray,
+        q: np.ndarray,
+        factor: np.ndarray | None,
+        z_free: np.ndarray,
+    ) -> None:
+        self.P = P
+        self.q = q
+        self.factor = factor  # lower Cholesky factor of P, or None
+        self.z_free = z_free  # -P^-1 q
 
 
 class WeightedQPController(QPController):
@@ -30,30 +71,106 @@ class WeightedQPController(QPController):
     See :class:`~wbc.controllers.qp_controller.QPController` for the arguments.
     """
 
+    def _task_matrix(self, f: Formulation) -> tuple[np.ndarray, np.ndarray]:
+        r"""Stacked rows :math:`W^{1/2}\bar J` (k, nu) and :math:`W^{1/2}b` (k,)."""
+        tasks = f.tasks
+        if not tasks:
+            return np.zeros((0, f.nu)), np.zeros(0)
+        if len(tasks) == 1:
+            J, b, w = tasks[0].jacobian, tasks[0].b, tasks[0].weight
+        else:
+            J = np.concatenate([t.jacobian for t in tasks])
+            b = np.concatenate([t.b for t in tasks])
+            w = np.concatenate([t.weight for t in tasks])
+        s = np.sqrt(w)
+        return J * s[:, None], b * s
+
+    def _damping(self, A: np.ndarray, nz: int) -> tuple[float, float]:
+        r""":math:`\lambda^2` and a lower bound on :math:`\lambda_{min}(A^TA)`.
+
+        :math:`\sigma_{min}` is the :math:`\min(k, n_z)`-th singular value of
+        the rows on z (zero if that exceeds nu: the torque-distribution
+        columns of z carry no task row).
+        """
+        k, nu = A.shape
+        m = min(k, nz)
+        damping, threshold = self.damping, self.singular_threshold
+        damped = damping > 0.0 and threshold > 0.0
+        if m == 0:
+            return adaptive_damping(1.0, damping, threshold), 0.0
+        if m > nu:  # structurally rank deficient on z
+            return adaptive_damping(0.0, damping, threshold), 0.0
+        gram = A.T @ A if m == nu else A @ A.T  # (m, m)
+        probe = threshold if damped else _PROBE_THRESHOLD
+        shifted = gram - probe * probe * np.eye(m)
+        if lapack.dpotrf(shifted, lower=1)[1] == 0:  # sigma_min >= probe
+            return 0.0, (probe * probe if m == nu == nz else 0.0)
+        if not damped:
+            return 0.0, 0.0
+        eigenvalues = lapack.dsyevd(gram, compute_v=0)[0]
+        lowest = max(float(eigenvalues[0]), 0.0)
+        lam2 = adaptive_damping(math.sqrt(lowest), damping, threshold)
+        return lam2, (lowest if m == nu == nz else 0.0)
+
+    def _prepare(self, f: Formulation) -> _WeightedProblem:
+        nu, nz = f.nu, f.nz
+        A, r = self._task_matrix(f)  # on u; z = (u or u_dot, gamma)
+        lam2, lowest = self._damping(A, nz)
+        d = lam2 + self.regularization
+        weight = d + QP_REGULARIZATION
+        P = np.zeros((nz, nz)) if nz != nu else None
+        gram = A.T @ A
+        q = -(A.T @ r)
+        if P is None:
+            P = gram
+        else:
+            P[:nu, :nu] = gram
+            q = np.concatenate([q, np.zeros(nz - nu)])
+        torque_rows = f.level == "torque" and self.torque_regularization > 0
+        if torque_rows:  # + eps ||W^1/2 Gamma||^2, Gamma = offset + torque_map z
+            scale2 = self.torque_regularization * f.torque_weight  # (n_m,)
+            T = f.torque_map  # (n_m, nz)
+            P = P + T.T @ (scale2[:, None] * T)
+            q = q + T.T @ (scale2 * f.torque_offset)
+        P.flat[:: nz + 1] += weight  # P = A^T A (+ torque rows) + weight I
+        bound = float(P.trace()) / (lowest + weight)
+        factor = cholesky(P) if bound <= CONDITION_LIMIT else None
+        if factor is not None:
+            z_free = lapack.dpotrs(factor, -q, lower=1)[0]
+        else:  # exact minimum-norm solution by SVD (singular or damped rows)
+            rows, rhs = (
+                [A if nz == nu else np.hstack([A, np.zeros((A.shape[0], nz - nu))])],
+                [r],
+            )
+            if torque_rows:
+                scale = np.sqrt(self.torque_regularization * f.torque_weight)
+                rows.append(scale[:, None] * f.torque_map)
+                rhs.append(-scale * f.torque_offset)
+            z_free = damped_solve(np.vstack(rows), np.concatenate(rhs), d)
+        return _WeightedProblem(P, q, factor, z_free)
+
+    def _free_z(self, f: Formulation, problem: object) -> np.ndarray:
+        assert isinstance(problem, _WeightedProblem)
+        return problem.z_free
+
     def _solve_z(
-        self, f: Formulation, G: np.ndarray, h: np.ndarray, constrained: bool
+        self,
+        f: Formulation,
+        problem: object,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
     ) -> tuple[np.ndarray, list[str]]:
-        rows, rhs = [], []
-        for t in f.tasks:
-            s = np.sqrt(t.weight)[:, None]
-            rows.append(s * (t.A @ f.Z))
-            rhs.append(s[:, 0] * (t.b - t.A @ f.x0))
-        nz = f.Z.shape[1]
-        A_tasks = np.vstack(rows + [np.zeros((0, nz))])
-        sigma = (
-            np.linalg.svd(A_tasks, compute_uv=False) if A_tasks.shape[0] else np.ones(1)
-        )
-        lam2 = adaptive_damping(
-            float(sigma[min(len(sigma), nz) - 1]), self.damping, self.singular_threshold
-        )
-        if f.level == "torque" and self.torque_regularization > 0:
-            scale = np.sqrt(self.torque_regularization * f.torque_weight)[:, None]
-            rows.append(scale * f.Z[f.nu :])
-            rhs.append(-scale[:, 0] * f.x0[f.nu :])
-        A = np.vstack(rows + [np.zeros((0, nz))])
-        r = np.concatenate(rhs + [np.zeros(0)])
-        result = solve_constrained(
-            self.backend, A, r, G, h, lam2 + self.regularization, key="weighted"
+        assert isinstance(problem, _WeightedProblem)
+        result = solve_bounded(
+            self.backend,
+            problem.P,
+            problem.q,
+            problem.z_free,
+            C,
+            lower,
+            upper,
+            key="weighted",
         )
         return result.z, []
 

@@ -32,6 +32,34 @@ from wbc.model.platform import Platform
 _COMPLEX_STEP = 1e-20
 
 
+class _AngleReader:
+    """Joint positions from q for joints with nq = 1 (q) or nq = 2 (cos, sin).
+
+    Args:
+        joints: ``(idx_q, nq)`` per joint, in output order.
+    """
+
+    def __init__(self, joints: Sequence[tuple[int, int]]) -> None:
+        self.size = len(joints)
+        plain = [(k, i) for k, (i, nq) in enumerate(joints) if nq == 1]
+        angle = [(k, i) for k, (i, nq) in enumerate(joints) if nq != 1]
+        self._plain_out = np.array([k for k, _ in plain], dtype=int)
+        self._plain_q = np.array([i for _, i in plain], dtype=int)
+        self._angle_out = np.array([k for k, _ in angle], dtype=int)
+        self._angle_cos = np.array([i for _, i in angle], dtype=int)
+        self._angle_sin = self._angle_cos + 1
+        self._all_plain = not angle
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """Positions [rad or m], shape (size,)."""
+        if self._all_plain:
+            return q[self._plain_q]
+        out = np.empty(self.size)
+        out[self._plain_out] = q[self._plain_q]
+        out[self._angle_out] = np.arctan2(q[self._angle_sin], q[self._angle_cos])
+        return out
+
+
 class MobileManipulator:
     """A wheeled platform carrying one or more arms, as one pinocchio model.
 
@@ -114,6 +142,10 @@ class MobileManipulator:
         )
         self.idx_q_root = model.joints[model.getJointId(ROOT_JOINT)].idx_q
         self._steer_q = [(model.joints[j].idx_q, model.joints[j].nq) for j in steer_ids]
+        self._steer_angles = _AngleReader(self._steer_q)
+        self._arm_angles = _AngleReader(
+            [(model.joints[j].idx_q, model.joints[j].nq) for j in self.arm_joint_ids]
+        )
 
         self.n_arm = len(self.arm_joint_ids)
         self.delta_mob, self.delta_st = platform.type
@@ -137,8 +169,12 @@ class MobileManipulator:
         self._flat_spin = flat(self.idx_v_spin)
         self._flat_castor = flat(self._steer_oc_v)
         self._S_constant: np.ndarray | None = None
+        self._motor_rate_map_constant: np.ndarray | None = None
         if platform.n_steered == 0:  # S does not depend on q
             self._S_constant = self._fill_S(np.zeros(0))
+            self._S_constant.flags.writeable = False
+            self._motor_rate_map_constant = self._S_constant[self.motor_v_index]
+            self._motor_rate_map_constant.flags.writeable = False
         self._check_actuation()
 
     # ------------------------------------------------------------ names
@@ -293,10 +329,7 @@ class MobileManipulator:
 
     def steering_angles(self, q: np.ndarray) -> np.ndarray:
         """Steering-joint angles β − β0 of the orientable wheels [rad], (N_st,)."""
-        out = np.empty(len(self._steer_q))
-        for k, (i, nq) in enumerate(self._steer_q):
-            out[k] = q[i] if nq == 1 else np.arctan2(q[i + 1], q[i])
-        return out
+        return self._steer_angles(q)
 
     def platform_pose(self, q: np.ndarray) -> np.ndarray:
         """Platform pose ξ_p = (x, y, θ) in the world [m, m, rad]."""
@@ -319,6 +352,29 @@ class MobileManipulator:
         if self._S_constant is not None:
             return self._S_constant.copy()
         return self._fill_S(self.steering_angles(q))
+
+    def shared_S(self, q: np.ndarray) -> np.ndarray:
+        """S(q) read-only, without a copy when S is constant (no steered wheel)."""
+        if self._S_constant is not None:
+            return self._S_constant
+        S = self._fill_S(self.steering_angles(q))
+        S.flags.writeable = False
+        return S
+
+    def shared_motor_rate_map(
+        self, q: np.ndarray, S: np.ndarray | None = None
+    ) -> np.ndarray:
+        """:meth:`motor_rate_map` read-only, shared when S is constant.
+
+        Args:
+            q: Configuration, shape (nq,).
+            S: S(q) if already computed.
+        """
+        if self._motor_rate_map_constant is not None:
+            return self._motor_rate_map_constant
+        M = (self.shared_S(q) if S is None else S)[self.motor_v_index]
+        M.flags.writeable = False
+        return M
 
     def S_dot(
         self, q: np.ndarray, u: np.ndarray, S: np.ndarray | None = None
@@ -378,12 +434,7 @@ class MobileManipulator:
 
     def arm_positions(self, q: np.ndarray) -> np.ndarray:
         """Arm joint positions q_m [rad or m], shape (n_arm,)."""
-        out = np.empty(self.n_arm)
-        for k, j in enumerate(self.arm_joint_ids):
-            joint = self.model.joints[j]
-            i = joint.idx_q
-            out[k] = q[i] if joint.nq == 1 else np.arctan2(q[i + 1], q[i])
-        return out
+        return self._arm_angles(q)
 
     @classmethod
     def from_arm(

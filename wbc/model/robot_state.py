@@ -19,7 +19,10 @@ class RobotState:
     r"""A read-only snapshot of the robot at (q, u), with its kinematics.
 
     On construction it computes S(q), v = S u, joint placements and joint
-    Jacobians. Frame quantities are computed on first use and cached.
+    Jacobians (one ``computeJointJacobians`` pass). Frame quantities are
+    computed on first use and cached; :attr:`data` completes the rest of
+    pinocchio's kinematics (joint velocities, every frame placement) when it
+    is first read.
 
     Frames: Jacobians and velocities are in ``LOCAL_WORLD_ALIGNED`` (origin at
     the frame, axes of the world) unless ``local=True``; rows are
@@ -48,29 +51,46 @@ class RobotState:
         q_arr.flags.writeable = False
         u_arr.flags.writeable = False
         self.q, self.u = q_arr, u_arr
-        self.S = robot.S(q_arr)  # (nv, nu)
-        self.S.flags.writeable = False
+        self.S = robot.shared_S(q_arr)  # (nv, nu)
         self.v = self.S @ u_arr  # (nv,)
         self.v.flags.writeable = False
-        self._frame_jacobians: dict[tuple[int, bool], np.ndarray] = {}
+        self._frame_jacobians: dict[tuple[str | int, bool], np.ndarray] = {}
+        self._frame_jacobians_u: dict[tuple[str | int, bool], np.ndarray] = {}
+        self._frame_poses: dict[str | int, np.ndarray] = {}
         self._second_order = False
+        self._complete = False
         self._compute_kinematics()
 
     # ------------------------------------------------------------ pinocchio data
     def _compute_kinematics(self) -> None:
         robot = self.robot
-        pin.forwardKinematics(robot.model, robot.data, self.q, self.v)
+        # joint placements (forward kinematics) and joint Jacobians in one pass
         pin.computeJointJacobians(robot.model, robot.data, self.q)
-        pin.updateFramePlacements(robot.model, robot.data)
         robot._owner = self
         self._second_order = False
+        self._complete = False
 
-    @property
-    def data(self) -> pin.Data:
-        """Pinocchio data holding this state's kinematics (shared buffer)."""
+    def _kinematics(self) -> pin.Data:
+        """The shared data with this state's joint placements and Jacobians."""
         if self.robot._owner is not self:
             self._compute_kinematics()
         return self.robot.data
+
+    @property
+    def data(self) -> pin.Data:
+        """Pinocchio data holding this state's kinematics (shared buffer).
+
+        Joint placements and Jacobians, joint velocities (``data.v``) and every
+        frame placement (``data.oMf``) are those of this state.
+        """
+        data = self._kinematics()
+        if not self._complete:
+            model = self.robot.model
+            if not self._second_order:  # the second-order pass set data.v too
+                pin.forwardKinematics(model, data, self.q, self.v)
+            pin.updateFramePlacements(model, data)
+            self._complete = True
+        return data
 
     def with_q(self, q: npt.ArrayLike) -> RobotState:
         """A new state at configuration q with the same u."""
@@ -93,8 +113,8 @@ class RobotState:
 
     @cached_property
     def motor_rate_map(self) -> np.ndarray:
-        """Motor rates as a linear map of u, shape (n_motors, nu)."""
-        return self.S[self.robot.motor_v_index]
+        """Motor rates as a linear map of u, shape (n_motors, nu) (read-only)."""
+        return self.robot.shared_motor_rate_map(self.q, self.S)
 
     @property
     def motor_rates(self) -> np.ndarray:
@@ -120,24 +140,54 @@ class RobotState:
     def frame_placement(self, frame: str | int) -> pin.SE3:
         """Pose of a frame in the world (a copy)."""
         fid = self.robot.frame_id(frame)
-        return pin.SE3(self.data.oMf[fid])
+        return pin.SE3(
+            pin.updateFramePlacement(self.robot.model, self._kinematics(), fid)
+        )
+
+    def frame_pose_matrix(self, frame: str | int) -> np.ndarray:
+        r"""Pose of a frame in the world as a homogeneous matrix, shape (4, 4).
+
+        ``H[:3, :3]`` is the rotation R, ``H[:3, 3]`` the position [m]. Cached
+        and read-only: the cheap way to read a pose in the control loop.
+        """
+        H = self._frame_poses.get(frame)
+        if H is None:
+            fid = self.robot.frame_id(frame)
+            H = pin.updateFramePlacement(
+                self.robot.model, self._kinematics(), fid
+            ).homogeneous
+            H.flags.writeable = False
+            self._frame_poses[frame] = H
+        return H
 
     def frame_jacobian(self, frame: str | int, local: bool = False) -> np.ndarray:
-        """Frame Jacobian J(q) on v, shape (6, nv), LOCAL_WORLD_ALIGNED or LOCAL."""
-        fid = self.robot.frame_id(frame)
-        key = (fid, local)
+        """Frame Jacobian J(q) on v, shape (6, nv), LOCAL_WORLD_ALIGNED or LOCAL.
+
+        Cached and read-only.
+        """
+        key = (frame, local)
         J = self._frame_jacobians.get(key)
         if J is None:
+            fid = self.robot.frame_id(frame)
             J = pin.getFrameJacobian(
-                self.robot.model, self.data, fid, _LOCAL if local else _LWA
+                self.robot.model, self._kinematics(), fid, _LOCAL if local else _LWA
             )
             J.flags.writeable = False
             self._frame_jacobians[key] = J
         return J
 
     def frame_jacobian_u(self, frame: str | int, local: bool = False) -> np.ndarray:
-        r"""Reduced Jacobian :math:`\bar J = J S` on u, shape (6, nu) (eq. 16–17)."""
-        return self.frame_jacobian(frame, local) @ self.S
+        r"""Reduced Jacobian :math:`\bar J = J S` on u, shape (6, nu) (eq. 16–17).
+
+        Cached and read-only.
+        """
+        key = (frame, local)
+        J_bar = self._frame_jacobians_u.get(key)
+        if J_bar is None:
+            J_bar = self.frame_jacobian(frame, local) @ self.S  # (6, nu)
+            J_bar.flags.writeable = False
+            self._frame_jacobians_u[key] = J_bar
+        return J_bar
 
     def operational_jacobian(
         self,
@@ -183,7 +233,7 @@ class RobotState:
         acceleration is ``frame_jacobian_u(frame) @ u_dot + drift``.
         """
         robot = self.robot
-        data = self.data
+        data = self._kinematics()
         if not self._second_order:
             pin.forwardKinematics(
                 robot.model, data, self.q, self.v, self.S_dot @ self.u

@@ -131,6 +131,35 @@ def _as_twist(value: npt.ArrayLike | None, what: str, name: str) -> np.ndarray:
     return v
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (np.cross costs ~10 µs on arrays this small)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+class _FrameTerms:
+    """Per-state terms of a frame task (see ``FrameTask._terms``)."""
+
+    __slots__ = ("state", "target", "R", "R_d", "e_p", "phi", "J_inv")
+
+    def __init__(
+        self,
+        state: RobotState,
+        target: pin.SE3,
+        R: np.ndarray,
+        R_d: np.ndarray,
+        e_p: np.ndarray,
+    ) -> None:
+        self.state = state
+        self.target = target
+        self.R = R  # (3, 3) frame orientation in the world
+        self.R_d = R_d  # (3, 3) target orientation
+        self.e_p = e_p  # (3,) position error, world or local axes [m]
+        self.phi: np.ndarray | None = None  # (3,) rotation error [rad]
+        self.J_inv = np.eye(3)  # J_l^-1 (world) or J_r^-1 (local) of phi
+
+
 class FrameTask(Task):
     r"""Drive a robot frame to a target pose, on the selected axes.
 
@@ -178,6 +207,12 @@ class FrameTask(Task):
         self.local = bool(local)
         self._frame_name = robot.model.frames[self.frame_index].name
         super().__init__(int(self.mask.sum()), weight, gain, priority, name, kp, kd)
+        self._linear = np.flatnonzero(self.mask[:3])  # selected rows of [e_p]
+        self._angular = np.flatnonzero(self.mask[3:])  # selected rows of [phi]
+        self._position_only = self._angular.size == 0
+        self._all_position = self._position_only and self._linear.size == 3
+        self._memo: _FrameTerms | None = None
+        self._target_arrays: tuple[pin.SE3, np.ndarray, np.ndarray] | None = None
         self.target: pin.SE3 | None = None
         self.target_velocity = np.zeros(6)
         self.target_acceleration = np.zeros(6)
@@ -213,72 +248,85 @@ class FrameTask(Task):
         return self.target
 
     # ------------------------------------------------------------ full 6-D terms
-    def _errors(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, pin.SE3]:
+    def _terms(self, state: RobotState, rotation: bool = True) -> _FrameTerms:
+        r"""Pose, errors and :math:`J_{l/r}^{-1}` at ``state``, once per state.
+
+        ``rotation=False`` skips :math:`\log` and :math:`J^{-1}` (position rows).
+        """
         target = self._require_target()
-        pose = state.frame_placement(self.frame_index)
-        R, p = pose.rotation, pose.translation
-        if self.local:
-            e_p = R.T @ (p - target.translation)
-            phi = pin.log3(target.rotation.T @ R)
-        else:
-            e_p = p - target.translation
-            phi = pin.log3(R @ target.rotation.T)
-        return e_p, phi, pose
+        terms = self._memo
+        if terms is None or terms.state is not state or terms.target is not target:
+            H = state.frame_pose_matrix(self.frame_index)
+            if self._target_arrays is None or self._target_arrays[0] is not target:
+                self._target_arrays = (target, target.rotation, target.translation)
+            _, R_d, p_d = self._target_arrays
+            R = H[:3, :3]
+            e_p = H[:3, 3] - p_d
+            if self.local:
+                e_p = R.T @ e_p
+            terms = self._memo = _FrameTerms(state, target, R, R_d, e_p)
+        if rotation and terms.phi is None:
+            if self.local:
+                terms.phi = pin.log3(terms.R_d.T @ terms.R)
+                terms.J_inv = right_jacobian_inverse(terms.phi)
+            else:
+                terms.phi = pin.log3(terms.R @ terms.R_d.T)
+                terms.J_inv = left_jacobian_inverse(terms.phi)
+        return terms
 
     def compute_full_error(self, state: RobotState) -> np.ndarray:
         """The 6-D error [position m; rotation vector rad], unmasked, (6,)."""
-        e_p, phi, _ = self._errors(state)
-        return np.concatenate([e_p, phi])
+        terms = self._terms(state)
+        assert terms.phi is not None
+        return np.concatenate([terms.e_p, terms.phi])
 
     def compute_error(self, state: RobotState) -> np.ndarray:
         """Selected coordinates of the decoupled SE(3) error [m, rad], shape (k,)."""
+        if self._position_only:
+            e_p = self._terms(state, rotation=False).e_p
+            return e_p.copy() if self._all_position else e_p[self._linear]
         return self.compute_full_error(state)[self.mask]
-
-    def _error_map(self, e_p: np.ndarray, phi: np.ndarray) -> np.ndarray:
-        """J_e of the module docstring: frame twist -> error rate, shape (6, 6)."""
-        E = np.eye(6)
-        if self.local:
-            E[:3, 3:] = skew(e_p)
-            E[3:, 3:] = right_jacobian_inverse(phi)
-        else:
-            E[3:, 3:] = left_jacobian_inverse(phi)
-        return E
 
     def compute_jacobian(self, state: RobotState) -> np.ndarray:
         r""":math:`\dot e = J_e \bar J u` on the selected rows, shape (k, nu)."""
-        e_p, phi, _ = self._errors(state)
         J = state.frame_jacobian_u(self.frame_index, local=self.local)  # (6, nu)
-        return (self._error_map(e_p, phi) @ J)[self.mask]
+        if self._position_only and not self.local:  # J_e = I on these rows
+            return J[:3] if self._all_position else J[self._linear]
+        terms = self._terms(state, rotation=not self._position_only)
+        rows = []
+        if self._linear.size:
+            linear = J[:3]
+            if self.local:  # + [e_p]x on the angular rows
+                linear = linear + skew(terms.e_p) @ J[3:]
+            rows.append(linear[self._linear])
+        if self._angular.size:
+            rows.append((terms.J_inv @ J[3:])[self._angular])
+        return rows[0] if len(rows) == 1 else np.concatenate(rows)
 
     def compute_reference_velocity(self, state: RobotState) -> np.ndarray:
         """Error rate that follows the target's twist, selected rows, shape (k,)."""
-        e_p, phi, pose = self._errors(state)
-        v_d, w_d = self.target_velocity[:3], self.target_velocity[3:]
-        if not np.any(self.target_velocity):
-            return np.zeros(self.dimension)
-        R = pose.rotation
-        if self.local:
-            ref = np.concatenate([R.T @ v_d, right_jacobian_inverse(phi) @ (R.T @ w_d)])
-        else:
-            E = R @ self._require_target().rotation.T
-            ref = np.concatenate([v_d, left_jacobian_inverse(phi) @ (E @ w_d)])
-        return ref[self.mask]
+        return self._reference(state, self.target_velocity)
 
     def compute_reference_acceleration(self, state: RobotState) -> np.ndarray:
         """The target's acceleration mapped like its velocity (first order), (k,)."""
-        if not np.any(self.target_acceleration):
+        return self._reference(state, self.target_acceleration)
+
+    def _reference(self, state: RobotState, twist: np.ndarray) -> np.ndarray:
+        """A target twist (or its rate) mapped to error coordinates, shape (k,)."""
+        if not twist.any():
             return np.zeros(self.dimension)
-        e_p, phi, pose = self._errors(state)
-        a_d, al_d = self.target_acceleration[:3], self.target_acceleration[3:]
-        R = pose.rotation
+        self._require_target()
+        if self._position_only and not self.local:
+            return twist[self._linear]
+        terms = self._terms(state, rotation=not self._position_only)
+        lin, ang = twist[:3], twist[3:]
         if self.local:
-            ref = np.concatenate(
-                [R.T @ a_d, right_jacobian_inverse(phi) @ (R.T @ al_d)]
-            )
-        else:
-            E = R @ self._require_target().rotation.T
-            ref = np.concatenate([a_d, left_jacobian_inverse(phi) @ (E @ al_d)])
-        return ref[self.mask]
+            lin = terms.R.T @ lin
+            if not self._position_only:
+                ang = terms.J_inv @ (terms.R.T @ ang)
+        elif not self._position_only:
+            ang = terms.J_inv @ ((terms.R @ terms.R_d.T) @ ang)
+        return np.concatenate([lin, ang])[self.mask]
 
     def compute_drift(self, state: RobotState) -> np.ndarray:
         r""":math:`\frac{d}{dt}(J_e \bar J)\,u` for a fixed target, selected rows, (k,).
@@ -286,26 +334,30 @@ class FrameTask(Task):
         Built from the frame's classical drift acceleration (world axes) and the
         complex-step derivative of :math:`J_{l/r}^{-1}`.
         """
-        e_p, phi, pose = self._errors(state)
-        R = pose.rotation
-        twist = state.frame_velocity(self.frame_index)  # world axes
         drift = state.frame_drift_acceleration(self.frame_index)  # classical, world
+        if self._position_only and not self.local:
+            return drift[self._linear]
+        terms = self._terms(state, rotation=not self._position_only)
+        R, e_p, phi = terms.R, terms.e_p, terms.phi
+        twist = state.frame_velocity(self.frame_index)  # world axes
         v, w = twist[:3], twist[3:]
         a, alpha = drift[:3], drift[3:]
         if self.local:
             v_l, w_l = R.T @ v, R.T @ w
-            a_l = R.T @ a - np.cross(w_l, v_l)  # d/dt of the local linear velocity
+            a_l = R.T @ a - _cross(w_l, v_l)  # d/dt of the local linear velocity
             alpha_l = R.T @ alpha
-            e_p_dot = v_l + np.cross(e_p, w_l)
-            Jr = right_jacobian_inverse(phi)
-            phi_dot = Jr @ w_l
-            lin = a_l + np.cross(e_p_dot, w_l) + np.cross(e_p, alpha_l)
-            ang = Jr @ alpha_l + jacobian_rate(phi, phi_dot, left=False) @ w_l
+            e_p_dot = v_l + _cross(e_p, w_l)
+            lin = a_l + _cross(e_p_dot, w_l) + _cross(e_p, alpha_l)
+            if self._position_only:
+                return lin[self._linear]
+            assert phi is not None
+            phi_dot = terms.J_inv @ w_l
+            ang = terms.J_inv @ alpha_l + jacobian_rate(phi, phi_dot, left=False) @ w_l
         else:
-            Jl = left_jacobian_inverse(phi)
-            phi_dot = Jl @ w
+            assert phi is not None
+            phi_dot = terms.J_inv @ w
             lin = a
-            ang = Jl @ alpha + jacobian_rate(phi, phi_dot, left=True) @ w
+            ang = terms.J_inv @ alpha + jacobian_rate(phi, phi_dot, left=True) @ w
         return np.concatenate([lin, ang])[self.mask]
 
     def __repr__(self) -> str:

@@ -70,6 +70,7 @@ class PostureTask(Task):
         self._continuous = ~(
             np.isfinite(lo[self._index]) & np.isfinite(hi[self._index])
         )
+        self._any_continuous = bool(self._continuous.any())
         self._jacobian = np.zeros((len(self._index), robot.nu))
         self._jacobian[np.arange(len(self._index)), robot.idx_u_arm[self._index]] = 1.0
         self._jacobian.flags.writeable = False
@@ -111,6 +112,8 @@ class PostureTask(Task):
     def compute_error(self, state: RobotState) -> np.ndarray:
         """:math:`q_m - q_{m,d}` [rad or m] (wrapped for continuous joints), (k,)."""
         e = state.arm_positions[self._index] - self.target
+        if not self._any_continuous:
+            return e
         return np.where(self._continuous, wrap_angle(e), e)
 
     def compute_jacobian(self, state: RobotState) -> np.ndarray:
