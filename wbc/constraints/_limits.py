@@ -33,7 +33,12 @@ def motor_limits(
             raise ConstraintDefinitionError(f"{what}: give limits (no default)")
         limits = np.array(default, dtype=float)
     else:
-        limits = np.array(value, dtype=float)
+        try:
+            limits = np.array(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ConstraintDefinitionError(
+                f"{what}: limits must be numbers (one per motor), got {value!r}"
+            ) from exc
         if limits.ndim == 0:
             limits = np.full(n_motors, float(limits))
     if limits.shape != (n_motors,):
