@@ -2,6 +2,13 @@
 
 Run with ``make bench``. Prints a markdown table and writes
 ``results/bench.json``. It asserts nothing about time: it measures.
+
+Besides every preset x controller x level, it measures the floor (pinocchio
+kinematics alone; the raw warm-started ``proxsuite.proxqp.dense`` solve of
+the very QPs the weighted controller builds on TIAGo, replayed tick by tick),
+Pink 4.x (``pin-pink``, the ``bench`` extra) on the same TIAGo model and task
+with the same solver, and prints the tick as a ratio to both. Scaling rows:
+tick against the number of tasks and against the robot's size.
 """
 
 from __future__ import annotations
@@ -230,6 +237,123 @@ def controller_row(
     }
 
 
+def raw_proxsuite_floor(ticks: int, dt: float = 1e-3) -> dict:
+    """Warm-started proxqp update + solve of the QPs the weighted QP hands over.
+
+    The TIAGo velocity-level weighted QP is run in closed loop once, recording
+    (P, q, C, l, u) of every tick (the unconstrained optimum included: then
+    no QP is needed, but the floor still solves it); the sequence is then
+    replayed into one proxqp dense QP with the backend's settings.
+    """
+    import proxsuite
+
+    from wbc.controllers import weighted_qp
+    from wbc.controllers.qp_backend import DEFAULT_OPTIONS
+    from wbc.model.dynamics import forward_dynamics  # noqa: F401
+
+    recorded: list[tuple[np.ndarray, ...]] = []
+    original = weighted_qp.WeightedQPController._solve_z
+
+    def spy(self, f, problem, C, lower, upper):  # type: ignore[no-untyped-def]
+        recorded.append((problem.P, problem.q, C, lower, upper))
+        return original(self, f, problem, C, lower, upper)
+
+    weighted_qp.WeightedQPController._solve_z = spy  # type: ignore[method-assign]
+    try:
+        row = controller_row("tiago", "weighted_qp", "velocity", ticks, dt=dt)
+    finally:
+        weighted_qp.WeightedQPController._solve_z = original  # type: ignore[method-assign]
+    sequence = recorded[200:]
+    n, m = sequence[0][1].shape[0], sequence[0][2].shape[0]
+    qp = proxsuite.proxqp.dense.QP(n, 0, m)
+    for name, value in DEFAULT_OPTIONS["proxqp"].items():
+        setattr(qp.settings, name, value)
+    P, q, C, lower, upper = sequence[0]
+    qp.init(P, q, None, None, C, np.maximum(lower, -1e20), np.minimum(upper, 1e20))
+    qp.solve()
+    qp.settings.initial_guess = (
+        proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    )
+    bounds = [(np.maximum(lo, -1e20), np.minimum(up, 1e20)) for *_, lo, up in sequence]
+    samples = np.empty(len(sequence))
+    clock = time.perf_counter_ns
+    for k, ((P, q, C, _, _), (lo, up)) in enumerate(zip(sequence, bounds, strict=True)):
+        t0 = clock()
+        qp.update(P, q, None, None, C, lo, up)
+        qp.solve()
+        samples[k] = (clock() - t0) * 1e-3
+    return {
+        "robot": "tiago",
+        "what": "raw warm-started proxqp update+solve of the weighted QP (floor)",
+        "median_us": float(np.median(samples)),
+        "p95_us": float(np.percentile(samples, 95)),
+        "ticks": len(sequence),
+        "rows": m,
+        "tick_median_us": row["median_us"],
+    }
+
+
+def pink_rows(ticks: int, dt: float = 1e-3) -> list[dict]:
+    """Pink 4.x solve_ik on TIAGo: tool frame on the circle + posture, per solver."""
+    try:
+        import pink
+        from pink.tasks import FrameTask as PinkFrameTask
+        from pink.tasks import PostureTask as PinkPostureTask
+    except ImportError:  # pragma: no cover - the bench extra is optional
+        return []
+    robot = wbc.robots.load("tiago")
+    ee = wbc.robots.PRESETS["tiago"].end_effector
+    q0 = home_configuration(robot)
+    center = RobotState(robot, q0).frame_placement(ee).translation.copy()
+
+    rows = []
+    for solver in ("daqp", "proxqp"):
+        # no limits: with Pink's VelocityLimit or ConfigurationLimit its QP is
+        # infeasible on this model within a few ticks (home torso at its lower
+        # limit; 1.8e308 velocity limits of the planar root), so Pink is timed
+        # on a smaller QP than ours
+        limits: list = []
+        configuration = pink.Configuration(robot.model, robot.model.createData(), q0)
+        frame = PinkFrameTask(ee, position_cost=1.0, orientation_cost=0.0, gain=10.0)
+        posture = PinkPostureTask(cost=1e-2, gain=1.0)
+        posture.set_target(q0)
+        samples = []
+        clock = time.perf_counter_ns
+        try:
+            for k in range(ticks + 200):
+                p, _ = circle_target(center, k * dt)
+                frame.set_target(pin.SE3(np.eye(3), p))
+                t0 = clock()
+                configuration.update(configuration.q)
+                velocity = pink.solve_ik(
+                    configuration,
+                    [frame, posture],
+                    dt,
+                    solver=solver,
+                    limits=limits,
+                    safety_break=False,
+                )
+                elapsed = (clock() - t0) * 1e-3
+                if k >= 200:
+                    samples.append(elapsed)
+                configuration.integrate_inplace(velocity, dt)
+        except Exception as exc:  # report, do not fail the benchmark
+            rows.append({"robot": "tiago", "what": f"pink {solver}: {exc}"})
+            continue
+        arr = np.asarray(samples)
+        rows.append(
+            {
+                "robot": "tiago",
+                "what": f"pink {metadata.version('pin-pink')} solve_ik {solver} "
+                "velocity (frame + posture, no limits)",
+                "median_us": float(np.median(arr)),
+                "p95_us": float(np.percentile(arr, 95)),
+                "ticks": ticks,
+            }
+        )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--ticks", type=int, default=3000)
@@ -247,20 +371,69 @@ def main() -> None:
         rows.append(
             controller_row("tiago", "weighted_qp", "velocity", args.ticks, n_tasks)
         )
+    floor_qp = raw_proxsuite_floor(args.ticks)
+    rows.append(floor_qp)
+    rows.extend(pink_rows(args.ticks))
     print(
         f"machine: {info['cpu']}, {info['cores']} cores, python {info['python']}, "
         f"{info['versions']}, {info['date']}\n"
     )
     print("| robot | what | median [µs] | p95 [µs] | ticks ok |\n|---|---|---|---|---|")
     for row in rows:
+        if "median_us" not in row:  # a comparison that could not run
+            print(f"| {row['robot']} | {row['what']} | - | - | |")
+            continue
         ok = f"{row['ok_fraction']:.0%}" if "ok_fraction" in row else ""
         print(
             f"| {row['robot']} | {row['what']} | {row['median_us']:.1f} | "
             f"{row['p95_us']:.1f} | {ok} |"
         )
+    ratios = summary(rows, floor_qp)
+    print("\n" + "\n".join(f"- {line}" for line in ratios))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"machine": info, "rows": rows}, indent=1))
+    out.write_text(
+        json.dumps({"machine": info, "rows": rows, "summary": ratios}, indent=1)
+    )
+
+
+def summary(rows: list[dict], floor_qp: dict) -> list[str]:
+    """Our TIAGo ticks as ratios to Pink and to the floor."""
+
+    def median(robot: str, what: str) -> float | None:
+        for row in rows:
+            if row["robot"] == robot and row["what"] == what and "median_us" in row:
+                return float(row["median_us"])
+        return None
+
+    ours = median("tiago", "weighted_qp velocity")
+    kinematics = median("tiago", "pinocchio kinematics + 1 frame Jacobian (floor)")
+    lines = []
+    if ours is not None and kinematics is not None:
+        floor = kinematics + floor_qp["median_us"]
+        lines.append(
+            f"TIAGo weighted QP velocity tick {ours:.1f} us = {ours / floor:.2f} x "
+            f"the floor (kinematics {kinematics:.1f} + raw proxqp "
+            f"{floor_qp['median_us']:.1f} = {floor:.1f} us)"
+        )
+    for row in rows:
+        if row["what"].startswith("pink") and "median_us" in row and ours:
+            lines.append(
+                f"TIAGo weighted QP velocity tick = {ours / row['median_us']:.2f} x "
+                f"{row['what'].split(' velocity')[0]} ({row['median_us']:.1f} us)"
+            )
+    closed = median("tiago", "closed_form velocity")
+    torque = median("tiago", "weighted_qp torque")
+    for level in ("velocity", "torque"):
+        weighted = median("tiago", f"weighted_qp {level}")
+        hqp3 = median("tiago", f"hqp3 {level}")
+        if weighted and hqp3:
+            lines.append(f"TIAGo hqp3 {level} = {hqp3 / weighted:.2f} x weighted QP")
+    if closed:
+        lines.append(f"TIAGo closed form velocity {closed:.1f} us")
+    if torque:
+        lines.append(f"TIAGo weighted QP torque {torque:.1f} us")
+    return lines
 
 
 if __name__ == "__main__":
