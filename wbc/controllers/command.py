@@ -34,8 +34,11 @@ class Command:
 
     def is_finite(self) -> bool:
         """True if every entry is finite."""
-        parts = [self.u] + [p for p in (self.u_dot, self.torque) if p is not None]
-        return all(bool(np.all(np.isfinite(p))) for p in parts)
+        return bool(
+            np.isfinite(self.u).all()
+            and (self.u_dot is None or np.isfinite(self.u_dot).all())
+            and (self.torque is None or np.isfinite(self.torque).all())
+        )
 
 
 @dataclass(frozen=True)

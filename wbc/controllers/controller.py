@@ -13,7 +13,6 @@ import logging
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 import numpy.typing as npt
@@ -110,7 +109,10 @@ class Controller(abc.ABC):
                 dt,
                 f"{culprits + ' (' + cause + ')' if culprits else cause}; braking",
             )
-        return command, replace(status, solve_time=time.perf_counter() - start)
+        # status is this tick's own, fresh object: set its time in place
+        # (dataclasses.replace would build and check it a second time)
+        object.__setattr__(status, "solve_time", time.perf_counter() - start)
+        return command, status
 
     def _check_inputs(self, state: RobotState, dt: float) -> str:
         try:
@@ -119,9 +121,9 @@ class Controller(abc.ABC):
             dt_ok = False
         if not dt_ok:
             return f"dt must be finite and > 0 [s], got {dt!r}; braking"
-        if not np.all(np.isfinite(state.q)):
+        if not np.isfinite(state.q).all():
             return "non-finite configuration q; zero command"
-        if not np.all(np.isfinite(state.u)):
+        if not np.isfinite(state.u).all():
             return "non-finite velocity u; braking"
         return ""
 
@@ -172,4 +174,7 @@ class Controller(abc.ABC):
         constraints: list[Constraint],
         dt: float,
     ) -> tuple[Command, Status]:
-        """The controller proper (may raise; the caller turns errors into a status)."""
+        """The controller proper (may raise; the caller turns errors into a status).
+
+        Returns a new Status object each tick (the caller sets its solve_time).
+        """
