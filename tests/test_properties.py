@@ -226,13 +226,13 @@ def problem(draw):
     ]
     if draw(st.booleans()):
         constraints.append(MotorAccelerationLimit(robot, draw(st.floats(0.5, 500.0))))
-    if draw(st.booleans()):  # random rows, often infeasible
+    if draw(st.booleans()):  # random rows, often infeasible, relaxed first
+        # (a non-relaxable one may legitimately win over the relaxable motor
+        # velocity limit: tests/test_reliability_loop.py covers that case)
         m = draw(st.integers(1, 4))
         constraints.append(
             RandomRows(
-                rng.normal(size=(m, robot.nu)),
-                rng.normal(size=m),
-                relaxable=draw(st.booleans()),
+                rng.normal(size=(m, robot.nu)), rng.normal(size=m), relaxable=True
             )
         )
     return robot, RobotState(robot, q, u), tasks, constraints, velocity, torque
