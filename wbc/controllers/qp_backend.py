@@ -336,8 +336,8 @@ class QPBackend:
         Raises:
             QPBackendError: if the solver finds no (finite, feasible) solution.
         """
-        guess = self._active_sets.get(key)
-        if guess is not None and guess[0].shape[0] <= q.shape[0]:
+        guess = self._active_sets.get((key, q.shape[0], C.shape[0]))
+        if guess is not None:  # same key and sizes: the row indices still apply
             z = kkt_point(P, q, C, lower, upper, *guess)
             if z is not None:
                 self.calls += 1
@@ -404,11 +404,11 @@ class QPBackend:
             guess = (active, at_upper[active])
             exact = kkt_point(P, q, C, lower, upper, *guess)
             if exact is not None:
-                self._active_sets[key] = guess
+                self._active_sets[(key, q.shape[0], C.shape[0])] = guess
                 z[:] = exact
                 self._warm[key] = z
                 return
-        self._active_sets.pop(key, None)
+        self._active_sets.pop((key, q.shape[0], C.shape[0]), None)
         if C.shape[0]:  # degenerate: a few active-set steps (lstsq) instead
             up, low = np.isfinite(upper), np.isfinite(lower)
             G = np.concatenate([C[up], -C[low]])
