@@ -351,11 +351,6 @@ def robot_with_inverted_limits():
     return robot
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="wbc/model: MobileManipulator does not check lower <= upper yet; "
-    "random_configuration raises numpy's ValueError (see the issue 7 report)",
-)
 def test_a_robot_model_with_a_lower_limit_above_the_upper_one_is_named():
     arm = make_arm()
     index = arm.joints[arm.getJointId("arm_joint2")].idx_q

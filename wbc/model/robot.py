@@ -129,6 +129,15 @@ class MobileManipulator:
                     f"arm joint {model.names[j]!r} has {model.joints[j].nv} DoF; "
                     "arm joints must have one"
                 )
+            joint = model.joints[j]
+            if joint.nq == 1:
+                lo = model.lowerPositionLimit[joint.idx_q]
+                hi = model.upperPositionLimit[joint.idx_q]
+                if not lo <= hi:  # also catches NaN
+                    raise ModelDefinitionError(
+                        f"arm joint {model.names[j]!r}: lower position limit {lo} is "
+                        f"above the upper {hi}; accepted: lower <= upper [rad or m]"
+                    )
         self.arm_joint_names = [model.names[j] for j in self.arm_joint_ids]
         self.idx_v_arm = np.array(
             [model.joints[j].idx_v for j in self.arm_joint_ids], dtype=int
