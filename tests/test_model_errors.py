@@ -110,3 +110,11 @@ def test_bad_platform_parameters_are_named():
 def test_unknown_preset_is_named():
     with pytest.raises(PresetNotFound, match="'pr3'.*closest: pr2"):
         wbc.robots.load("pr3")
+
+
+def test_a_non_numeric_posture_target_is_a_task_error(tiago):
+    from wbc.exceptions import TaskDefinitionError
+    from wbc.tasks import PostureTask
+
+    with pytest.raises(TaskDefinitionError, match="target must be numeric"):
+        PostureTask(tiago, target=["up"] * tiago.n_arm)

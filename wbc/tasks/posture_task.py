@@ -101,7 +101,13 @@ class PostureTask(Task):
                     )
                 values[self.joints.index(joint)] = value
             target = values
-        t = np.array(target, dtype=float)
+        try:
+            t = np.array(target, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TaskDefinitionError(
+                f"{self.name}: target must be numeric, {self.dimension} entries "
+                f"[rad or m], got {target!r}"
+            ) from exc
         if t.shape != (self.dimension,) or not np.all(np.isfinite(t)):
             raise TaskDefinitionError(
                 f"{self.name}: target must be finite with {self.dimension} entries "
