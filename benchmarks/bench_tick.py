@@ -90,34 +90,33 @@ def model_rows(names: list[str], ticks: int) -> list[dict]:
 
 def robot_model_rows(name: str, ticks: int) -> list[dict]:
     rows = []
-    if True:
-        robot = wbc.robots.load(name)
-        ee = wbc.robots.PRESETS[name].end_effector
-        fid = robot.frame_id(ee)
-        model, data = robot.model, robot.model.createData()
-        rng = np.random.default_rng(0)
-        qs = [robot.random_configuration(rng) for _ in range(64)]
-        u = 0.1 * rng.normal(size=robot.nu)
+    robot = wbc.robots.load(name)
+    ee = wbc.robots.PRESETS[name].end_effector
+    fid = robot.frame_id(ee)
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(0)
+    qs = [robot.random_configuration(rng) for _ in range(64)]
+    u = 0.1 * rng.normal(size=robot.nu)
 
-        def floor(k: int) -> None:
-            q = qs[k % 64]
-            pin.forwardKinematics(model, data, q)
-            pin.computeJointJacobians(model, data, q)
-            pin.updateFramePlacements(model, data)
-            pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+    def floor(k: int) -> None:
+        q = qs[k % 64]
+        pin.forwardKinematics(model, data, q)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
 
-        def state_and_jacobian(k: int) -> None:
-            RobotState(robot, qs[k % 64], u).frame_jacobian_u(fid)
+    def state_and_jacobian(k: int) -> None:
+        RobotState(robot, qs[k % 64], u).frame_jacobian_u(fid)
 
-        def dynamics(k: int) -> None:
-            reduced_dynamics(RobotState(robot, qs[k % 64], u))
+    def dynamics(k: int) -> None:
+        reduced_dynamics(RobotState(robot, qs[k % 64], u))
 
-        for label, fn in [
-            ("pinocchio kinematics + 1 frame Jacobian (floor)", floor),
-            ("RobotState + reduced Jacobian J S", state_and_jacobian),
-            ("RobotState + reduced dynamics", dynamics),
-        ]:
-            rows.append({"robot": name, "what": label, **measure(fn, ticks)})
+    for label, fn in [
+        ("pinocchio kinematics + 1 frame Jacobian (floor)", floor),
+        ("RobotState + reduced Jacobian J S", state_and_jacobian),
+        ("RobotState + reduced dynamics", dynamics),
+    ]:
+        rows.append({"robot": name, "what": label, **measure(fn, ticks)})
     return rows
 
 

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
+from mission_fakes import FakeTask, flag
 
 from wbc.mission import (
     Blend,
     CommandBlender,
-    Condition,
     ElapsedTime,
     Mission,
     MissionContext,
@@ -18,31 +16,6 @@ from wbc.mission import (
     Transition,
     blend_factor,
 )
-
-
-class FakeTask:
-    """A task whose error is read from a dict state: state[name] (k,)."""
-
-    error_unit = "m"
-
-    def __init__(self, name: str, weight: float = 1.0, priority: int = 0) -> None:
-        self.name = name
-        self.weight = weight
-        self.priority = priority
-        self.target: Any = None
-
-    def compute_error(self, state: Any) -> np.ndarray:
-        return np.atleast_1d(np.asarray(state[self.name], dtype=float))
-
-    def set_target(self, target: Any) -> None:
-        self.target = target
-
-    def __repr__(self) -> str:
-        return f"FakeTask({self.name!r})"
-
-
-def flag(name: str) -> Condition:
-    return Condition.from_callable(lambda ctx: bool(ctx.extras.get(name)), name)
 
 
 def test_blend_factor_is_linear_and_clipped():

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import itertools
-from typing import Any
 
 import numpy as np
 import pytest
+from mission_fakes import FakeTask
 
 from wbc.exceptions import MissionDefinitionError
 from wbc.mission import (
@@ -20,27 +20,6 @@ from wbc.mission import (
     TaskErrorAbove,
     TaskErrorBelow,
 )
-
-
-class FakeTask:
-    """A task whose error is read from a dict state: state[name] (k,)."""
-
-    error_unit = "m"
-
-    def __init__(self, name: str, weight: float = 1.0, priority: int = 0) -> None:
-        self.name = name
-        self.weight = weight
-        self.priority = priority
-        self.target: Any = None
-
-    def compute_error(self, state: Any) -> np.ndarray:
-        return np.atleast_1d(np.asarray(state[self.name], dtype=float))
-
-    def set_target(self, target: Any) -> None:
-        self.target = target
-
-    def __repr__(self) -> str:
-        return f"FakeTask({self.name!r})"
 
 
 def fake(name: str) -> Condition:
