@@ -52,57 +52,83 @@ with :math:`\dot u_0 = \sum_i(-K_{p,i}S^T\nabla\mathcal P_i - K_{d,i}u)`
 :math:`\bar A\dot u_{red}`) and :math:`\alpha_s` chosen as above on the
 motor torques against :math:`\Gamma_{max}`.
 
-Where eq. 27 fails (the task term alone breaks a motor limit), the task term
-is scaled down first, :math:`c_{op} \leftarrow v_s + s\,(c_{op} - v_s)` with
-the largest :math:`s\in[0,1]` that keeps the motor velocity and torque rows
-(:class:`~wbc.constraints.MotorVelocityLimit`,
-:class:`~wbc.constraints.MotorTorqueLimit`), and :math:`\alpha_s = 0`: the
-robot slows down along the task direction instead of breaking a motor rating.
-:math:`v_s` is rest (:math:`u = 0`) at velocity level and, at torque level,
-the acceleration that brings u back within the motor velocity limits (they
-depend on q through the steering). Within that room :math:`\alpha_s` is also
-bounded by those rows. Last, at velocity level, each arm joint rate is
-clamped into its :class:`~wbc.constraints.JointPositionLimit` damper and its
-motor limit (a box, so the other joints keep the task going; at torque level
-the clamp would need torque the fixed structure of eq. 26 cannot find, so
-the dampers are only reported there). The closed form cannot enforce the
-other constraints (obstacle dampers, acceleration limits, joint dampers at
-torque level, torque limits broken by gravity alone): it reports any it
-violates (``ok=False``, named in the message). ``scale_task_term=False``
-gives the closed form as written.
+Limits (``scale_task_term=True``, the default), in three stages:
+
+1. Where eq. 27 fails (the task term alone breaks a motor limit), the task
+   term is scaled down first, :math:`c_{op} \leftarrow v_s + s\,(c_{op} - v_s)`
+   with the largest :math:`s\in[0,1]` that keeps the motor velocity and torque
+   rows (:class:`~wbc.constraints.MotorVelocityLimit`,
+   :class:`~wbc.constraints.MotorTorqueLimit`), and :math:`\alpha_s = 0`: the
+   robot slows down along the task direction instead of breaking a motor
+   rating. :math:`v_s` is rest (:math:`u = 0`) at velocity level and, at
+   torque level, the acceleration that brings u back within the motor
+   velocity limits (they depend on q through the steering). Within that room
+   :math:`\alpha_s` is also bounded by those rows.
+2. Joint dampers (:class:`~wbc.constraints.JointPositionLimit`). Velocity
+   level: each arm joint rate is clamped into its damper and its motor limit
+   (a box, so the other joints keep the task going). Torque level: saturation
+   in the null space (SNS, in the spirit of Flacco et al.): the most violated
+   row among the joint dampers, the motor velocity rows and the motor torque
+   rows (all on :math:`\dot u`, with :math:`u^+ = u + \Delta t\,\dot u` and
+   :math:`\Gamma = \bar M^\star(\bar A\dot u + \bar n + \bar B^T f_c)`) is
+   fixed at its bound, :math:`E\dot u = e`, and the command is solved again
+   on the rest: :math:`\dot u = \dot u_1 + \delta` with
+   :math:`\min\|\bar B\delta\|` then :math:`\min\|\delta\|_{\bar A}` subject
+   to :math:`E(\dot u_1 + \delta) = e` (:math:`\dot u_1` the stage-1 result:
+   the other joints take over the task, and the redundancy term stays as
+   close as it can), until no row is broken. Γ then follows from eq. 25
+   through :math:`\bar M^\star`. With no row broken nothing changes: the
+   command is eq. 26 exactly.
+3. Saturation, as the motors would: Γ is clipped into every
+   :class:`~wbc.constraints.MotorTorqueLimit` (the torque command is always
+   within them; where eq. 26 asks for more, for example gravity alone above a
+   rating, the status is ``ok=False`` and names the saturated constraint, and
+   the returned :math:`\dot u` is the one the clipped torques give). At
+   velocity level stage 1 and 2 already keep every
+   :class:`~wbc.constraints.MotorVelocityLimit`.
+
+The closed form cannot enforce the other constraints (obstacle dampers,
+acceleration limits): it reports any it violates (``ok=False``, named in the
+message). ``scale_task_term=False`` gives the closed form as written.
+
+Speed: the closed form reads the task rows and the constraint bounds itself
+(no QP matrices are built); :math:`\sigma_{min}` is bounded by a Cholesky
+test of the Gram matrix of :math:`\bar BL^{-T}` (the SVD runs only near a
+singularity), the projector is applied as :math:`x - \bar B^\star(\bar B x)`
+and never built, :math:`\bar M^\star` is reused while it is constant, and the
+potentials' and limits' stages are skipped when there is nothing to do.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+import weakref
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
+from scipy.linalg import lapack
 
 from wbc._validation import as_positive
-from wbc.constraints.constraint import Constraint
+from wbc.constraints.constraint import Bounds, Constraint
 from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
 from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
-from wbc.controllers.formulation import Formulation
-from wbc.controllers.least_squares import (
-    adaptive_damping,
-    largest_feasible_fraction,
-)
-from wbc.controllers.safe_command import (
-    BRAKING_TIME,
-    torque_limits,
-    velocity_limits,
-)
+from wbc.controllers.formulation import fast_reduced_dynamics, weighted_inverse
+from wbc.controllers.least_squares import adaptive_damping, damped_solve
+from wbc.controllers.safe_command import BRAKING_TIME
 from wbc.exceptions import ControllerDefinitionError
+from wbc.model.dynamics import ReducedDynamics, generalized_wrench_force
+from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 from wbc.tasks.potential import Potential
 from wbc.tasks.task import Task
 
 VIOLATION_TOLERANCE = 1e-7  # [unit of the constraint] reported above this
 HOLD_TOLERANCE = 1e-9  # [unit of the constraint] a row within this of h holds
+SNS_TOLERANCE = 1e-10  # [unit of the row] / (1 + |bound|): a row this far out is fixed
 
 
 def redundancy_scaling(
@@ -120,79 +146,6 @@ def redundancy_scaling(
         return float(alpha_s_max)
     ratios = (c_max[moving] * np.sign(c_red[moving]) - c_op[moving]) / c_red[moving]
     return float(np.clip(np.min(ratios), 0.0, alpha_s_max))
-
-
-def _motor_rows(f: Formulation) -> tuple[np.ndarray, np.ndarray]:
-    r"""Rows :math:`Gx \le h` of the motor velocity and torque limits."""
-    motor = [
-        rows
-        for rows in f.inequalities
-        if isinstance(rows.constraint, (MotorVelocityLimit, MotorTorqueLimit))
-    ]
-    if not motor:
-        return np.zeros((0, f.nx)), np.zeros(0)
-    return (
-        np.vstack([rows.G for rows in motor]),
-        np.concatenate([rows.h for rows in motor]),
-    )
-
-
-def _arm_boxes(
-    f: Formulation, constraints: list[Constraint]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    r"""Bounds on v from the one-joint rows of the joint dampers and motor limits.
-
-    Returns ``(lower, upper)`` of the :class:`~wbc.constraints.JointPositionLimit`
-    rows and ``(lower, upper)`` of the one-coordinate
-    :class:`~wbc.constraints.MotorVelocityLimit` rows (the arm motors), each
-    shape (nu,), on u (velocity level) or on :math:`\dot u` with
-    :math:`u = u_{prev} + \Delta t\,\dot u` (torque level).
-    """
-    nu = f.nu
-    boxes = []
-    for kind in (JointPositionLimit, MotorVelocityLimit):
-        lower, upper = np.full(nu, -np.inf), np.full(nu, np.inf)
-        for c in constraints:
-            if not isinstance(c, kind):
-                continue
-            rows = c.compute_inequalities(f.state, f.dt)
-            single = np.count_nonzero(rows.G, axis=1) == 1
-            for g, b in zip(rows.G[single], rows.h[single], strict=True):
-                j = int(np.flatnonzero(g)[0])
-                bound = b / g[j]
-                if g[j] > 0:
-                    upper[j] = min(upper[j], bound)
-                else:
-                    lower[j] = max(lower[j], bound)
-        if f.level == "torque":  # bounds on u after the tick -> on u_dot
-            lower = (lower - f.state.u) / f.dt
-            upper = (upper - f.state.u) / f.dt
-        boxes += [lower, np.maximum(upper, lower)]
-    return boxes[0], boxes[1], boxes[2], boxes[3]
-
-
-def _into_velocity_limits(f: Formulation, constraints: list[Constraint]) -> np.ndarray:
-    r""":math:`\dot u` that scales u into the motor velocity limits in one tick.
-
-    And brakes on top, :math:`u^+ = s\,(1 - \Delta t/T_b)\,u`, so that the
-    task term, scaled from there, never finds a motor row already tight.
-    """
-    u = f.state.u
-    rates = np.abs(f.state.motor_rate_map @ u)
-    c_max = velocity_limits(f.state.robot, constraints, default=False)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fit = np.where(rates > c_max, c_max / rates, 1.0)
-    brake = max(0.0, 1.0 - f.dt / BRAKING_TIME)
-    return (float(np.min(fit, initial=1.0)) * brake - 1.0) * u / f.dt
-
-
-def _largest_step(
-    G: np.ndarray, h: np.ndarray, x: np.ndarray, dx: np.ndarray, alpha_max: float
-) -> float:
-    r"""Largest :math:`\alpha\in[0,\alpha_{max}]` with :math:`G(x+\alpha dx)\le h`."""
-    if alpha_max <= 0.0:
-        return 0.0
-    return alpha_max * largest_feasible_fraction(G, h, x, x + alpha_max * dx)
 
 
 def _metric(metric: str | npt.ArrayLike, nu: int) -> str | np.ndarray:
@@ -223,6 +176,276 @@ def _metric(metric: str | npt.ArrayLike, nu: int) -> str | np.ndarray:
     return W
 
 
+# ---------------------------------------------------------------- the metric
+class _Metric:
+    r"""The factor L of :math:`W = LL^T`: products with :math:`L^T, L^{-T}, L^{-1}, L`.
+
+    ``scale`` holds the diagonal of L for a diagonal W (None for identity);
+    ``L``/``L_inv`` the full factor otherwise.
+    """
+
+    __slots__ = ("scale", "L", "L_inv")
+
+    def __init__(
+        self,
+        scale: np.ndarray | None = None,
+        L: np.ndarray | None = None,
+        L_inv: np.ndarray | None = None,
+    ) -> None:
+        self.scale, self.L, self.L_inv = scale, L, L_inv
+
+    @classmethod
+    def of(cls, W: np.ndarray) -> _Metric:
+        """The factor of an SPD matrix (diagonal ones kept as a vector)."""
+        if np.count_nonzero(W - np.diag(np.diag(W))) == 0:
+            return cls(scale=np.sqrt(np.diag(W)))
+        L = np.linalg.cholesky(W)
+        return cls(L=L, L_inv=np.linalg.inv(L))
+
+    def columns(self, B: np.ndarray) -> np.ndarray:
+        r""":math:`BL^{-T}`."""
+        if self.scale is not None:
+            return B / self.scale
+        if self.L_inv is not None:
+            return B @ self.L_inv.T
+        return B
+
+    def up(self, x: np.ndarray) -> np.ndarray:
+        r""":math:`L^Tx` (u-space to w-space)."""
+        if self.scale is not None:
+            return self.scale * x
+        if self.L is not None:
+            return self.L.T @ x
+        return x
+
+    def down(self, w: np.ndarray) -> np.ndarray:
+        r""":math:`L^{-T}w` (w-space to u-space)."""
+        if self.scale is not None:
+            return w / self.scale
+        if self.L_inv is not None:
+            return self.L_inv.T @ w
+        return w
+
+    def dual_up(self, g: np.ndarray) -> np.ndarray:
+        r""":math:`L^{-1}g` (a gradient to w-space)."""
+        if self.scale is not None:
+            return g / self.scale
+        if self.L_inv is not None:
+            return self.L_inv @ g
+        return g
+
+    def dual_down(self, y: np.ndarray) -> np.ndarray:
+        r""":math:`Ly` (a w-space gradient back)."""
+        if self.scale is not None:
+            return self.scale * y
+        if self.L is not None:
+            return self.L @ y
+        return y
+
+
+_IDENTITY = _Metric()
+
+
+# ---------------------------------------------------------------- pseudo-inverse
+class _DampedInverse:
+    r"""The damped pseudo-inverse :math:`C^\star` of C (k, n), applied, never built.
+
+    Away from singularities (:math:`\sigma_{min} \ge \sigma_0`, proved by a
+    Cholesky factorisation of the shifted Gram matrix) it is
+    :math:`C^T(CC^T)^{-1}` (k <= n) or :math:`(C^TC)^{-1}C^T` (k > n), by
+    Cholesky; otherwise the SVD
+    :math:`V\,\mathrm{diag}(\sigma/(\sigma^2+\lambda^2))\,U^T`.
+    """
+
+    __slots__ = ("C", "wide", "factor", "svd", "lam2")
+
+    def __init__(self, C: np.ndarray, damping: float, threshold: float) -> None:
+        self.C = C
+        k, n = C.shape
+        self.wide = k <= n
+        self.factor: np.ndarray | None = None
+        self.svd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.lam2 = 0.0
+        gram = C @ C.T if self.wide else C.T @ C  # (m, m), m = min(k, n)
+        m = gram.shape[0]
+        probe = threshold if threshold > 0.0 else 1e-6
+        shifted = gram.copy()
+        shifted.flat[:: m + 1] -= probe * probe
+        if lapack.dpotrf(shifted, lower=1, overwrite_a=1)[1] == 0:
+            factor, info = lapack.dpotrf(gram, lower=1)
+            if info == 0:
+                self.factor = factor
+                return
+        U, sigma, Vt = np.linalg.svd(C, full_matrices=False)
+        self.lam2 = adaptive_damping(float(sigma[-1]), damping, threshold)
+        tol = max(C.shape) * np.finfo(float).eps * sigma[0]
+        inv = np.where(sigma > tol, sigma / (sigma**2 + self.lam2), 0.0)
+        self.svd = (U, inv, Vt)
+
+    def _gram_solve(self, y: np.ndarray) -> np.ndarray:
+        assert self.factor is not None
+        return lapack.dpotrs(self.factor, y, lower=1)[0]
+
+    def apply(self, y: np.ndarray) -> np.ndarray:
+        r""":math:`C^\star y`, y shape (k,)."""
+        if self.svd is not None:
+            U, inv, Vt = self.svd
+            return Vt.T @ (inv * (U.T @ y))
+        if self.wide:
+            return self.C.T @ self._gram_solve(y)
+        return self._gram_solve(self.C.T @ y)
+
+    def apply_transpose(self, x: np.ndarray) -> np.ndarray:
+        r""":math:`C^{\star T}x`, x shape (n,)."""
+        if self.svd is not None:
+            U, inv, Vt = self.svd
+            return U @ (inv * (Vt @ x))
+        if self.wide:
+            return self._gram_solve(self.C @ x)
+        return self.C @ self._gram_solve(x)
+
+
+# ---------------------------------------------------------------- per-robot cache
+class _RobotCache:
+    r""":math:`\bar M^\star` of a robot without steered wheels (then constant)."""
+
+    __slots__ = ("M_star", "key")
+
+    def __init__(self) -> None:
+        self.M_star: np.ndarray | None = None
+        self.key = b""
+
+
+_CACHE: weakref.WeakKeyDictionary[MobileManipulator, _RobotCache] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _actuation_inverse(
+    robot: MobileManipulator, M_bar: np.ndarray, weight: np.ndarray
+) -> np.ndarray:
+    r""":math:`\bar M^\star` (n_motors, nu), reused while :math:`\bar M` is constant."""
+    constant = robot.platform.n_steered == 0
+    cache = _CACHE.get(robot) if constant else None
+    key = weight.tobytes()
+    if cache is not None and cache.M_star is not None and cache.key == key:
+        return cache.M_star
+    if M_bar.shape[0] == M_bar.shape[1]:
+        M_star = np.linalg.inv(M_bar)
+    else:
+        M_star = weighted_inverse(M_bar, weight)
+    if constant:
+        cache = _CACHE.setdefault(robot, _RobotCache())
+        cache.M_star, cache.key = M_star, key
+    return M_star
+
+
+# ---------------------------------------------------------------- rows on v
+class _Rows:
+    r"""Two-sided rows on the controller's variable v: :math:`l \le a + Gv \le h`."""
+
+    __slots__ = ("a", "G", "lower", "upper")
+
+    def __init__(
+        self, a: np.ndarray, G: np.ndarray, lower: np.ndarray, upper: np.ndarray
+    ) -> None:
+        self.a, self.G, self.lower, self.upper = a, G, lower, upper
+
+    @classmethod
+    def stack(cls, rows: list[_Rows], n: int) -> _Rows:
+        if not rows:
+            empty = np.zeros(0)
+            return cls(empty, np.zeros((0, n)), empty, empty)
+        if len(rows) == 1:
+            return rows[0]
+        return cls(
+            np.concatenate([r.a for r in rows]),
+            np.vstack([r.G for r in rows]),
+            np.concatenate([r.lower for r in rows]),
+            np.concatenate([r.upper for r in rows]),
+        )
+
+    def relaxed_at(self, v: np.ndarray) -> _Rows:
+        """The same rows, with the bounds a row breaks at v moved to its value."""
+        value = self.a + self.G @ v
+        return _Rows(
+            self.a,
+            self.G,
+            np.minimum(self.lower, value),
+            np.maximum(self.upper, value),
+        )
+
+    def fraction(self, start: np.ndarray, end: np.ndarray) -> float:
+        r"""Largest :math:`t\in[0,1]` keeping the rows from start to end."""
+        if self.G.shape[0] == 0:
+            return 1.0
+        value = self.a + self.G @ start
+        rate = self.G @ (end - start)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(
+                rate > 1e-15,
+                (self.upper - value) / rate,
+                np.where(rate < -1e-15, (self.lower - value) / rate, np.inf),
+            )
+        return float(np.clip(np.min(room), 0.0, 1.0))
+
+
+def _on_v(
+    bounds: Bounds,
+    level: Level,
+    state: RobotState,
+    dt: float,
+    torque: tuple[np.ndarray, np.ndarray] | None,
+) -> _Rows | None:
+    r"""A constraint's bounds as rows on v (u, or :math:`\dot u` at torque level).
+
+    ``torque`` is :math:`(\Gamma_0, T)` with :math:`\Gamma = \Gamma_0 + T\dot u`.
+    """
+    C, lower, upper, var = bounds
+    if level == "velocity":
+        if var == "u":
+            return _Rows(np.zeros(C.shape[0]), C, lower, upper)
+        if var == "u_dot":  # u_dot = (u - u_prev) / dt
+            return _Rows(-(C @ state.u) / dt, C / dt, lower, upper)
+        return None  # torque rows do not apply at velocity level
+    if var == "u":  # u = u_prev + dt u_dot
+        return _Rows(C @ state.u, dt * C, lower, upper)
+    if var == "u_dot":
+        return _Rows(np.zeros(C.shape[0]), C, lower, upper)
+    assert torque is not None
+    return _Rows(C @ torque[0], C @ torque[1], lower, upper)
+
+
+def _single_joint_box(
+    blocks: list[tuple[Constraint, Bounds]], kind: type, nu: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    r"""Bounds on u from the one-coordinate rows of the constraints of ``kind``.
+
+    Returns ``(lower, upper)``, shape (nu,) each (infinite where no row), or
+    None when there is no such row.
+    """
+    lower = upper = None
+    for constraint, bounds in blocks:
+        if not isinstance(constraint, kind) or bounds.variable != "u":
+            continue
+        C = bounds.C
+        single = np.count_nonzero(C, axis=1) == 1
+        if not single.any():
+            continue
+        rows = C[single]
+        j = np.argmax(rows != 0.0, axis=1)
+        g = rows[np.arange(rows.shape[0]), j]
+        lo, hi = bounds.lower[single] / g, bounds.upper[single] / g
+        lo, hi = np.where(g > 0, lo, hi), np.where(g > 0, hi, lo)
+        if lower is None or upper is None:
+            lower, upper = np.full(nu, -np.inf), np.full(nu, np.inf)
+        np.maximum.at(lower, j, lo)
+        np.minimum.at(upper, j, hi)
+    if lower is None or upper is None:
+        return None
+    return lower, np.maximum(upper, lower)
+
+
 class ClosedFormController(Controller):
     r"""Weighted damped pseudo-inverse, null-space gradient descent and α_s.
 
@@ -238,9 +461,10 @@ class ClosedFormController(Controller):
             False uses :math:`-K S^T\nabla\mathcal P` (velocity level).
         torque_weight: W of :math:`\bar M^\star` (n_motors,); default
             :math:`1/\Gamma_{max}^2`.
-        scale_task_term: Where eq. 27 fails, scale the task term into the
-            motor limits (default); False gives the closed form as written,
-            whose command then exceeds them (reported, ``ok=False``).
+        scale_task_term: Keep the limits (default; see the module docstring:
+            task term scaled where eq. 27 fails, joint dampers, torque
+            saturation); False gives the closed form as written, whose
+            command then exceeds them (reported, ``ok=False``).
 
     Raises:
         ControllerDefinitionError: for bad parameters.
@@ -272,90 +496,29 @@ class ClosedFormController(Controller):
             _metric(metric or "identity", 1)
         else:  # its size is checked against the robot's nu in the loop
             _metric(metric, int(np.shape(metric)[0]) if np.ndim(metric) else 0)
+        self._fixed_metric: tuple[int, _Metric] | None = None  # (nu, factor)
 
     # ------------------------------------------------------------ pieces
-    def _metric_inverse_factor(self, state: RobotState, f: Formulation) -> np.ndarray:
-        """:math:`L^{-T}` with :math:`W = LL^T`, shape (nu, nu)."""
-        nu = state.robot.nu
+    def _metric_factor(self, nu: int, dyn: ReducedDynamics | None) -> _Metric:
+        """L with W = L L^T (identity, diagonal, constant or the inertia)."""
         spec = self._metric_spec
         if spec is None:
             spec = "identity" if self.level == "velocity" else "inertia"
-        metric = _metric(spec, nu)
-        if isinstance(metric, str):
-            if metric == "identity":
-                return np.eye(nu)
-            if f.dynamics is None:
-                from wbc.model.dynamics import reduced_dynamics
-
-                W = reduced_dynamics(state).A_bar
-            else:
-                W = f.dynamics.A_bar
-        else:
-            W = metric
-        L = np.linalg.cholesky(W)
-        return np.linalg.inv(L.T)
-
-    def _pseudo_inverse(
-        self, B: np.ndarray, L_inv_T: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        r"""The damped inverse :math:`\bar B^\star` (nu, m) and its projector."""
-        nu = L_inv_T.shape[0]
-        if B.shape[0] == 0:
-            return np.zeros((nu, 0)), np.eye(nu)
-        C = B @ L_inv_T
-        U, sigma, Vt = np.linalg.svd(C, full_matrices=False)
-        lam2 = adaptive_damping(float(sigma[-1]), self.damping, self.singular_threshold)
-        tol = max(C.shape) * np.finfo(float).eps * sigma[0]
-        inv = np.where(sigma > tol, sigma / (sigma**2 + lam2), 0.0)
-        B_star = L_inv_T @ (Vt.T * inv) @ U.T
-        return B_star, np.eye(nu) - B_star @ B
-
-    # ------------------------------------------------------------ limits
-    def _within_limits(
-        self,
-        f: Formulation,
-        constraints: list[Constraint],
-        c_op: np.ndarray,
-        c_red: np.ndarray,
-        paper_alpha: Callable[[np.ndarray], float],
-    ) -> tuple[np.ndarray, float]:
-        r"""Combine the terms, :math:`v = c_{op} + \alpha_s c_{red}`, within the limits.
-
-        v is u (velocity level) or :math:`\dot u` (torque level), with
-        :math:`x = x_0 + Z_1 v` (:mod:`~wbc.controllers.formulation`). With
-        ``scale_task_term``: motor rows that hold at the start point
-        :math:`v_s` (rest; torque level: the acceleration that brings u within
-        the motor velocity limits) are kept, rows broken there get no worse;
-        the task term is scaled from :math:`v_s` if it breaks one (then
-        :math:`\alpha_s = 0`); finally (velocity level) the arm joints are
-        clamped into the joint-position dampers and their motor limits (a box
-        on u).
-        """
-        alpha = paper_alpha(c_op)
-        if not self.scale_task_term:
-            return c_op + alpha * c_red, alpha
-        nu = f.nu
-        Z1, x0 = f.Z[:, :nu], f.x0
-        G_x, h_x = _motor_rows(f)
-        G, h = G_x @ Z1, h_x - G_x @ x0  # rows on v
-        lower, upper, motor_lower, motor_upper = _arm_boxes(f, constraints)
-
-        def clamp(v: np.ndarray) -> np.ndarray:
-            return np.clip(np.clip(v, lower, upper), motor_lower, motor_upper)
-
-        v_s = np.zeros(nu)
-        if f.level == "torque":
-            v_s = _into_velocity_limits(f, constraints)
-        h = np.maximum(h, G @ v_s)  # rows broken at the start: no worse
-        fit = largest_feasible_fraction(G, h, v_s, c_op)
-        if fit < 1.0:  # eq. 27 fails: the task term slows down, no redundancy
-            v, alpha = v_s + fit * (c_op - v_s), 0.0
-        else:
-            alpha = min(alpha, _largest_step(G, h, c_op, c_red, alpha))
-            v = c_op + alpha * c_red
-        if f.level == "velocity":  # the arm motor rows are in the box: they hold
-            v = clamp(v)
-        return v, alpha
+        if isinstance(spec, str):
+            if spec == "identity":
+                return _IDENTITY
+            assert spec == "inertia", spec
+            if dyn is None:
+                raise ControllerDefinitionError(
+                    "metric 'inertia' needs the dynamics (torque level)"
+                )
+            L = np.linalg.cholesky(dyn.A_bar)
+            return _Metric(L=L, L_inv=np.linalg.inv(L))
+        if self._fixed_metric is None or self._fixed_metric[0] != nu:
+            W = _metric(spec, nu)
+            assert not isinstance(W, str)
+            self._fixed_metric = (nu, _Metric.of(W))
+        return self._fixed_metric[1]
 
     # ------------------------------------------------------------ main
     def _compute(
@@ -365,78 +528,410 @@ class ClosedFormController(Controller):
         constraints: list[Constraint],
         dt: float,
     ) -> tuple[Command, Status]:
-        f = Formulation(state, tasks, constraints, dt, self.level, self.torque_weight)
-        L_inv_T = self._metric_inverse_factor(state, f)
-        ops = [r for r in f.tasks if not r.is_potential]
-        sqrt_w = [np.sqrt(r.weight) for r in ops]
-        nu = state.robot.nu
-        B = np.vstack(
-            [s[:, None] * r.jacobian for s, r in zip(sqrt_w, ops, strict=True)]
-            + [np.zeros((0, nu))]
-        )
-        z_d = np.concatenate(
-            [s * r.b for s, r in zip(sqrt_w, ops, strict=True)] + [np.zeros(0)]
-        )
-        B_star, projector = self._pseudo_inverse(B, L_inv_T)
-        c_op = B_star @ z_d
-        potentials = [t for t in tasks if isinstance(t, Potential)]
-        if self.level == "velocity":
-            u0 = np.zeros(nu)
-            for p in potentials:
-                g = p.compute_reduced_gradient(state)
-                u0 -= p.gain * (projector.T @ g if self.project_gradient else g)
-            c_red = projector @ u0
-            M = state.motor_rate_map
+        robot = state.robot
+        nu = robot.nu
+        level = self.level
+        torque_level = level == "torque"
 
-            def paper_alpha(c_op: np.ndarray) -> float:
-                return redundancy_scaling(
-                    M @ c_op,
-                    M @ c_red,
-                    velocity_limits(state.robot, constraints, default=False),
-                    self.alpha_s_max,
+        # the task rows: J (k, nu) and b (k,), potentials apart
+        potentials: list[Potential] = []
+        jacobians: list[np.ndarray] = []
+        targets: list[np.ndarray] = []
+        weights: list[np.ndarray] = []
+        named: list[tuple[Task, np.ndarray, np.ndarray]] = []
+        for task in tasks:
+            if isinstance(task, Potential):
+                potentials.append(task)
+                continue
+            J = np.asarray(task.compute_jacobian(state), dtype=float)
+            if torque_level:
+                b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+            else:
+                b = task.compute_desired_velocity(state)
+            b = np.asarray(b, dtype=float)
+            jacobians.append(J)
+            targets.append(b)
+            weights.append(np.sqrt(task.weight))
+            named.append((task, J, b))
+
+        # dynamics (torque level): Γ = Γ_0 + T u_dot, eq. 25 through M*
+        dyn: ReducedDynamics | None = None
+        torque_map: tuple[np.ndarray, np.ndarray] | None = None
+        n_bar_c = np.zeros(0)
+        if torque_level:
+            dyn = fast_reduced_dynamics(state)
+            wrenches = tuple(w for t in tasks for w in t.external_wrenches(state))
+            n_bar_c = dyn.n_bar
+            if wrenches:
+                n_bar_c = n_bar_c + state.S.T @ generalized_wrench_force(
+                    state, wrenches
                 )
+            weight = (
+                self.torque_weight
+                if self.torque_weight is not None
+                else 1.0 / robot.motor_torque_limit**2
+            )
+            M_star = _actuation_inverse(robot, dyn.M_bar, weight)
+            torque_map = (M_star @ n_bar_c, M_star @ dyn.A_bar)
 
-            u, alpha = self._within_limits(f, constraints, c_op, c_red, paper_alpha)
-            x = u
-            command = Command(u=u, level="velocity")
+        # eq. 18 / 26: c_op = B* z, c_red = (I - B* B) c_0
+        metric = self._metric_factor(nu, dyn)
+        inverse: _DampedInverse | None = None
+        if jacobians and sum(J.shape[0] for J in jacobians):
+            if len(jacobians) == 1:
+                s, J = weights[0], jacobians[0]
+                B = J if s.size == 1 and s[0] == 1.0 else s[:, None] * J
+                z = s * targets[0]
+            else:
+                pairs = zip(weights, jacobians, strict=True)
+                B = np.vstack([s[:, None] * J for s, J in pairs])
+                pairs_b = zip(weights, targets, strict=True)
+                z = np.concatenate([s * b for s, b in pairs_b])
+            inverse = _DampedInverse(
+                metric.columns(B), self.damping, self.singular_threshold
+            )
+            c_op = metric.down(inverse.apply(z))
         else:
-            assert f.dynamics is not None
-            dyn = f.dynamics
-            u_dot0 = np.zeros(nu)
-            for p in potentials:
-                u_dot0 += p.compute_desired_acceleration(state)
-            u_dot_red = projector @ u_dot0
-            torque_red = f.M_star @ (dyn.A_bar @ u_dot_red)
+            c_op = np.zeros(nu)
 
-            def paper_alpha(c_op: np.ndarray) -> float:
-                torque_op = f.M_star @ (dyn.A_bar @ c_op + dyn.n_bar + f.contact_force)
+        def project(x: np.ndarray) -> np.ndarray:
+            r""":math:`(I - \bar B^\star\bar B)x`."""
+            if inverse is None:
+                return x
+            w = metric.up(x)
+            return metric.down(w - inverse.apply(inverse.C @ w))
+
+        def project_transpose(g: np.ndarray) -> np.ndarray:
+            r""":math:`(I - \bar B^\star\bar B)^Tg`."""
+            if inverse is None:
+                return g
+            y = metric.dual_up(g)
+            return metric.dual_down(y - inverse.C.T @ inverse.apply_transpose(y))
+
+        c_red: np.ndarray | None = None
+        if potentials:
+            c0 = np.zeros(nu)
+            for p in potentials:
+                if torque_level:
+                    c0 += p.compute_desired_acceleration(state)
+                else:
+                    g = p.compute_reduced_gradient(state)
+                    c0 -= p.gain * (
+                        project_transpose(g) if self.project_gradient else g
+                    )
+            c_red = project(c0)
+
+        # the constraints' bounds, once
+        blocks: list[tuple[Constraint, Bounds]] = []
+        for constraint in constraints:
+            bounds = constraint.compute_bounds(state, dt)
+            if bounds is None or bounds.C.shape[0] == 0:
+                continue
+            if not torque_level and bounds.variable == "torque":
+                continue
+            blocks.append((constraint, bounds))
+
+        # §IV.B α_s on the motor rates (velocity) or torques (torque level)
+        c_limit = np.full(robot.n_motors, np.inf)
+        limit_kind = MotorTorqueLimit if torque_level else MotorVelocityLimit
+        attribute = "torque_max" if torque_level else "rate_max"
+        for c in constraints:
+            if isinstance(c, limit_kind):
+                c_limit = np.minimum(c_limit, getattr(c, attribute))
+
+        def paper_alpha(c_op: np.ndarray) -> float:
+            if c_red is None:
+                return float(self.alpha_s_max)
+            if torque_level:
+                assert torque_map is not None
                 return redundancy_scaling(
-                    torque_op,
-                    torque_red,
-                    torque_limits(state.robot, constraints, default=False),
+                    torque_map[0] + torque_map[1] @ c_op,
+                    torque_map[1] @ c_red,
+                    c_limit,
                     self.alpha_s_max,
                 )
+            M = state.motor_rate_map
+            return redundancy_scaling(M @ c_op, M @ c_red, c_limit, self.alpha_s_max)
 
-            u_dot, alpha = self._within_limits(
-                f, constraints, c_op, u_dot_red, paper_alpha
+        saturated = ""
+        if not self.scale_task_term:
+            alpha = paper_alpha(c_op)
+            v = c_op if c_red is None else c_op + alpha * c_red
+        else:
+            v, alpha = self._scaled(
+                state, dt, blocks, torque_map, c_op, c_red, paper_alpha
             )
-            x = f.x0 + f.Z[:, :nu] @ u_dot  # (u_dot, torque): eq. 25 holds
+            if torque_level:
+                v = self._saturate_in_null_space(
+                    state, dt, blocks, torque_map, metric, inverse, v
+                )
+            else:
+                v = self._clamp_arm(blocks, nu, v)
+
+        # the command
+        if torque_level:
+            assert torque_map is not None and dyn is not None
+            u_dot = v
+            torque = torque_map[0] + torque_map[1] @ u_dot
+            if self.scale_task_term:
+                u_dot, torque, saturated = self._clip_torque(
+                    constraints, dyn, metric, u_dot, torque
+                )
             command = Command(
-                u=state.u + dt * u_dot, level="torque", u_dot=u_dot, torque=x[nu:]
+                u=state.u + dt * u_dot, level="torque", u_dot=u_dot, torque=torque
             )
-        violations = f.violations(x)
-        broken = {n: v for n, v in violations.items() if v > VIOLATION_TOLERANCE}
-        message = "; ".join(
-            f"closed form violates {n!r} by {v:.3g}" for n, v in broken.items()
-        )
+        else:
+            u_dot, torque = np.zeros(0), np.zeros(0)
+            command = Command(u=v, level="velocity")
+
+        # the status: violations, active rows, residuals
+        broken: list[str] = [saturated] if saturated else []
+        active: list[str] = []
+        worst: dict[str, float] = {}
+        u_new = command.u
+        for constraint, bounds in blocks:
+            C, lower, upper, var = bounds
+            if var == "u":
+                value = C @ u_new
+            elif var == "u_dot":
+                value = C @ (u_dot if torque_level else (u_new - state.u) / dt)
+            else:
+                value = C @ torque
+            excess = float(np.max(np.maximum(value - upper, lower - value)))
+            name = constraint.name
+            if name not in worst or excess > worst[name]:
+                worst[name] = excess
+        for name, excess in worst.items():
+            if excess > -VIOLATION_TOLERANCE:
+                active.append(name)
+            if excess > VIOLATION_TOLERANCE:
+                broken.append(f"closed form violates {name!r} by {excess:.3g}")
+        residuals: dict[str, float] = {}
+        x_u = u_dot if torque_level else u_new
+        rows = [(t, J, b) for t, J, b in named]
+        for p in potentials:
+            b = (
+                p.compute_desired_acceleration(state) - p.compute_drift(state)
+                if torque_level
+                else p.compute_desired_velocity(state)
+            )
+            rows.append((p, p.compute_jacobian(state), b))
+        for task, J, b in rows:
+            name = task.name
+            if name in residuals:
+                k = 2
+                while f"{name}#{k}" in residuals:
+                    k += 1
+                name = f"{name}#{k}"
+            r = J @ x_u - b
+            residuals[name] = math.sqrt(float(r @ r))
         status = Status(
             ok=not broken,
-            message=message,
+            message="; ".join(broken),
             alpha_s=alpha,
-            active_constraints=f.active(x),
-            task_residuals=f.residuals(x),
+            active_constraints=tuple(active),
+            task_residuals=residuals,
         )
         return command, status
+
+    # ------------------------------------------------------------ limits
+    def _scaled(
+        self,
+        state: RobotState,
+        dt: float,
+        blocks: list[tuple[Constraint, Bounds]],
+        torque_map: tuple[np.ndarray, np.ndarray] | None,
+        c_op: np.ndarray,
+        c_red: np.ndarray | None,
+        paper_alpha: Callable[[np.ndarray], float],
+    ) -> tuple[np.ndarray, float]:
+        r"""Stage 1: :math:`v = c_{op} + \alpha_s c_{red}` within the motor rows.
+
+        Motor rows that hold at the start point :math:`v_s` (rest; torque
+        level: the acceleration that brings u within the motor velocity
+        limits) are kept, rows broken there get no worse; the task term is
+        scaled from :math:`v_s` if it breaks one (then :math:`\alpha_s = 0`).
+        """
+        nu = c_op.shape[0]
+        motor = [
+            r
+            for c, b in blocks
+            if isinstance(c, (MotorVelocityLimit, MotorTorqueLimit))
+            and (r := _on_v(b, self.level, state, dt, torque_map)) is not None
+        ]
+        alpha = paper_alpha(c_op)
+        if not motor:
+            return (c_op if c_red is None else c_op + alpha * c_red), alpha
+        rows = _Rows.stack(motor, nu)
+        v_s = np.zeros(nu)
+        if self.level == "torque":
+            v_s = self._into_velocity_limits(state, dt, blocks)
+        rows = rows.relaxed_at(v_s)
+        fit = rows.fraction(v_s, c_op)
+        if fit < 1.0:  # eq. 27 fails: the task term slows down, no redundancy
+            return v_s + fit * (c_op - v_s), 0.0
+        if c_red is None or alpha <= 0.0:
+            return c_op, alpha
+        alpha *= rows.fraction(c_op, c_op + alpha * c_red)
+        return c_op + alpha * c_red, alpha
+
+    def _into_velocity_limits(
+        self, state: RobotState, dt: float, blocks: list[tuple[Constraint, Bounds]]
+    ) -> np.ndarray:
+        r""":math:`\dot u` that scales u into the motor velocity limits in one tick.
+
+        And brakes on top, :math:`u^+ = s\,(1 - \Delta t/T_b)\,u`, so that the
+        task term, scaled from there, never finds a motor row already tight.
+        """
+        u = state.u
+        if not np.any(u):
+            return np.zeros_like(u)
+        fit = 1.0
+        for c, b in blocks:
+            if isinstance(c, MotorVelocityLimit):
+                rates = np.abs(b.C @ u)
+                c_max = np.minimum(-b.lower, b.upper)
+                over = rates > c_max
+                if over.any():
+                    fit = min(fit, float(np.min(c_max[over] / rates[over])))
+        brake = max(0.0, 1.0 - dt / BRAKING_TIME)
+        return (fit * brake - 1.0) * u / dt
+
+    def _clamp_arm(
+        self, blocks: list[tuple[Constraint, Bounds]], nu: int, u: np.ndarray
+    ) -> np.ndarray:
+        """Stage 2, velocity level: arm joint rates into their dampers and motors."""
+        joints = _single_joint_box(blocks, JointPositionLimit, nu)
+        motors = _single_joint_box(blocks, MotorVelocityLimit, nu)
+        if joints is not None:
+            u = np.clip(u, joints[0], joints[1])
+        if motors is not None:
+            u = np.clip(u, motors[0], motors[1])
+        return u
+
+    def _saturate_in_null_space(
+        self,
+        state: RobotState,
+        dt: float,
+        blocks: list[tuple[Constraint, Bounds]],
+        torque_map: tuple[np.ndarray, np.ndarray] | None,
+        metric: _Metric,
+        inverse: _DampedInverse | None,
+        v: np.ndarray,
+    ) -> np.ndarray:
+        r"""Stage 2, torque level: fix broken rows at their bounds, solve again.
+
+        The rows are the joint dampers, the motor velocity rows (relaxed to
+        the start point if the state already breaks them) and the motor
+        torque rows, on :math:`\dot u`. Each pass fixes the most violated one
+        (distance along its normal), :math:`E\dot u = e`, and takes
+        :math:`\dot u = \dot u_1 + \delta`: :math:`\min\|\bar B\delta\|`, then
+        :math:`\min\|\delta\|_W`, under :math:`E(\dot u_1 + \delta) = e`.
+        """
+        nu = v.shape[0]
+        parts: list[_Rows] = []
+        kinds: list[np.ndarray] = []  # 0: a motor row, 1: a joint damper row
+        v_s: np.ndarray | None = None
+        for c, b in blocks:
+            if not isinstance(
+                c, (JointPositionLimit, MotorVelocityLimit, MotorTorqueLimit)
+            ):
+                continue
+            r = _on_v(b, "torque", state, dt, torque_map)
+            if r is None:
+                continue
+            if isinstance(c, MotorVelocityLimit):
+                if v_s is None:
+                    v_s = self._into_velocity_limits(state, dt, blocks)
+                r = r.relaxed_at(v_s)
+            parts.append(r)
+            kinds.append(np.full(r.a.shape[0], isinstance(c, JointPositionLimit)))
+        if not parts:
+            return v
+        rows = _Rows.stack(parts, nu)
+        joint_row = np.concatenate(kinds)
+        norms = np.sqrt(np.einsum("ij,ij->i", rows.G, rows.G))
+        done = norms == 0.0  # rows fixed, or left out
+        norms[done] = 1.0
+        finite_upper = np.where(np.isfinite(rows.upper), rows.upper, 0.0)
+        finite_lower = np.where(np.isfinite(rows.lower), rows.lower, 0.0)
+        tolerance = SNS_TOLERANCE * (
+            1.0 + np.maximum(np.abs(finite_upper), np.abs(finite_lower))
+        )
+        v_1 = v
+        fixed: list[int] = []
+        targets: list[float] = []
+        C = inverse.C if inverse is not None else np.zeros((0, nu))
+        for _ in range(2 * nu):
+            value = rows.a + rows.G @ v
+            over = np.maximum(value - rows.upper, rows.lower - value)
+            violated = (over > tolerance) & ~done
+            if not violated.any():
+                break
+            motor = violated & ~joint_row  # physical limits first
+            pool = motor if motor.any() else violated
+            i = int(np.argmax(np.where(pool, over / norms, -np.inf)))
+            done[i] = True
+            bound = rows.upper[i] if value[i] > rows.upper[i] else rows.lower[i]
+            E = metric.columns(rows.G[fixed + [i]])  # (m, nu), on w = L^T u_dot
+            U, sigma, Vt = np.linalg.svd(E, full_matrices=True)
+            rank = int(np.sum(sigma > 1e-10 * max(1.0, float(sigma[0]))))
+            if rank <= len(fixed):  # depends on the rows already fixed: left out
+                continue
+            fixed.append(i)
+            targets.append(bound - rows.a[i])
+            e = np.asarray(targets) - rows.G[fixed] @ v_1  # E delta = e
+            delta = Vt[:rank].T @ ((U[:, :rank].T @ e) / sigma[:rank])
+            if rank < nu and C.shape[0]:
+                N = Vt[rank:].T  # (nu, nu - rank), ker E
+                delta = delta + N @ damped_solve(C @ N, -(C @ delta), 0.0)
+            v = v_1 + metric.down(delta)
+        if fixed:  # motor limits first: back off towards v_1 if a damper broke one
+            motor = _Rows(
+                rows.a[~joint_row],
+                rows.G[~joint_row],
+                rows.lower[~joint_row],
+                rows.upper[~joint_row],
+            ).relaxed_at(v_1)
+            v = v_1 + motor.fraction(v_1, v) * (v - v_1)
+        return v
+
+    def _clip_torque(
+        self,
+        constraints: Sequence[Constraint],
+        dyn: ReducedDynamics,
+        metric: _Metric,
+        u_dot: np.ndarray,
+        torque: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, str]:
+        r"""Stage 3: Γ clipped into the motor torque limits, and its :math:`\dot u`.
+
+        Returns ``(u_dot, torque, message)``; the message names the
+        saturated constraints ("" if none).
+        """
+        names, excess = [], 0.0
+        clipped = torque
+        for c in constraints:
+            if not isinstance(c, MotorTorqueLimit):
+                continue
+            over = float(np.max(np.abs(clipped) - c.torque_max))
+            if over > HOLD_TOLERANCE:
+                names.append(c.name)
+                excess = max(excess, over)
+                clipped = np.clip(clipped, -c.torque_max, c.torque_max)
+        if not names:
+            return u_dot, torque, ""
+        # A_bar u_dot + n_bar + f = M_bar Γ: the change of Γ, through A_bar^-1
+        change = dyn.M_bar @ (clipped - torque)
+        factor = lapack.dpotrf(dyn.A_bar, lower=1)[0]
+        u_dot = u_dot + lapack.dpotrs(factor, change, lower=1)[0]
+        listed = ", ".join(repr(n) for n in names)
+        return (
+            u_dot,
+            clipped,
+            f"closed form saturates {listed} (eq. 26 violates it by {excess:.3g}; "
+            "torques clipped)",
+        )
 
     def __repr__(self) -> str:
         return (
