@@ -45,12 +45,27 @@ from wbc.exceptions import QPBackendError
 
 RANK_TOLERANCE = 1e-9  # singular values of a level below this leave its null space
 LEVEL_REGULARIZATION = 0.0  # [relative to sigma_max^2] pull of a level's QP to c
+NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a level
+FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
+ROW_TOLERANCE = 1e-10  # [unit of the row] accepted excess of a level's step ...
+ROW_ROUNDING = 1e-13  # ... plus this fraction of |bound|
 
 
 class _Level:
     """One level of the hierarchy: its rows on z and their SVD in the level basis."""
 
-    __slots__ = ("name", "A_z", "b", "basis", "A", "lam2", "step_map", "V", "sigma2")
+    __slots__ = (
+        "name",
+        "A_z",
+        "b",
+        "basis",
+        "A",
+        "lam2",
+        "step_map",
+        "V",
+        "sigma2",
+        "null",
+    )
 
     def __init__(
         self,
@@ -63,6 +78,7 @@ class _Level:
         step_map: np.ndarray,
         V: np.ndarray,
         sigma2: np.ndarray,
+        null: np.ndarray,
     ) -> None:
         self.name = name
         self.A_z = A_z  # (m, nz0) rows on z, scaled by sqrt(weight)
@@ -73,6 +89,7 @@ class _Level:
         self.step_map = step_map  # (n_k, m): damped minimum-norm inverse of A
         self.V = V  # (n_k, n_k) right singular vectors of A
         self.sigma2 = sigma2  # (n_k,) squared singular values, zero-padded
+        self.null = null  # (n_k, n_k - rank) orthonormal basis of ker A
 
 
 class _Hierarchy:
@@ -81,6 +98,60 @@ class _Hierarchy:
     def __init__(self, levels: list[_Level], nz: int) -> None:
         self.levels = levels
         self.nz = nz
+
+
+def _free_rows(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, row_norms: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows fixed by the higher levels (C Z_k ~ 0) dropped: zero, unbounded.
+
+    Such a row keeps the value the higher levels gave it whatever the level
+    does (it holds at z = 0 below the first level); left in, its rounding
+    noise would be scaled to a unit row by the backend and constrain at
+    random. Sizes are kept so the backend's hot start still applies.
+    """
+    norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+    fixed = norms <= FIXED_ROW_TOLERANCE * row_norms
+    if not fixed.any():
+        return C, lower, upper
+    C = C.copy()
+    C[fixed] = 0.0
+    lower = np.where(fixed, -np.inf, lower)
+    upper = np.where(fixed, np.inf, upper)
+    return C, lower, upper
+
+
+def _within_rows(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, step: np.ndarray, index: int
+) -> np.ndarray:
+    r"""The step, brought within :math:`l \le Cs \le u` if a solver overshot.
+
+    Below the first level s = 0 is feasible: the step is shortened to the
+    largest fraction that keeps every row (to :data:`ROW_TOLERANCE`). On the
+    first level the violated rows are projected back onto their bounds
+    (minimum-norm correction, a few rounds).
+    """
+    if C.shape[0] == 0:
+        return step
+    tol_u = ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper)
+    tol_l = ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower)
+    for _ in range(3):
+        value = C @ step
+        over = value > upper + tol_u
+        under = value < lower - tol_l
+        if not (over.any() or under.any()):
+            return step
+        if index > 0:  # shorten: t value <= upper + tol, 0 within the bounds
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_over = np.where(over, (upper + tol_u) / value, 1.0)
+                t_under = np.where(under, (lower - tol_l) / value, 1.0)
+            t = float(np.clip(min(t_over.min(), t_under.min()), 0.0, 1.0))
+            return t * step
+        bad = over | under
+        target = np.where(over, upper, lower)[bad]
+        correction = np.linalg.lstsq(C[bad], target - value[bad], rcond=None)[0]
+        step = step + correction
+    return step
 
 
 class HierarchicalQPController(QPController):
@@ -143,9 +214,11 @@ class HierarchicalQPController(QPController):
             sigma2 = np.zeros(n_k)
             sigma2[:k] = sigma * sigma
             V = Vt.T
-            levels.append(_Level(name, A_z, b, basis, A, lam2, step_map, V, sigma2))
             rank = int(np.sum(sigma > RANK_TOLERANCE * max(1.0, top)))
-            null = Vt[rank:].T  # (n_k, n_k - rank)
+            null = V[:, rank:]  # (n_k, n_k - rank)
+            levels.append(
+                _Level(name, A_z, b, basis, A, lam2, step_map, V, sigma2, null)
+            )
             basis = null if basis is None else basis @ null
         return _Hierarchy(levels, nz0)
 
@@ -169,16 +242,28 @@ class HierarchicalQPController(QPController):
         upper: np.ndarray,
     ) -> tuple[np.ndarray, list[str]]:
         assert isinstance(problem, _Hierarchy)
+        levels = problem.levels
+        if all(level.lam2 == 0.0 for level in levels[:-1]):
+            # no inequality active at the unconstrained hierarchy: it is the
+            # answer (each level reaches its unconstrained optimum and, with no
+            # damping above the last level, the optimum of every level is the
+            # same as level by level)
+            with np.errstate(invalid="ignore"):  # a NaN target: caught later
+                z_free = self._free_z(f, problem)
+            if holds(C, lower, upper, z_free):
+                return z_free, []
         z = np.zeros(problem.nz)  # accumulated in the coordinates of Z_0
         failures: list[str] = []
-        for index, level in enumerate(problem.levels):
+        m = C.shape[0]
+        row_norms = np.sqrt(np.einsum("ij,ij->i", C, C)) if m else np.zeros(0)
+        for index, level in enumerate(levels):
             basis = level.basis
             c = -z if basis is None else -(basis.T @ z)  # damping acts on x
             A = level.A
             r = level.b - level.A_z @ z
             step_free = c + level.step_map @ (r - A @ c)
             C_level = C if basis is None else C @ basis
-            if C.shape[0]:
+            if m:
                 value = C @ z
                 lower_level, upper_level = lower - value, upper - value
                 if index > 0:
@@ -192,6 +277,10 @@ class HierarchicalQPController(QPController):
             if holds(C_level, lower_level, upper_level, step_free):
                 step = step_free
             else:
+                if index > 0:
+                    C_level, lower_level, upper_level = _free_rows(
+                        C_level, lower_level, upper_level, row_norms
+                    )
                 try:
                     step = self._level_qp(
                         level, index, r, c, C_level, lower_level, upper_level
@@ -203,6 +292,7 @@ class HierarchicalQPController(QPController):
                         f"{level.name}: {exc}; kept the higher levels' solution"
                     )
                     step = np.zeros(A.shape[1])
+                step = _within_rows(C_level, lower_level, upper_level, step, index)
             z = z + step if basis is None else z + basis @ step
         return z, failures
 
@@ -216,16 +306,25 @@ class HierarchicalQPController(QPController):
         lower: np.ndarray,
         upper: np.ndarray,
     ) -> np.ndarray:
-        r""":math:`\min\|A s - r\|^2 + w\|s - c\|^2` under the rows (QP backend)."""
+        r""":math:`\min\|A s - r\|^2 + w\|s - c\|^2 + \rho\|N^T(s - c)\|^2` (backend).
+
+        N spans ker A: :math:`\rho` (:data:`NULL_REGULARIZATION`) makes the
+        Hessian well conditioned without touching the directions the level
+        sees, and what it picks in ker A is overwritten by the lower levels
+        (they move in ker A from any optimum of this level).
+        """
         A = level.A
         n = A.shape[1]
-        sigma2 = level.sigma2
-        weight = level.lam2 + max(
-            QP_REGULARIZATION, LEVEL_REGULARIZATION * max(1.0, float(sigma2[0]))
-        )
+        top2 = max(1.0, float(level.sigma2[0])) if n else 1.0
+        weight = level.lam2 + max(QP_REGULARIZATION, LEVEL_REGULARIZATION * top2)
         P = A.T @ A
         P.flat[:: n + 1] += weight
         q = -(A.T @ r) - weight * c
+        N = level.null
+        if N.shape[1]:
+            rho = NULL_REGULARIZATION * top2
+            P += rho * (N @ N.T)
+            q -= rho * (N @ (N.T @ c))
         try:
             return self.backend.solve_bounds(
                 P, q, C, lower, upper, ("level", index, n), feasible_start=index > 0
