@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -34,7 +35,14 @@ class Command:
 
     def is_finite(self) -> bool:
         """True if every entry is finite."""
-        return bool(
+        total = float(np.sum(self.u))
+        if self.u_dot is not None:
+            total += float(np.sum(self.u_dot))
+        if self.torque is not None:
+            total += float(np.sum(self.torque))
+        if math.isfinite(total):  # no NaN or inf anywhere (one check)
+            return True
+        return bool(  # the sum overflowed, or an entry is not finite
             np.isfinite(self.u).all()
             and (self.u_dot is None or np.isfinite(self.u_dot).all())
             and (self.torque is None or np.isfinite(self.torque).all())

@@ -267,21 +267,20 @@ class Formulation:
         self.nu, self.n_motors = robot.nu, robot.n_motors
         self._terms = _robot_terms(robot) if level == "torque" else None
         self.torque_weight = (
-            (
-                self._terms.default_weight
-                if self._terms is not None
-                else 1.0 / robot.motor_torque_limit**2
-            )
+            _robot_terms(robot).default_weight
             if torque_weight is None
             else torque_weight
         )
         self.dynamics: ReducedDynamics | None = None
         self.wrenches: tuple[ExternalWrench, ...] = ()
         self.n_null = 0  # columns of N (torque distribution)
+        self._Z: np.ndarray | None = None
+        self._stacked: tuple[np.ndarray, np.ndarray, np.ndarray, list[int]] | None = (
+            None
+        )
         if level == "velocity":
             self.nx = self.nz = self.nu
             self.x0 = np.zeros(self.nx)
-            self.Z = np.eye(self.nx)
             self._contact_force: np.ndarray | None = None
         else:
             self._setup_torque(state, tasks)
@@ -289,6 +288,36 @@ class Formulation:
         self._blocks: list[tuple[Constraint, Bounds]] = []
         self.rows = self._constraint_rows(constraints)
         self._inequalities: list[InequalityRows] | None = None
+
+    @property
+    def Z(self) -> np.ndarray:
+        """The map x = x0 + Z z, shape (nx, nz) (identity at velocity level)."""
+        if self._Z is None:
+            self._Z = np.eye(self.nx)
+        return self._Z
+
+    @property
+    def stacked_tasks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
+        r"""Every task's rows stacked: :math:`\bar J` (k, nu), b (k,), weights (k,).
+
+        The last item holds the first row of each task (``len(tasks) + 1``
+        entries). Computed once per tick and read-only.
+        """
+        if self._stacked is None:
+            tasks = self.tasks
+            starts = [0]
+            for rows in tasks:
+                starts.append(starts[-1] + rows.b.shape[0])
+            if not tasks:
+                J, b, w = np.zeros((0, self.nu)), np.zeros(0), np.zeros(0)
+            elif len(tasks) == 1:
+                J, b, w = tasks[0].jacobian, tasks[0].b, tasks[0].weight
+            else:
+                J = np.concatenate([t.jacobian for t in tasks])
+                b = np.concatenate([t.b for t in tasks])
+                w = np.concatenate([t.weight for t in tasks])
+            self._stacked = (J, b, w, starts)
+        return self._stacked
 
     @property
     def contact_force(self) -> np.ndarray:
@@ -326,7 +355,7 @@ class Formulation:
         Z = np.zeros((self.nx, self.nz))
         Z[:nu, :nu] = np.eye(nu)
         Z[nu:] = self.torque_map
-        self.Z = Z
+        self._Z = Z
 
     def _actuation(
         self, robot: MobileManipulator, M_bar: np.ndarray
@@ -475,16 +504,25 @@ class Formulation:
     def residuals(self, x: np.ndarray) -> dict[str, float]:
         r"""Task name -> :math:`\|A x - b\|` (unweighted)."""
         out: dict[str, float] = {}
-        x_u = x[: self.nu]
-        for rows in self.tasks:
+        if not self.tasks:
+            return out
+        J, b, _, starts = self.stacked_tasks
+        r = J @ x[: self.nu] - b
+        if len(set(starts)) == len(starts):  # no task without rows
+            norms = np.sqrt(np.add.reduceat(r * r, starts[:-1])).tolist()
+        else:
+            norms = [
+                float(np.sqrt(r[i:j] @ r[i:j]))
+                for i, j in zip(starts[:-1], starts[1:], strict=True)
+            ]
+        for rows, value in zip(self.tasks, norms, strict=True):
             name = rows.task.name
             if name in out:
                 k = 2
                 while f"{name}#{k}" in out:
                     k += 1
                 name = f"{name}#{k}"
-            r = rows.jacobian @ x_u - rows.b
-            out[name] = float(np.sqrt(r @ r))
+            out[name] = value
         return out
 
     def violations(self, x: np.ndarray) -> dict[str, float]:

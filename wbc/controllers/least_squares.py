@@ -112,7 +112,7 @@ def holds(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, z: np.ndarray) ->
     r""":math:`l \le Cz \le u` to :data:`FEASIBILITY_TOLERANCE` (1 + |bound|)."""
     if C.shape[0] == 0:
         return True
-    value = C @ z
+    value = C.dot(z)
     if (value <= upper).all() and (value >= lower).all():
         return True
     tol_u = FEASIBILITY_TOLERANCE * (1.0 + np.abs(upper))
@@ -135,11 +135,13 @@ def solve_bounded(
     lower: np.ndarray,
     upper: np.ndarray,
     key: object = None,
+    factor: np.ndarray | None = None,
 ) -> SolveResult:
     r"""One level with two-sided rows: :math:`\min \tfrac12 z^TPz + q^Tz`, l <= Cz <= u.
 
     ``z_free`` :math:`= -P^{-1}q` (the unconstrained optimum) is the answer
-    if it satisfies the rows; otherwise the backend solves the QP. If the
+    if it satisfies the rows; otherwise the backend solves the QP (``factor``,
+    the lower Cholesky factor of P, speeds up its hot start). If the
     backend fails while z = 0 is feasible, :func:`primal_active_set` solves
     the level from there.
 
@@ -149,7 +151,9 @@ def solve_bounded(
     if holds(C, lower, upper, z_free):
         return SolveResult(z_free, used_qp=False)
     try:
-        z = backend.solve_bounds(P, q, C, lower, upper, key)
+        z = backend.solve_bounds(
+            P, q, C, lower, upper, key, factor=factor, x_free=z_free
+        )
         return SolveResult(z, used_qp=True)
     except QPBackendError:
         if not holds(C, lower, upper, np.zeros(q.shape[0])):
@@ -312,14 +316,13 @@ def largest_fraction_within(
     """
     if C.shape[0] == 0:
         return 1.0
-    if (upper < -1e-9).any() or (lower > 1e-9).any():
+    if upper.min() < -1e-9 or lower.max() > 1e-9:
         return 0.0
     rate = C @ end
-    with np.errstate(divide="ignore", invalid="ignore"):
-        limits = np.where(
-            rate > 1e-15, upper / rate, np.where(rate < -1e-15, lower / rate, np.inf)
-        )
-    return float(min(max(limits.min(), 0.0), 1.0))
+    limits = np.full(rate.shape, np.inf)  # rows z does not move never limit
+    np.divide(upper, rate, out=limits, where=rate > 1e-15)
+    np.divide(lower, rate, out=limits, where=rate < -1e-15)
+    return min(max(float(limits.min()), 0.0), 1.0)
 
 
 def largest_feasible_fraction(

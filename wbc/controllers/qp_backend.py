@@ -41,6 +41,7 @@ The controllers' hot path is :meth:`QPBackend.solve_bounds`, on two-sided rows
 from __future__ import annotations
 
 import logging
+import math
 import warnings
 from typing import Any
 
@@ -95,6 +96,11 @@ def _within(
     value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tolerance: float
 ) -> bool:
     """lower <= value <= upper, to tolerance + ROUNDING |bound| (inf bounds hold)."""
+    if value.shape[0] == 0:
+        return True
+    excess = np.maximum(value - upper, lower - value)  # -inf on infinite bounds
+    if excess.max() <= tolerance:  # the common case: no rounding allowance needed
+        return True
     return bool(
         (value <= upper + (tolerance + ROUNDING * np.abs(upper))).all()
         and (value >= lower - (tolerance + ROUNDING * np.abs(lower))).all()
@@ -139,22 +145,80 @@ def kkt_point(
     rhs = np.empty(n + a)
     rhs[:n] = -q
     rhs[n:] = np.where(upper_side, upper[active], lower[active])
-    lu, pivots, info = lapack.dgetrf(K)
+    lu, pivots, info = lapack.dgetrf(K, overwrite_a=1)
     if info != 0:
         return None
     pivot = np.abs(lu.diagonal())
     if pivot.min() < PIVOT_RATIO * pivot.max():
         return None  # near-singular (e.g. a null space of P no active row pins)
-    solution, info = lapack.dgetrs(lu, pivots, rhs)
+    solution, info = lapack.dgetrs(lu, pivots, rhs, overwrite_b=1)
     if info != 0:
         return None
     z, mu = solution[:n], solution[n:]
-    signed = np.where(upper_side, mu, -mu)
-    if signed.min() < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
-        return None
-    if not np.isfinite(z).all() or not _within(C @ z, lower, upper, KKT_TOLERANCE):
+    if a:
+        signed = np.where(upper_side, mu, -mu)
+        lowest = signed.min()
+        if lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
+            return None
+    if not math.isfinite(z.sum()) or not _within(C.dot(z), lower, upper, KKT_TOLERANCE):
         return None
     return z
+
+
+def kkt_point_factored(
+    factor: np.ndarray,
+    z_free: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    active: np.ndarray,
+    upper_side: np.ndarray,
+) -> np.ndarray | None:
+    r""":func:`kkt_point` from the Cholesky factor L of P (range-space form).
+
+    With :math:`z_f = -P^{-1}q` and :math:`Y = L^{-1}C_a^T`, the multipliers
+    solve :math:`(Y^TY)\mu = C_a z_f - d_a` and
+    :math:`z = z_f - P^{-1}C_a^T\mu`: a triangular solve and an a x a system
+    instead of the LU of the (n + a) KKT matrix. The same acceptance tests
+    (conditioning of :math:`Y^TY`, multiplier signs, every row within
+    :data:`KKT_TOLERANCE`); None if any fails.
+    """
+    a = active.shape[0]
+    if a == 0:
+        z = z_free
+    elif a == 1:  # the common hot start: one active row, scalar algebra
+        row, at_upper = int(active[0]), bool(upper_side[0])
+        c = C[row]
+        y = lapack.dtrtrs(factor, c, lower=1)[0]
+        g = float(y.dot(y))
+        if not g > 0.0:
+            return None
+        mu = (float(c.dot(z_free)) - float(upper[row] if at_upper else lower[row])) / g
+        if (mu if at_upper else -mu) < -MULTIPLIER_TOLERANCE * (1.0 + abs(mu)):
+            return None
+        z = z_free - mu * lapack.dpotrs(factor, c, lower=1)[0]
+    else:
+        C_a = C[active]
+        Y = lapack.dtrtrs(factor, C_a.T, lower=1)[0]  # (n, a)
+        d = np.where(upper_side, upper[active], lower[active])
+        residual = C_a.dot(z_free) - d
+        G_factor, info = lapack.dpotrf(Y.T.dot(Y), lower=1, overwrite_a=1)
+        if info != 0:
+            return None  # dependent active rows
+        diagonal = np.abs(G_factor.diagonal())
+        if diagonal.min() < _FACTOR_RATIO * diagonal.max():
+            return None  # near-dependent active rows
+        mu = lapack.dpotrs(G_factor, residual, lower=1)[0]
+        lowest = np.where(upper_side, mu, -mu).min()
+        if lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
+            return None
+        z = z_free - lapack.dpotrs(factor, C_a.T.dot(mu), lower=1)[0]
+    if not math.isfinite(z.sum()) or not _within(C.dot(z), lower, upper, KKT_TOLERANCE):
+        return None
+    return z
+
+
+_FACTOR_RATIO = 1e-4  # Cholesky diagonal ratio ~ sqrt(PIVOT_RATIO): near-singular
 
 
 def polish(
@@ -319,6 +383,8 @@ class QPBackend:
         upper: np.ndarray,
         key: object = None,
         feasible_start: bool = False,
+        factor: np.ndarray | None = None,
+        x_free: np.ndarray | None = None,
     ) -> np.ndarray:
         r"""Solve the QP with two-sided rows :math:`l \le C x \le u`.
 
@@ -332,13 +398,19 @@ class QPBackend:
             feasible_start: x = 0 satisfies every row (a lower level of a
                 hierarchy): if every solver fails, the primal active-set method
                 solves from there (every iterate feasible).
+            factor: Lower Cholesky factor of P, with ``x_free`` = :math:`-P^{-1}q`:
+                the hot start then uses :func:`kkt_point_factored`.
+            x_free: The unconstrained optimum (with ``factor``).
 
         Raises:
             QPBackendError: if the solver finds no (finite, feasible) solution.
         """
         guess = self._active_sets.get((key, q.shape[0], C.shape[0]))
         if guess is not None:  # same key and sizes: the row indices still apply
-            z = kkt_point(P, q, C, lower, upper, *guess)
+            if factor is not None and x_free is not None:
+                z = kkt_point_factored(factor, x_free, C, lower, upper, *guess)
+            else:
+                z = kkt_point(P, q, C, lower, upper, *guess)
             if z is not None:
                 self.calls += 1
                 self.hot_starts += 1

@@ -73,24 +73,16 @@ class WeightedQPController(QPController):
 
     def _task_matrix(self, f: Formulation) -> tuple[np.ndarray, np.ndarray]:
         r"""Stacked rows :math:`W^{1/2}\bar J` (k, nu) and :math:`W^{1/2}b` (k,)."""
-        tasks = f.tasks
-        if not tasks:
-            return np.zeros((0, f.nu)), np.zeros(0)
-        if len(tasks) == 1:
-            J, b, w = tasks[0].jacobian, tasks[0].b, tasks[0].weight
-        else:
-            J = np.concatenate([t.jacobian for t in tasks])
-            b = np.concatenate([t.b for t in tasks])
-            w = np.concatenate([t.weight for t in tasks])
+        J, b, w, _ = f.stacked_tasks
         s = np.sqrt(w)
         return J * s[:, None], b * s
 
-    def _damping(self, A: np.ndarray, nz: int) -> tuple[float, float]:
+    def _damping(self, A: np.ndarray, nz: int, gram: np.ndarray) -> tuple[float, float]:
         r""":math:`\lambda^2` and a lower bound on :math:`\lambda_{min}(A^TA)`.
 
         :math:`\sigma_{min}` is the :math:`\min(k, n_z)`-th singular value of
         the rows on z (zero if that exceeds nu: the torque-distribution
-        columns of z carry no task row).
+        columns of z carry no task row). ``gram`` is :math:`A^TA`.
         """
         k, nu = A.shape
         m = min(k, nz)
@@ -100,11 +92,13 @@ class WeightedQPController(QPController):
             return adaptive_damping(1.0, damping, threshold), 0.0
         if m > nu:  # structurally rank deficient on z
             return adaptive_damping(0.0, damping, threshold), 0.0
-        gram = A.T @ A if m == nu else A @ A.T  # (m, m)
+        if m != nu:
+            gram = A.dot(A.T)  # (m, m): the same nonzero eigenvalues
         probe = threshold if damped else _PROBE_THRESHOLD
-        shifted = gram - probe * probe * np.eye(m)
-        if lapack.dpotrf(shifted, lower=1)[1] == 0:  # sigma_min >= probe
-            return 0.0, (probe * probe if m == nu == nz else 0.0)
+        shifted = gram.copy()
+        shifted.flat[:: m + 1] -= probe * probe
+        if lapack.dpotrf(shifted, lower=1, overwrite_a=1)[1] == 0:
+            return 0.0, (probe * probe if m == nu == nz else 0.0)  # sigma >= probe
         if not damped:
             return 0.0, 0.0
         eigenvalues = lapack.dsyevd(gram, compute_v=0)[0]
@@ -115,28 +109,30 @@ class WeightedQPController(QPController):
     def _prepare(self, f: Formulation) -> _WeightedProblem:
         nu, nz = f.nu, f.nz
         A, r = self._task_matrix(f)  # on u; z = (u or u_dot, gamma)
-        lam2, lowest = self._damping(A, nz)
+        gram = A.T.dot(A)
+        lam2, lowest = self._damping(A, nz, gram)
         d = lam2 + self.regularization
         weight = d + QP_REGULARIZATION
-        P = np.zeros((nz, nz)) if nz != nu else None
-        gram = A.T @ A
-        q = -(A.T @ r)
-        if P is None:
+        q = -A.T.dot(r)
+        if nz == nu:
             P = gram
         else:
+            P = np.zeros((nz, nz))
             P[:nu, :nu] = gram
             q = np.concatenate([q, np.zeros(nz - nu)])
         torque_rows = f.level == "torque" and self.torque_regularization > 0
         if torque_rows:  # + eps ||W^1/2 Gamma||^2, Gamma = offset + torque_map z
             scale2 = self.torque_regularization * f.torque_weight  # (n_m,)
             T = f.torque_map  # (n_m, nz)
-            P = P + T.T @ (scale2[:, None] * T)
-            q = q + T.T @ (scale2 * f.torque_offset)
-        P.flat[:: nz + 1] += weight  # P = A^T A (+ torque rows) + weight I
-        bound = float(P.trace()) / (lowest + weight)
+            P += T.T.dot(scale2[:, None] * T)
+            q += T.T.dot(scale2 * f.torque_offset)
+        diagonal = P.flat[:: nz + 1]
+        bound = (float(diagonal.sum()) + nz * weight) / (lowest + weight)
+        P.flat[:: nz + 1] = diagonal + weight  # P = A^T A (+ torque rows) + weight I
         factor = cholesky(P) if bound <= CONDITION_LIMIT else None
         if factor is not None:
-            z_free = lapack.dpotrs(factor, -q, lower=1)[0]
+            z_free = lapack.dpotrs(factor, q, lower=1)[0]
+            z_free *= -1.0
         else:  # exact minimum-norm solution by SVD (singular or damped rows)
             rows, rhs = (
                 [A if nz == nu else np.hstack([A, np.zeros((A.shape[0], nz - nu))])],
@@ -171,6 +167,7 @@ class WeightedQPController(QPController):
             lower,
             upper,
             key="weighted",
+            factor=problem.factor,
         )
         return result.z, []
 

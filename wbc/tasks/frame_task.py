@@ -138,6 +138,10 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+_IDENTITY3 = np.eye(3)
+_IDENTITY3.flags.writeable = False
+
+
 class _FrameTerms:
     """Per-state terms of a frame task (see ``FrameTask._terms``)."""
 
@@ -157,7 +161,7 @@ class _FrameTerms:
         self.R_d = R_d  # (3, 3) target orientation
         self.e_p = e_p  # (3,) position error, world or local axes [m]
         self.phi: np.ndarray | None = None  # (3,) rotation error [rad]
-        self.J_inv = np.eye(3)  # J_l^-1 (world) or J_r^-1 (local) of phi
+        self.J_inv: np.ndarray = _IDENTITY3  # J_l^-1 (world) or J_r^-1 (local) of phi
 
 
 class FrameTask(Task):
@@ -317,7 +321,7 @@ class FrameTask(Task):
             return np.zeros(self.dimension)
         self._require_target()
         if self._position_only and not self.local:
-            return twist[self._linear]
+            return twist[:3] if self._all_position else twist[self._linear]
         terms = self._terms(state, rotation=not self._position_only)
         lin, ang = twist[:3], twist[3:]
         if self.local:
