@@ -309,33 +309,42 @@ class HierarchicalQPController(QPController):
         r""":math:`\min\|A s - r\|^2 + w\|s - c\|^2 + \rho\|N^T(s - c)\|^2` (backend).
 
         N spans ker A: :math:`\rho` (:data:`NULL_REGULARIZATION`) makes the
-        Hessian well conditioned without touching the directions the level
-        sees, and what it picks in ker A is overwritten by the lower levels
-        (they move in ker A from any optimum of this level).
+        Hessian definite without touching the directions the level sees, and
+        what it picks in ker A is overwritten by the lower levels (they move
+        in ker A from any optimum of this level). With the SVD
+        :math:`A = U\Sigma V^T` the Hessian is :math:`V D V^T`,
+        :math:`D = \Sigma^2 + w + \rho [\ker]`, so the backend solves in
+        :math:`y = D^{1/2}V^T(s - c)`, where the Hessian is the identity
+        (a projection: few iterations, an exact hot start).
         """
-        A = level.A
-        n = A.shape[1]
+        V = level.V
+        n = V.shape[0]
         top2 = max(1.0, float(level.sigma2[0])) if n else 1.0
         weight = level.lam2 + max(QP_REGULARIZATION, LEVEL_REGULARIZATION * top2)
-        P = A.T @ A
-        P.flat[:: n + 1] += weight
-        q = -(A.T @ r) - weight * c
-        N = level.null
-        if N.shape[1]:
-            rho = NULL_REGULARIZATION * top2
-            P += rho * (N @ N.T)
-            q -= rho * (N @ (N.T @ c))
+        d = level.sigma2 + weight  # (n,) eigenvalues of the Hessian along V
+        n_null = level.null.shape[1]
+        if n_null:
+            d[n - n_null :] += NULL_REGULARIZATION * top2
+        T = V / np.sqrt(d)  # (n, n): s = c + T y
+        # cost in y: 1/2 |y|^2 - (T^T A^T (r - A c)) y
+        q = -(T.T @ (level.A.T @ (r - level.A @ c)))
+        C_y = C @ T
+        shift = C @ c
+        lower_y, upper_y = lower - shift, upper - shift
+        P = np.eye(n)
         try:
-            return self.backend.solve_bounds(
-                P, q, C, lower, upper, ("level", index, n), feasible_start=index > 0
+            y = self.backend.solve_bounds(
+                P, q, C_y, lower_y, upper_y, ("level", index, n)
             )
         except QPBackendError:
             if not holds(C, lower, upper, np.zeros(n)):
-                raise  # z = 0 is not feasible either: let the caller relax
-            up, low = np.isfinite(upper), np.isfinite(lower)
-            G = np.concatenate([C[up], -C[low]])
-            h = np.concatenate([upper[up], -lower[low]])
-            return primal_active_set(P, q, G, h, np.zeros(n))
+                raise  # s = 0 is not feasible either: let the caller relax
+            up, low = np.isfinite(upper_y), np.isfinite(lower_y)
+            G = np.concatenate([C_y[up], -C_y[low]])
+            h = np.concatenate([upper_y[up], -lower_y[low]])
+            y0 = -np.sqrt(d) * (V.T @ c)  # s = 0
+            y = primal_active_set(P, q, G, h, y0)
+        return c + T @ y
 
     def __repr__(self) -> str:
         return f"HierarchicalQPController(level={self.level!r}, solver={self.solver!r})"
