@@ -381,13 +381,13 @@ class _Rows:
             return 1.0
         value = self.a + self.G @ start
         rate = self.G @ (end - start)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = np.where(
-                rate > 1e-15,
-                (self.upper - value) / rate,
-                np.where(rate < -1e-15, (self.lower - value) / rate, np.inf),
-            )
-        return float(np.clip(np.min(room), 0.0, 1.0))
+        t = 1.0
+        up, down = rate > 1e-15, rate < -1e-15
+        if up.any():
+            t = min(t, float(np.min((self.upper[up] - value[up]) / rate[up])))
+        if down.any():
+            t = min(t, float(np.min((self.lower[down] - value[down]) / rate[down])))
+        return max(t, 0.0)
 
 
 def _on_v(
@@ -416,8 +416,44 @@ def _on_v(
     return _Rows(C @ torque[0], C @ torque[1], lower, upper)
 
 
+class _OneJointRows:
+    r"""The rows of a matrix with one nonzero entry: row indices, columns, entries."""
+
+    __slots__ = ("C", "rows", "columns", "entries", "simple", "unit")
+
+    def __init__(self, C: np.ndarray) -> None:
+        self.C = C  # kept: the cache is keyed by its id
+        single = np.flatnonzero(np.count_nonzero(C, axis=1) == 1)
+        self.rows = single
+        self.columns = np.argmax(C[single] != 0.0, axis=1)
+        self.entries = C[single, self.columns]
+        # positive entries on distinct columns: the box is a plain assignment
+        self.simple = bool(
+            np.all(self.entries > 0.0)
+            and np.unique(self.columns).size == self.columns.size
+        )
+        self.unit = bool(np.all(self.entries == 1.0))
+
+
+def _one_joint_rows(C: np.ndarray, cache: dict[int, _OneJointRows]) -> _OneJointRows:
+    """:class:`_OneJointRows` of C, cached while C is the same read-only array."""
+    if not C.flags.writeable:
+        found = cache.get(id(C))
+        if found is not None and found.C is C:
+            return found
+    found = _OneJointRows(C)
+    if not C.flags.writeable:
+        if len(cache) > 64:
+            cache.clear()
+        cache[id(C)] = found
+    return found
+
+
 def _single_joint_box(
-    blocks: list[tuple[Constraint, Bounds]], kind: type, nu: int
+    blocks: list[tuple[Constraint, Bounds]],
+    kind: type,
+    nu: int,
+    cache: dict[int, _OneJointRows],
 ) -> tuple[np.ndarray, np.ndarray] | None:
     r"""Bounds on u from the one-coordinate rows of the constraints of ``kind``.
 
@@ -428,17 +464,18 @@ def _single_joint_box(
     for constraint, bounds in blocks:
         if not isinstance(constraint, kind) or bounds.variable != "u":
             continue
-        C = bounds.C
-        single = np.count_nonzero(C, axis=1) == 1
-        if not single.any():
+        one = _one_joint_rows(bounds.C, cache)
+        if not one.rows.size:
             continue
-        rows = C[single]
-        j = np.argmax(rows != 0.0, axis=1)
-        g = rows[np.arange(rows.shape[0]), j]
-        lo, hi = bounds.lower[single] / g, bounds.upper[single] / g
-        lo, hi = np.where(g > 0, lo, hi), np.where(g > 0, hi, lo)
+        g, j = one.entries, one.columns
+        lo, hi = bounds.lower[one.rows] / g, bounds.upper[one.rows] / g
         if lower is None or upper is None:
             lower, upper = np.full(nu, -np.inf), np.full(nu, np.inf)
+        if one.simple:
+            lower[j] = np.maximum(lower[j], lo)
+            upper[j] = np.minimum(upper[j], hi)
+            continue
+        lo, hi = np.where(g > 0, lo, hi), np.where(g > 0, hi, lo)
         np.maximum.at(lower, j, lo)
         np.minimum.at(upper, j, hi)
     if lower is None or upper is None:
@@ -497,6 +534,7 @@ class ClosedFormController(Controller):
         else:  # its size is checked against the robot's nu in the loop
             _metric(metric, int(np.shape(metric)[0]) if np.ndim(metric) else 0)
         self._fixed_metric: tuple[int, _Metric] | None = None  # (nu, factor)
+        self._structure: dict[int, _OneJointRows] = {}  # one-joint rows by matrix
 
     # ------------------------------------------------------------ pieces
     def _metric_factor(self, nu: int, dyn: ReducedDynamics | None) -> _Metric:
@@ -632,12 +670,14 @@ class ClosedFormController(Controller):
             blocks.append((constraint, bounds))
 
         # §IV.B α_s on the motor rates (velocity) or torques (torque level)
-        c_limit = np.full(robot.n_motors, np.inf)
         limit_kind = MotorTorqueLimit if torque_level else MotorVelocityLimit
         attribute = "torque_max" if torque_level else "rate_max"
+        found: np.ndarray | None = None
         for c in constraints:
             if isinstance(c, limit_kind):
-                c_limit = np.minimum(c_limit, getattr(c, attribute))
+                value = getattr(c, attribute)
+                found = value if found is None else np.minimum(found, value)
+        c_limit = np.full(robot.n_motors, np.inf) if found is None else found
 
         def paper_alpha(c_op: np.ndarray) -> float:
             if c_red is None:
@@ -657,16 +697,15 @@ class ClosedFormController(Controller):
         if not self.scale_task_term:
             alpha = paper_alpha(c_op)
             v = c_op if c_red is None else c_op + alpha * c_red
-        else:
+        elif torque_level:
             v, alpha = self._scaled(
                 state, dt, blocks, torque_map, c_op, c_red, paper_alpha
             )
-            if torque_level:
-                v = self._saturate_in_null_space(
-                    state, dt, blocks, torque_map, metric, inverse, v
-                )
-            else:
-                v = self._clamp_arm(blocks, nu, v)
+            v = self._saturate_in_null_space(
+                state, dt, blocks, torque_map, metric, inverse, v
+            )
+        else:
+            v, alpha = self._velocity_within_limits(state, blocks, c_op, c_red, found)
 
         # the command
         if torque_level:
@@ -697,7 +736,7 @@ class ClosedFormController(Controller):
                 value = C @ (u_dot if torque_level else (u_new - state.u) / dt)
             else:
                 value = C @ torque
-            excess = float(np.max(np.maximum(value - upper, lower - value)))
+            excess = float(np.maximum(value - upper, lower - value).max())
             name = constraint.name
             if name not in worst or excess > worst[name]:
                 worst[name] = excess
@@ -797,16 +836,78 @@ class ClosedFormController(Controller):
         brake = max(0.0, 1.0 - dt / BRAKING_TIME)
         return (fit * brake - 1.0) * u / dt
 
+    def _velocity_within_limits(
+        self,
+        state: RobotState,
+        blocks: list[tuple[Constraint, Bounds]],
+        c_op: np.ndarray,
+        c_red: np.ndarray | None,
+        c_max: np.ndarray | None,
+    ) -> tuple[np.ndarray, float]:
+        r"""Stages 1 and 2, velocity level: scale into :math:`|Mu| \le c_{max}`, clamp.
+
+        From rest, the task term keeps the fraction
+        :math:`s = \min(1, \min_i c_{max,i}/|Mc_{op}|_i)`; with s = 1,
+        :math:`\alpha_s` of §IV.B. Then the arm joints are clamped.
+        """
+        alpha = float(self.alpha_s_max)
+        if c_max is None:
+            u = c_op if c_red is None else c_op + alpha * c_red
+        else:
+            M = state.motor_rate_map
+            M_c_op = M @ c_op
+            fit = float((c_max / np.maximum(np.abs(M_c_op), 1e-300)).min())
+            if fit < 1.0:  # eq. 27 fails: the task term slows down, no redundancy
+                u, alpha = fit * c_op, 0.0
+            elif c_red is None:
+                u = c_op
+            else:
+                alpha = redundancy_scaling(M_c_op, M @ c_red, c_max, alpha)
+                u = c_op + alpha * c_red
+        return self._clamp_arm(blocks, c_op.shape[0], u), alpha
+
     def _clamp_arm(
         self, blocks: list[tuple[Constraint, Bounds]], nu: int, u: np.ndarray
     ) -> np.ndarray:
         """Stage 2, velocity level: arm joint rates into their dampers and motors."""
-        joints = _single_joint_box(blocks, JointPositionLimit, nu)
-        motors = _single_joint_box(blocks, MotorVelocityLimit, nu)
+        boxes: list[tuple[type, Bounds]] = [
+            (kind, b)
+            for kind in (JointPositionLimit, MotorVelocityLimit)  # motors win
+            for c, b in blocks
+            if isinstance(c, kind) and b.variable == "u"
+        ]
+        kinds = [kind for kind, _ in boxes]
+        if (
+            kinds.count(JointPositionLimit) <= 1
+            and kinds.count(MotorVelocityLimit) <= 1
+        ):
+            u = np.array(u)
+            for kind, bounds in boxes:
+                one = _one_joint_rows(bounds.C, self._structure)
+                if not one.rows.size:
+                    continue
+                if not one.simple:
+                    box = _single_joint_box(
+                        [(c, b) for c, b in blocks if b is bounds],
+                        kind,
+                        nu,
+                        self._structure,
+                    )
+                    assert box is not None
+                    u = np.minimum(np.maximum(u, box[0]), box[1])
+                    continue
+                lo, hi = bounds.lower[one.rows], bounds.upper[one.rows]
+                if not one.unit:
+                    lo, hi = lo / one.entries, hi / one.entries
+                j = one.columns
+                u[j] = np.minimum(np.maximum(u[j], lo), np.maximum(hi, lo))
+            return u
+        joints = _single_joint_box(blocks, JointPositionLimit, nu, self._structure)
+        motors = _single_joint_box(blocks, MotorVelocityLimit, nu, self._structure)
         if joints is not None:
-            u = np.clip(u, joints[0], joints[1])
+            u = np.minimum(np.maximum(u, joints[0]), joints[1])
         if motors is not None:
-            u = np.clip(u, motors[0], motors[1])
+            u = np.minimum(np.maximum(u, motors[0]), motors[1])
         return u
 
     def _saturate_in_null_space(
