@@ -154,7 +154,7 @@ class ConstraintRows:
 
     def excess(self, z: np.ndarray) -> np.ndarray:
         r""":math:`\max(Cz - u, l - Cz)` per row (<= 0 where a row holds)."""
-        value = self.C @ z
+        value = self.C.dot(z)
         return np.maximum(value - self.upper, self.lower - value)
 
     def violations(self, z: np.ndarray) -> dict[str, float]:
@@ -231,12 +231,12 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
         A = np.triu(A) + np.triu(A, 1).T
     S = state.S
     constant_S = robot.platform.n_steered == 0
-    a = terms.zero_acceleration if constant_S else state.S_dot @ state.u
+    a = terms.zero_acceleration if constant_S else state.S_dot.dot(state.u)
     bias = pin.rnea(model, data, state.q, state.v, a)  # (nv,)
-    A_bar = S.T @ A @ S
+    A_bar = S.T.dot(A.dot(S))
     A_bar = 0.5 * (A_bar + A_bar.T)
     return ReducedDynamics(
-        A=A, A_bar=A_bar, n_bar=S.T @ bias, M_bar=state.motor_rate_map.T
+        A=A, A_bar=A_bar, n_bar=S.T.dot(bias), M_bar=state.motor_rate_map.T
     )
 
 
@@ -347,8 +347,8 @@ class Formulation:
             if self._contact_force is None
             else dyn.n_bar + (self._contact_force)
         )
-        self.torque_offset = self.M_star @ n_bar  # Γ at u_dot = 0, (n_m,)
-        self.torque_map = self.M_star @ dyn.A_bar  # (n_m, nu)
+        self.torque_offset = self.M_star.dot(n_bar)  # Γ at u_dot = 0, (n_m,)
+        self.torque_map = self.M_star.dot(dyn.A_bar)  # (n_m, nu)
         if self.n_null:
             self.torque_map = np.hstack([self.torque_map, N])  # (n_m, nz)
         self.x0 = np.concatenate([np.zeros(nu), self.torque_offset])
@@ -406,14 +406,14 @@ class Formulation:
                 if var == "torque":
                     continue  # torque rows do not apply at velocity level
                 if var == "u_dot":  # u_dot = (u - u_prev) / dt
-                    shift = (C @ state.u) / dt
+                    shift = C.dot(state.u) / dt
                     C, lower, upper = C / dt, lower + shift, upper + shift
             elif var == "torque":  # Γ = Γ_0 + torque_map z
-                shift = C @ self.torque_offset
-                C, lower, upper = C @ self.torque_map, lower - shift, upper - shift
+                shift = C.dot(self.torque_offset)
+                C, lower, upper = C.dot(self.torque_map), lower - shift, upper - shift
             else:
                 if var == "u":  # u = u_prev + dt u_dot
-                    shift = C @ state.u
+                    shift = C.dot(state.u)
                     C, lower, upper = dt * C, lower - shift, upper - shift
                 if self.n_null:
                     C = np.hstack([C, np.zeros((C.shape[0], self.n_null))])
@@ -475,7 +475,8 @@ class Formulation:
         """x = x0 + Z z."""
         if self.level == "velocity":
             return z
-        return np.concatenate([z[: self.nu], self.torque_offset + self.torque_map @ z])
+        torque = self.torque_offset + self.torque_map.dot(z)
+        return np.concatenate([z[: self.nu], torque])
 
     def z_of(self, x: np.ndarray) -> np.ndarray:
         r"""z with x = x0 + Z z, for an x that satisfies eq. (25).
@@ -507,7 +508,7 @@ class Formulation:
         if not self.tasks:
             return out
         J, b, _, starts = self.stacked_tasks
-        r = J @ x[: self.nu] - b
+        r = J.dot(x[: self.nu]) - b
         if len(set(starts)) == len(starts):  # no task without rows
             norms = np.sqrt(np.add.reduceat(r * r, starts[:-1])).tolist()
         else:

@@ -460,7 +460,7 @@ class QPBackend:
         if duals is not None and duals.shape == upper.shape:
             strong = np.abs(duals) > 1e-8 * (1.0 + np.abs(duals).max(initial=0.0))
             guesses.append((strong & (duals > 0.0), strong & (duals < 0.0)))
-        value = C @ z
+        value = C.dot(z)
         with np.errstate(invalid="ignore"):  # inf - inf: never at that bound
             at_upper = value >= upper - 1e-7 * (1.0 + np.abs(upper))
             at_lower = value <= lower + 1e-7 * (1.0 + np.abs(lower))
@@ -546,7 +546,7 @@ class QPBackend:
             return None
         if not m:
             return x, np.zeros(0)
-        if not _within(C @ x, lower, upper, SOLVED_TOLERANCE):
+        if not _within(C.dot(x), lower, upper, SOLVED_TOLERANCE):
             return None
         return x, np.array(results.z) / norms
 

@@ -52,7 +52,7 @@ class RobotState:
         u_arr.flags.writeable = False
         self.q, self.u = q_arr, u_arr
         self.S = robot.shared_S(q_arr)  # (nv, nu)
-        self.v = self.S @ u_arr  # (nv,)
+        self.v = self.S.dot(u_arr)  # (nv,)
         self.v.flags.writeable = False
         self._frame_jacobians: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_jacobians_u: dict[tuple[str | int, bool], np.ndarray] = {}
@@ -184,7 +184,7 @@ class RobotState:
         key = (frame, local)
         J_bar = self._frame_jacobians_u.get(key)
         if J_bar is None:
-            J_bar = self.frame_jacobian(frame, local) @ self.S  # (6, nu)
+            J_bar = self.frame_jacobian(frame, local).dot(self.S)  # (6, nu)
             J_bar.flags.writeable = False
             self._frame_jacobians_u[key] = J_bar
         return J_bar
@@ -221,7 +221,7 @@ class RobotState:
 
     def frame_velocity(self, frame: str | int, local: bool = False) -> np.ndarray:
         """Frame twist [linear m/s, angular rad/s], shape (6,)."""
-        return self.frame_jacobian(frame, local) @ self.v
+        return self.frame_jacobian(frame, local).dot(self.v)
 
     def frame_drift_acceleration(
         self, frame: str | int, local: bool = False
@@ -236,7 +236,7 @@ class RobotState:
         data = self._kinematics()
         if not self._second_order:
             pin.forwardKinematics(
-                robot.model, data, self.q, self.v, self.S_dot @ self.u
+                robot.model, data, self.q, self.v, self.S_dot.dot(self.u)
             )
             self._second_order = True
         fid = robot.frame_id(frame)

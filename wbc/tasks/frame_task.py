@@ -267,14 +267,14 @@ class FrameTask(Task):
             R = H[:3, :3]
             e_p = H[:3, 3] - p_d
             if self.local:
-                e_p = R.T @ e_p
+                e_p = R.T.dot(e_p)
             terms = self._memo = _FrameTerms(state, target, R, R_d, e_p)
         if rotation and terms.phi is None:
             if self.local:
-                terms.phi = pin.log3(terms.R_d.T @ terms.R)
+                terms.phi = pin.log3(terms.R_d.T.dot(terms.R))
                 terms.J_inv = right_jacobian_inverse(terms.phi)
             else:
-                terms.phi = pin.log3(terms.R @ terms.R_d.T)
+                terms.phi = pin.log3(terms.R.dot(terms.R_d.T))
                 terms.J_inv = left_jacobian_inverse(terms.phi)
         return terms
 
@@ -291,6 +291,18 @@ class FrameTask(Task):
             return e_p.copy() if self._all_position else e_p[self._linear]
         return self.compute_full_error(state)[self.mask]
 
+    def compute_desired_velocity(self, state: RobotState) -> np.ndarray:
+        r""":math:`\dot\xi_{ref} - K e` [m/s, rad/s], shape (k,)."""
+        if not self._all_position or self.local:
+            return super().compute_desired_velocity(state)
+        # world position rows (the common case): the same terms, fewer calls
+        target = self._require_target()
+        arrays = self._target_arrays
+        if arrays is None or arrays[0] is not target:
+            arrays = self._target_arrays = (target, target.rotation, target.translation)
+        e_p = state.frame_pose_matrix(self.frame_index)[:3, 3] - arrays[2]
+        return self.target_velocity[:3] - self.gain * e_p
+
     def compute_jacobian(self, state: RobotState) -> np.ndarray:
         r""":math:`\dot e = J_e \bar J u` on the selected rows, shape (k, nu)."""
         J = state.frame_jacobian_u(self.frame_index, local=self.local)  # (6, nu)
@@ -304,7 +316,7 @@ class FrameTask(Task):
                 linear = linear + skew(terms.e_p) @ J[3:]
             rows.append(linear[self._linear])
         if self._angular.size:
-            rows.append((terms.J_inv @ J[3:])[self._angular])
+            rows.append(terms.J_inv.dot(J[3:])[self._angular])
         return rows[0] if len(rows) == 1 else np.concatenate(rows)
 
     def compute_reference_velocity(self, state: RobotState) -> np.ndarray:

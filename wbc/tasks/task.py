@@ -174,9 +174,10 @@ class Task(abc.ABC):
 
     def compute_error_rate(self, state: RobotState) -> np.ndarray:
         r""":math:`\dot e = \bar J u - \dot\xi_{ref}` [error_unit/s], shape (k,)."""
-        return self.compute_jacobian(state) @ state.u - self.compute_reference_velocity(
-            state
-        )
+        J = self.compute_jacobian(state)
+        if type(J) is not np.ndarray:
+            J = np.asarray(J, dtype=float)
+        return J.dot(state.u) - self.compute_reference_velocity(state)
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`\ddot\xi_{ref} - K_p e - K_d \dot e` [error_unit/s²], shape (k,)."""
