@@ -194,12 +194,9 @@ class _RobotTerms:
         self.data = robot.model.createData()  # for CRBA/RNEA only
         self.zero_acceleration = np.zeros(robot.model.nv)
         self.default_weight = 1.0 / robot.motor_torque_limit**2
-        self.upper_only = self._crba_leaves_lower_triangle_zero(robot)
+        nv = robot.model.nv
+        self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale
         self.actuation: tuple[bytes, np.ndarray, np.ndarray] | None = None
-
-    def _crba_leaves_lower_triangle_zero(self, robot: MobileManipulator) -> bool:
-        A = pin.crba(robot.model, self.data, robot.neutral())
-        return bool(np.all(np.tril(A, -1) == 0.0))
 
 
 _ROBOT_TERMS: weakref.WeakKeyDictionary[MobileManipulator, _RobotTerms] = (
@@ -224,11 +221,7 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     terms = _robot_terms(robot)
     model, data = robot.model, terms.data
     A = pin.crba(model, data, state.q)  # upper triangle
-    if terms.upper_only:  # lower triangle is zero: A + A^T doubles the diagonal
-        A = A + A.T
-        A.flat[:: A.shape[0] + 1] *= 0.5
-    else:
-        A = np.triu(A) + np.triu(A, 1).T
+    A = np.where(terms.strictly_lower, A.T, A)  # symmetric
     S = state.S
     constant_S = robot.platform.n_steered == 0
     a = terms.zero_acceleration if constant_S else state.S_dot.dot(state.u)
@@ -280,7 +273,6 @@ class Formulation:
         )
         if level == "velocity":
             self.nx = self.nz = self.nu
-            self.x0 = np.zeros(self.nx)
             self._contact_force: np.ndarray | None = None
         else:
             self._setup_torque(state, tasks)
@@ -293,8 +285,21 @@ class Formulation:
     def Z(self) -> np.ndarray:
         """The map x = x0 + Z z, shape (nx, nz) (identity at velocity level)."""
         if self._Z is None:
-            self._Z = np.eye(self.nx)
+            if self.level == "velocity":
+                self._Z = np.eye(self.nx)
+            else:
+                Z = np.zeros((self.nx, self.nz))
+                Z[: self.nu, : self.nu] = np.eye(self.nu)
+                Z[self.nu :] = self.torque_map
+                self._Z = Z
         return self._Z
+
+    @property
+    def x0(self) -> np.ndarray:
+        """The offset of x = x0 + Z z, shape (nx,) (zero at velocity level)."""
+        if self.level == "velocity":
+            return np.zeros(self.nx)
+        return np.concatenate([np.zeros(self.nu), self.torque_offset])
 
     @property
     def stacked_tasks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
@@ -351,11 +356,6 @@ class Formulation:
         self.torque_map = self.M_star.dot(dyn.A_bar)  # (n_m, nu)
         if self.n_null:
             self.torque_map = np.hstack([self.torque_map, N])  # (n_m, nz)
-        self.x0 = np.concatenate([np.zeros(nu), self.torque_offset])
-        Z = np.zeros((self.nx, self.nz))
-        Z[:nu, :nu] = np.eye(nu)
-        Z[nu:] = self.torque_map
-        self._Z = Z
 
     def _actuation(
         self, robot: MobileManipulator, M_bar: np.ndarray

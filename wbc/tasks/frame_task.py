@@ -303,6 +303,19 @@ class FrameTask(Task):
         e_p = state.frame_pose_matrix(self.frame_index)[:3, 3] - arrays[2]
         return self.target_velocity[:3] - self.gain * e_p
 
+    def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
+        r""":math:`\ddot\xi_{ref} - K_p e - K_d \dot e` [m/s², rad/s²], shape (k,)."""
+        if not self._all_position or self.local:
+            return super().compute_desired_acceleration(state)
+        target = self._require_target()
+        arrays = self._target_arrays
+        if arrays is None or arrays[0] is not target:
+            arrays = self._target_arrays = (target, target.rotation, target.translation)
+        e_p = state.frame_pose_matrix(self.frame_index)[:3, 3] - arrays[2]
+        J = state.frame_jacobian_u(self.frame_index)
+        e_dot = J[:3].dot(state.u) - self.target_velocity[:3]
+        return self.target_acceleration[:3] - self.kp * e_p - self.kd * e_dot
+
     def compute_jacobian(self, state: RobotState) -> np.ndarray:
         r""":math:`\dot e = J_e \bar J u` on the selected rows, shape (k, nu)."""
         J = state.frame_jacobian_u(self.frame_index, local=self.local)  # (6, nu)
@@ -352,7 +365,7 @@ class FrameTask(Task):
         """
         drift = state.frame_drift_acceleration(self.frame_index)  # classical, world
         if self._position_only and not self.local:
-            return drift[self._linear]
+            return drift[:3] if self._all_position else drift[self._linear]
         terms = self._terms(state, rotation=not self._position_only)
         R, e_p, phi = terms.R, terms.e_p, terms.phi
         twist = state.frame_velocity(self.frame_index)  # world axes
