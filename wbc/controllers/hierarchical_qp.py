@@ -31,6 +31,8 @@ unconstrained one that :math:`\alpha_s` needs.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from wbc.controllers.formulation import Formulation
@@ -49,6 +51,8 @@ NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a 
 FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
 ROW_TOLERANCE = 1e-10  # [unit of the row] accepted excess of a level's step ...
 ROW_ROUNDING = 1e-13  # ... plus this fraction of |bound|
+ACTIVE_SET_TOLERANCE = 1e-11  # [unit-norm row] accepted excess in the active set
+MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
 
 
 class _Level:
@@ -154,11 +158,101 @@ def _within_rows(
     return step
 
 
+def projection_active_set(
+    q: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    y0: np.ndarray,
+    guess: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    r""":math:`\min \tfrac12\|y\|^2 + q^Ty` s.t. :math:`Gy \le h`, from a feasible y0.
+
+    The projection of :math:`-q` on the polyhedron, by a primal active-set
+    method (Nocedal–Wright, alg. 16.3) for an identity Hessian: on a working
+    set W the step is :math:`p = -(I - Q Q^T)(y + q)` with :math:`Q R = G_W^T`
+    and the multipliers :math:`\mu = -R^{-1}Q^T(y + p + q)`. Every iterate
+    stays feasible. ``guess`` (the working set of the previous tick) is tried
+    first: its equality-constrained optimum is the answer if it is feasible
+    with :math:`\mu \ge 0` (the KKT conditions: exact).
+
+    Args:
+        q: Linear term, shape (n,).
+        G: Rows, shape (m, n).
+        h: Bounds, shape (m,); y0 satisfies G y0 <= h (to rounding).
+        y0: Feasible start, shape (n,).
+        guess: Row indices of a working set to try first.
+
+    Returns:
+        The optimum (or, after the iteration cap, a feasible point no worse
+        than y0) and its working set.
+    """
+    n = q.shape[0]
+    norms = np.sqrt(np.einsum("ij,ij->i", G, G))
+    keep = norms > 1e-12
+    if not keep.all():  # a zero row holds at y0: it never restricts
+        G, h = G.copy(), h.copy()
+        G[~keep], h[~keep] = 0.0, np.inf
+    norms[~keep] = 1.0
+    G, h = G / norms[:, None], h / norms
+    tol = ACTIVE_SET_TOLERANCE * (1.0 + np.abs(h))
+    if guess is not None and 0 < guess.shape[0] <= n and keep[guess].all():
+        G_w = G[guess]
+        try:
+            mu = np.linalg.solve(G_w @ G_w.T, -(G_w @ q) - h[guess])
+        except np.linalg.LinAlgError:
+            mu = None
+        if mu is not None and mu.min() >= -MULTIPLIER_TOLERANCE * (
+            1.0 + np.abs(mu).max()
+        ):
+            y = -q - G_w.T @ mu
+            if (G @ y <= h + tol).all():
+                return y, guess
+    y = np.array(y0, dtype=float)
+    working: list[int] = []
+    for _ in range(3 * n + 3 * len(h) // 2 + 10):
+        g = y + q  # gradient
+        if working:
+            Q, R = np.linalg.qr(G[working].T)
+            p = -(g - Q @ (Q.T @ g))
+        else:
+            p = -g
+        if np.sqrt(p @ p) <= 1e-12 * (1.0 + np.sqrt(g @ g)):
+            if not working:
+                return y, np.zeros(0, dtype=int)
+            mu = -np.linalg.solve(R, Q.T @ (y + q))
+            if mu.min() >= -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
+                return y, np.array(working)
+            working.pop(int(np.argmin(mu)))
+            continue
+        rate = G @ p
+        slack = np.maximum(h - G @ y, 0.0)
+        moving = rate > 1e-12 * np.sqrt(p @ p)
+        moving[working] = False
+        alpha, blocking = 1.0, -1
+        if moving.any():
+            candidates = np.flatnonzero(moving)
+            steps = slack[candidates] / rate[candidates]
+            best = int(np.argmin(steps))
+            if steps[best] < 1.0:
+                alpha, blocking = float(steps[best]), int(candidates[best])
+        y = y + alpha * p
+        if blocking >= 0:
+            working.append(blocking)
+    return y, np.array(working, dtype=int)
+
+
 class HierarchicalQPController(QPController):
     """Strict task hierarchy by priority, hard inequalities at every level.
 
     See :class:`~wbc.controllers.qp_controller.QPController` for the arguments.
     """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # per level: the z-frame of its last QP (aligns the next one to it)
+        self._frames: dict[tuple[int, int, int], np.ndarray] = {}
+        # per level: the working set of its last active-set solve
+        self._working: dict[tuple[int, int, int], np.ndarray] = {}
 
     def _level_rows(self, f: Formulation) -> list[tuple[str, np.ndarray, np.ndarray]]:
         """(name, A on z, b - A x0) per level, rows already scaled by sqrt(weight)."""
@@ -326,11 +420,22 @@ class HierarchicalQPController(QPController):
         if n_null:
             d[n - n_null :] += NULL_REGULARIZATION * top2
         T = V / np.sqrt(d)  # (n, n): s = c + T y
+        R = self._alignment(T, level.basis, index)
+        T = T @ R
         # cost in y: 1/2 |y|^2 - (T^T A^T (r - A c)) y
         q = -(T.T @ (level.A.T @ (r - level.A @ c)))
         C_y = C @ T
         shift = C @ c
         lower_y, upper_y = lower - shift, upper - shift
+        y0 = -((R.T * np.sqrt(d)) @ (V.T @ c))  # s = 0
+        if index > 0:  # s = 0 is feasible: an exact primal active set from there
+            up, low = np.isfinite(upper_y), np.isfinite(lower_y)
+            G = np.concatenate([C_y[up], -C_y[low]])
+            h = np.concatenate([upper_y[up], -lower_y[low]])
+            key = (index, n, G.shape[0])
+            y, working = projection_active_set(q, G, h, y0, self._working.get(key))
+            self._working[key] = working
+            return c + T @ y
         P = np.eye(n)
         try:
             y = self.backend.solve_bounds(
@@ -342,9 +447,29 @@ class HierarchicalQPController(QPController):
             up, low = np.isfinite(upper_y), np.isfinite(lower_y)
             G = np.concatenate([C_y[up], -C_y[low]])
             h = np.concatenate([upper_y[up], -lower_y[low]])
-            y0 = -np.sqrt(d) * (V.T @ c)  # s = 0
             y = primal_active_set(P, q, G, h, y0)
         return c + T @ y
+
+    def _alignment(
+        self, T: np.ndarray, basis: np.ndarray | None, index: int
+    ) -> np.ndarray:
+        r"""R orthogonal: the frame T R is the closest to the previous tick's (in z).
+
+        The Hessian in y stays the identity for any R; R (orthogonal
+        Procrustes: :math:`R = \mathrm{polar}(T^TB^TF_{prev})`) removes the
+        arbitrary signs and rotations of the SVD between ticks, so warm
+        starts (the previous y) stay meaningful.
+        """
+        frame = T if basis is None else basis @ T  # (nz, n) columns in z
+        key = (index, T.shape[1], frame.shape[0])
+        previous = self._frames.get(key)
+        if previous is None:
+            R = np.eye(T.shape[1])
+        else:
+            U, _, Wt = np.linalg.svd(frame.T @ previous)
+            R = U @ Wt
+        self._frames[key] = frame @ R
+        return R
 
     def __repr__(self) -> str:
         return f"HierarchicalQPController(level={self.level!r}, solver={self.solver!r})"
