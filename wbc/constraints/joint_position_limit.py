@@ -87,7 +87,7 @@ class JointPositionLimit(Constraint):
         E[np.arange(n), robot.idx_u_arm[self._index]] = 1.0
         self._G = np.vstack([E, -E])
         self._E = E
-        self._E.flags.writeable = False
+        self._E.setflags(write=False)
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         """Damper rows on ``u`` for this tick."""

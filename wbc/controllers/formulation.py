@@ -187,6 +187,9 @@ def null_space(M: np.ndarray, tolerance: float = 1e-10) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- per-robot caches
+_WeightCache = tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray]
+
+
 class _RobotTerms:
     """What the torque level reuses between ticks for one robot."""
 
@@ -197,6 +200,8 @@ class _RobotTerms:
         nv = robot.model.nv
         self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale
         self.actuation: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        # (task weight arrays, stacked, square roots) of the last tick
+        self.weights: _WeightCache | None = None
 
 
 _ROBOT_TERMS: weakref.WeakKeyDictionary[MobileManipulator, _RobotTerms] = (
@@ -316,13 +321,42 @@ class Formulation:
             if not tasks:
                 J, b, w = np.zeros((0, self.nu)), np.zeros(0), np.zeros(0)
             elif len(tasks) == 1:
-                J, b, w = tasks[0].jacobian, tasks[0].b, tasks[0].weight
+                J, b = tasks[0].jacobian, tasks[0].b
+                w = self._stacked_weights()[0]
             else:
                 J = np.concatenate([t.jacobian for t in tasks])
                 b = np.concatenate([t.b for t in tasks])
-                w = np.concatenate([t.weight for t in tasks])
+                w = self._stacked_weights()[0]
             self._stacked = (J, b, w, starts)
         return self._stacked
+
+    @property
+    def sqrt_weights(self) -> np.ndarray:
+        """Square roots of the stacked task weights, shape (k,) (read-only)."""
+        return self._stacked_weights()[1]
+
+    def _stacked_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked weights and their square roots, reused while the tasks keep theirs.
+
+        Task weights are read-only arrays replaced by ``set_weight``, so the
+        same array objects mean the same values.
+        """
+        weights = tuple(rows.weight for rows in self.tasks)
+        terms = _robot_terms(self.state.robot)
+        cached = terms.weights
+        if (
+            cached is not None
+            and len(cached[0]) == len(weights)
+            and all(a is b for a, b in zip(cached[0], weights, strict=True))
+            and not any(w.flags.writeable for w in weights)
+        ):
+            return cached[1], cached[2]
+        w = np.concatenate(weights) if weights else np.zeros(0)
+        root = np.sqrt(w)
+        w.setflags(write=False)
+        root.setflags(write=False)
+        terms.weights = (weights, w, root)
+        return w, root
 
     @property
     def contact_force(self) -> np.ndarray:

@@ -73,8 +73,8 @@ class WeightedQPController(QPController):
 
     def _task_matrix(self, f: Formulation) -> tuple[np.ndarray, np.ndarray]:
         r"""Stacked rows :math:`W^{1/2}\bar J` (k, nu) and :math:`W^{1/2}b` (k,)."""
-        J, b, w, _ = f.stacked_tasks
-        s = np.sqrt(w)
+        J, b, _, _ = f.stacked_tasks
+        s = f.sqrt_weights
         return J * s[:, None], b * s
 
     def _damping(self, A: np.ndarray, nz: int, gram: np.ndarray) -> tuple[float, float]:

@@ -181,9 +181,9 @@ class MobileManipulator:
         self._motor_rate_map_constant: np.ndarray | None = None
         if platform.n_steered == 0:  # S does not depend on q
             self._S_constant = self._fill_S(np.zeros(0))
-            self._S_constant.flags.writeable = False
+            self._S_constant.setflags(write=False)
             self._motor_rate_map_constant = self._S_constant[self.motor_v_index]
-            self._motor_rate_map_constant.flags.writeable = False
+            self._motor_rate_map_constant.setflags(write=False)
         self._check_actuation()
 
     # ------------------------------------------------------------ names
@@ -367,7 +367,7 @@ class MobileManipulator:
         if self._S_constant is not None:
             return self._S_constant
         S = self._fill_S(self.steering_angles(q))
-        S.flags.writeable = False
+        S.setflags(write=False)
         return S
 
     def shared_motor_rate_map(
@@ -382,7 +382,7 @@ class MobileManipulator:
         if self._motor_rate_map_constant is not None:
             return self._motor_rate_map_constant
         M = (self.shared_S(q) if S is None else S)[self.motor_v_index]
-        M.flags.writeable = False
+        M.setflags(write=False)
         return M
 
     def S_dot(

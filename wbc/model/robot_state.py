@@ -48,12 +48,12 @@ class RobotState:
             raise ModelDefinitionError(
                 f"u must have shape ({robot.nu},) for {robot.name!r}, got {u_arr.shape}"
             )
-        q_arr.flags.writeable = False
-        u_arr.flags.writeable = False
+        q_arr.setflags(write=False)
+        u_arr.setflags(write=False)
         self.q, self.u = q_arr, u_arr
         self.S = robot.shared_S(q_arr)  # (nv, nu)
         self.v = self.S.dot(u_arr)  # (nv,)
-        self.v.flags.writeable = False
+        self.v.setflags(write=False)
         self._frame_jacobians: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_jacobians_u: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_poses: dict[str | int, np.ndarray] = {}
@@ -156,7 +156,7 @@ class RobotState:
             H = pin.updateFramePlacement(
                 self.robot.model, self._kinematics(), fid
             ).homogeneous
-            H.flags.writeable = False
+            H.setflags(write=False)
             self._frame_poses[frame] = H
         return H
 
@@ -172,7 +172,7 @@ class RobotState:
             J = pin.getFrameJacobian(
                 self.robot.model, self._kinematics(), fid, _LOCAL if local else _LWA
             )
-            J.flags.writeable = False
+            J.setflags(write=False)
             self._frame_jacobians[key] = J
         return J
 
@@ -185,7 +185,7 @@ class RobotState:
         J_bar = self._frame_jacobians_u.get(key)
         if J_bar is None:
             J_bar = self.frame_jacobian(frame, local).dot(self.S)  # (6, nu)
-            J_bar.flags.writeable = False
+            J_bar.setflags(write=False)
             self._frame_jacobians_u[key] = J_bar
         return J_bar
 

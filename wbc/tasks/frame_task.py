@@ -139,7 +139,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 _IDENTITY3 = np.eye(3)
-_IDENTITY3.flags.writeable = False
+_IDENTITY3.setflags(write=False)
 
 
 class _FrameTerms:

@@ -73,7 +73,7 @@ class PostureTask(Task):
         self._any_continuous = bool(self._continuous.any())
         self._jacobian = np.zeros((len(self._index), robot.nu))
         self._jacobian[np.arange(len(self._index)), robot.idx_u_arm[self._index]] = 1.0
-        self._jacobian.flags.writeable = False
+        self._jacobian.setflags(write=False)
         super().__init__(len(self._index), weight, gain, priority, name, kp, kd)
         self.target = np.zeros(self.dimension)
         self.set_target(

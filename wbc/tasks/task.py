@@ -123,6 +123,7 @@ class Task(abc.ABC):
             )
         if not np.all(np.isfinite(w)) or np.any(w <= 0.0):
             raise TaskDefinitionError(f"weights must be finite and > 0, got {w}")
+        w.setflags(write=False)  # change it with set_weight (controllers cache it)
         return w
 
     def set_weight(self, weight: npt.ArrayLike) -> None:
