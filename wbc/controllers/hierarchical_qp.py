@@ -40,7 +40,6 @@ from wbc.controllers.least_squares import (
     QP_REGULARIZATION,
     adaptive_damping,
     holds,
-    primal_active_set,
 )
 from wbc.controllers.qp_controller import QPController
 from wbc.exceptions import QPBackendError
@@ -49,8 +48,8 @@ RANK_TOLERANCE = 1e-9  # singular values of a level below this leave its null sp
 LEVEL_REGULARIZATION = 0.0  # [relative to sigma_max^2] pull of a level's QP to c
 NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a level
 FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
-ROW_TOLERANCE = 1e-10  # [unit of the row] accepted excess of a level's step ...
-ROW_ROUNDING = 1e-13  # ... plus this fraction of |bound|
+ROW_TOLERANCE = 1e-9  # [unit of the row] accepted excess of a level's step ...
+ROW_ROUNDING = 1e-12  # ... plus this fraction of |bound|
 ACTIVE_SET_TOLERANCE = 1e-11  # [unit-norm row] accepted excess in the active set
 MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
 
@@ -131,31 +130,109 @@ def _within_rows(
     r"""The step, brought within :math:`l \le Cs \le u` if a solver overshot.
 
     Below the first level s = 0 is feasible: the step is shortened to the
-    largest fraction that keeps every row (to :data:`ROW_TOLERANCE`). On the
-    first level the violated rows are projected back onto their bounds
-    (minimum-norm correction, a few rounds).
+    largest fraction that keeps every row (to :data:`ROW_TOLERANCE`). The
+    first level is checked in :meth:`HierarchicalQPController._level_qp`.
     """
-    if C.shape[0] == 0:
+    if C.shape[0] == 0 or index == 0:
         return step
     tol_u = ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper)
     tol_l = ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower)
-    for _ in range(3):
-        value = C @ step
-        over = value > upper + tol_u
-        under = value < lower - tol_l
-        if not (over.any() or under.any()):
-            return step
-        if index > 0:  # shorten: t value <= upper + tol, 0 within the bounds
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t_over = np.where(over, (upper + tol_u) / value, 1.0)
-                t_under = np.where(under, (lower - tol_l) / value, 1.0)
-            t = float(np.clip(min(t_over.min(), t_under.min()), 0.0, 1.0))
-            return t * step
-        bad = over | under
-        target = np.where(over, upper, lower)[bad]
-        correction = np.linalg.lstsq(C[bad], target - value[bad], rcond=None)[0]
-        step = step + correction
-    return step
+    value = C @ step
+    over = value > upper + tol_u
+    under = value < lower - tol_l
+    if not (over.any() or under.any()):
+        return step
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_over = np.where(over, (upper + tol_u) / value, 1.0)
+        t_under = np.where(under, (lower - tol_l) / value, 1.0)
+    t = float(np.clip(min(t_over.min(), t_under.min()), 0.0, 1.0))
+    return t * step
+
+
+def _holds_tightly(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, y: np.ndarray
+) -> bool:
+    """l <= C y <= u to :data:`ROW_TOLERANCE` + :data:`ROW_ROUNDING` |bound|."""
+    value = C @ y
+    return bool(
+        (value <= upper + ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper)).all()
+        and (value >= lower - ROW_TOLERANCE - ROW_ROUNDING * np.abs(lower)).all()
+    )
+
+
+def dual_active_set(q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    r""":math:`\min \tfrac12\|y\|^2 + q^Ty` s.t. :math:`Gy \le h` (Goldfarb–Idnani).
+
+    The dual active-set method for an identity Hessian: from the unconstrained
+    optimum :math:`-q`, the most violated row enters the active set; a
+    partial step drops the active row whose multiplier reaches zero first
+    (Goldfarb and Idnani 1983). Needs no feasible start, and is exact.
+
+    Args:
+        q: Linear term, shape (n,).
+        G: Rows, shape (m, n).
+        h: Bounds, shape (m,).
+
+    Returns:
+        The optimum, or None if the rows have no common point (or the
+        iteration cap is reached).
+    """
+    n = q.shape[0]
+    norms = np.sqrt(np.einsum("ij,ij->i", G, G))
+    keep = norms > 1e-12
+    G, h, norms = G[keep], h[keep], norms[keep]
+    # a tenth of what the caller accepts, in the units of the row
+    tol = 0.1 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(h)) / norms
+    G, h = G / norms[:, None], h / norms
+    y = -np.asarray(q, dtype=float)
+    active: list[int] = []
+    mu = np.zeros(0)  # multipliers of the active rows (>= 0)
+    for _ in range(4 * (n + G.shape[0]) + 10):
+        violation = G @ y - h - tol
+        if active:
+            violation[active] = -np.inf
+        p = int(np.argmax(violation)) if violation.shape[0] else -1
+        if p < 0 or violation[p] <= 0.0:
+            for _ in range(2):  # refine: the active rows exactly at their bounds
+                if not active:
+                    break
+                G_a = G[active]
+                y = y + np.linalg.lstsq(G_a, h[active] - G_a @ y, rcond=None)[0]
+            return y
+        mu_p = 0.0
+        for _ in range(n + 2):  # partial steps until row p is active
+            normal = G[p]
+            if active:
+                Q, R = np.linalg.qr(G[active].T)
+                direction = normal - Q @ (Q.T @ normal)  # primal, (n,)
+                dual = np.linalg.solve(R, Q.T @ normal)  # (k,)
+            else:
+                direction, dual = normal, np.zeros(0)
+            t1, drop = np.inf, -1
+            positive = np.flatnonzero(dual > 1e-14)
+            if positive.shape[0]:
+                ratios = mu[positive] / dual[positive]
+                best = int(np.argmin(ratios))
+                t1, drop = float(ratios[best]), int(positive[best])
+            curvature = float(direction @ normal)
+            t2 = np.inf
+            if curvature > 1e-14:
+                t2 = float(G[p] @ y - h[p]) / curvature
+            t = min(t1, t2)
+            if not np.isfinite(t):
+                return None  # no common point
+            y = y - t * direction
+            mu = mu - t * dual
+            mu_p += t
+            if t2 <= t1:
+                active.append(p)
+                mu = np.append(mu, mu_p)
+                break
+            active.pop(drop)
+            mu = np.delete(mu, drop)
+        else:
+            return None
+    return None
 
 
 def projection_active_set(
@@ -371,14 +448,15 @@ class HierarchicalQPController(QPController):
             if holds(C_level, lower_level, upper_level, step_free):
                 step = step_free
             else:
+                C_qp = C_level
                 if index > 0:
-                    C_level, lower_level, upper_level = _free_rows(
+                    C_qp, lower_qp, upper_qp = _free_rows(
                         C_level, lower_level, upper_level, row_norms
                     )
+                else:
+                    lower_qp, upper_qp = lower_level, upper_level
                 try:
-                    step = self._level_qp(
-                        level, index, r, c, C_level, lower_level, upper_level
-                    )
+                    step = self._level_qp(level, index, r, c, C_qp, lower_qp, upper_qp)
                 except QPBackendError as exc:
                     if index == 0:
                         raise
@@ -420,14 +498,17 @@ class HierarchicalQPController(QPController):
         if n_null:
             d[n - n_null :] += NULL_REGULARIZATION * top2
         T = V / np.sqrt(d)  # (n, n): s = c + T y
-        R = self._alignment(T, level.basis, index)
-        T = T @ R
+        # the first level's backend warm-starts from the previous y: align
+        R = self._alignment(T, level.basis, index) if index == 0 else None
+        if R is not None:
+            T = T @ R
         # cost in y: 1/2 |y|^2 - (T^T A^T (r - A c)) y
         q = -(T.T @ (level.A.T @ (r - level.A @ c)))
         C_y = C @ T
         shift = C @ c
         lower_y, upper_y = lower - shift, upper - shift
-        y0 = -((R.T * np.sqrt(d)) @ (V.T @ c))  # s = 0
+        y0 = np.sqrt(d) * (V.T @ c)
+        y0 = -(y0 if R is None else R.T @ y0)  # s = 0
         if index > 0:  # s = 0 is feasible: an exact primal active set from there
             up, low = np.isfinite(upper_y), np.isfinite(lower_y)
             G = np.concatenate([C_y[up], -C_y[low]])
@@ -442,12 +523,21 @@ class HierarchicalQPController(QPController):
                 P, q, C_y, lower_y, upper_y, ("level", index, n)
             )
         except QPBackendError:
-            if not holds(C, lower, upper, np.zeros(n)):
-                raise  # s = 0 is not feasible either: let the caller relax
+            y = None  # type: ignore[assignment]
+        if y is None or not _holds_tightly(C_y, lower_y, upper_y, y):
+            # the backend failed or stopped short of the rows (badly scaled
+            # rows): the exact dual active set, if the rows have a common point
             up, low = np.isfinite(upper_y), np.isfinite(lower_y)
             G = np.concatenate([C_y[up], -C_y[low]])
             h = np.concatenate([upper_y[up], -lower_y[low]])
-            y = primal_active_set(P, q, G, h, y0)
+            exact = dual_active_set(q, G, h)
+            if exact is not None and _holds_tightly(C_y, lower_y, upper_y, exact):
+                y = exact
+            elif y is None:
+                raise QPBackendError(
+                    f"{self.solver} failed on {level.name} and its rows have "
+                    "no common point"
+                )
         return c + T @ y
 
     def _alignment(
