@@ -66,17 +66,24 @@ Limits (``scale_task_term=True``, the default), in three stages:
    :math:`\alpha_s` is also bounded by those rows.
 2. Joint dampers (:class:`~wbc.constraints.JointPositionLimit`). Velocity
    level: each arm joint rate is clamped into its damper and its motor limit
-   (a box, so the other joints keep the task going). Torque level: saturation
-   in the null space (SNS, in the spirit of Flacco et al.): the most violated
-   row among the joint dampers, the motor velocity rows and the motor torque
-   rows (all on :math:`\dot u`, with :math:`u^+ = u + \Delta t\,\dot u` and
-   :math:`\Gamma = \bar M^\star(\bar A\dot u + \bar n + \bar B^T f_c)`) is
-   fixed at its bound, :math:`E\dot u = e`, and the command is solved again
-   on the rest: :math:`\dot u = \dot u_1 + \delta` with
-   :math:`\min\|\bar B\delta\|` then :math:`\min\|\delta\|_{\bar A}` subject
-   to :math:`E(\dot u_1 + \delta) = e` (:math:`\dot u_1` the stage-1 result:
-   the other joints take over the task, and the redundancy term stays as
-   close as it can), until no row is broken. Γ then follows from eq. 25
+   (a box, so the other joints keep the task going). Torque level: only on a
+   tick where the stage-1 result :math:`\dot u_1` breaks a row (joint
+   dampers, motor velocity rows relaxed to the start point, motor torque
+   rows; all on :math:`\dot u`, with :math:`u^+ = u + \Delta t\,\dot u` and
+   :math:`\Gamma = \bar M^\star(\bar A\dot u + \bar n + \bar B^T f_c)`),
+   the nearest acceleration within them is taken, a small QP on nu
+   variables (a safety filter, in the spirit of saturation in the null
+   space: the free joints take over the task from those a limit holds
+   back),
+
+   .. math::
+
+       \dot u = \dot u_1 + L^{-T}d,\quad
+       \min_d\|\bar BL^{-T}d\|^2 + \epsilon\|d\|^2
+       \ \text{s.t. the rows}.
+
+   Without a solution the dampers, then the motor velocity rows, become
+   penalties (broken by the least amount). Γ then follows from eq. 25
    through :math:`\bar M^\star`. With no row broken nothing changes: the
    command is eq. 26 exactly.
 3. Saturation, as the motors would: Γ is clipped into every
@@ -88,8 +95,10 @@ Limits (``scale_task_term=True``, the default), in three stages:
    :class:`~wbc.constraints.MotorVelocityLimit`.
 
 The closed form cannot enforce the other constraints (obstacle dampers,
-acceleration limits): it reports any it violates (``ok=False``, named in the
-message). ``scale_task_term=False`` gives the closed form as written.
+acceleration limits), nor a damper that the torque limits cannot hold (a
+joint that arrives too fast for the torque left after gravity): it reports
+any it violates (``ok=False``, named in the message).
+``scale_task_term=False`` gives the closed form as written.
 
 Speed: the closed form reads the task rows and the constraint bounds itself
 (no QP matrices are built); :math:`\sigma_{min}` is bounded by a Cholesky
@@ -117,9 +126,10 @@ from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import fast_reduced_dynamics, weighted_inverse
-from wbc.controllers.least_squares import adaptive_damping, damped_solve
+from wbc.controllers.least_squares import adaptive_damping
+from wbc.controllers.qp_backend import QPBackend, available_solvers
 from wbc.controllers.safe_command import BRAKING_TIME
-from wbc.exceptions import ControllerDefinitionError
+from wbc.exceptions import ControllerDefinitionError, QPBackendError
 from wbc.model.dynamics import ReducedDynamics, generalized_wrench_force
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
@@ -128,7 +138,8 @@ from wbc.tasks.task import Task
 
 VIOLATION_TOLERANCE = 1e-7  # [unit of the constraint] reported above this
 HOLD_TOLERANCE = 1e-9  # [unit of the constraint] a row within this of h holds
-SNS_TOLERANCE = 1e-10  # [unit of the row] / (1 + |bound|): a row this far out is fixed
+PROJECTION_REGULARIZATION = 1e-6  # epsilon of stage 2, relative to tr(B^T B) / nu
+SLACK_WEIGHT = 1e6  # rho of the soft rows of stage 2, relative to tr(B^T B) / nu
 
 
 def redundancy_scaling(
@@ -535,6 +546,7 @@ class ClosedFormController(Controller):
             _metric(metric, int(np.shape(metric)[0]) if np.ndim(metric) else 0)
         self._fixed_metric: tuple[int, _Metric] | None = None  # (nu, factor)
         self._structure: dict[int, _OneJointRows] = {}  # one-joint rows by matrix
+        self._qp: QPBackend | None = None  # stage 2 at torque level
 
     # ------------------------------------------------------------ pieces
     def _metric_factor(self, nu: int, dyn: ReducedDynamics | None) -> _Metric:
@@ -701,7 +713,7 @@ class ClosedFormController(Controller):
             v, alpha = self._scaled(
                 state, dt, blocks, torque_map, c_op, c_red, paper_alpha
             )
-            v = self._saturate_in_null_space(
+            v = self._project_into_limits(
                 state, dt, blocks, torque_map, metric, inverse, v
             )
         else:
@@ -910,7 +922,7 @@ class ClosedFormController(Controller):
             u = np.minimum(np.maximum(u, motors[0]), motors[1])
         return u
 
-    def _saturate_in_null_space(
+    def _project_into_limits(
         self,
         state: RobotState,
         dt: float,
@@ -920,82 +932,118 @@ class ClosedFormController(Controller):
         inverse: _DampedInverse | None,
         v: np.ndarray,
     ) -> np.ndarray:
-        r"""Stage 2, torque level: fix broken rows at their bounds, solve again.
+        r"""Stage 2, torque level: the nearest :math:`\dot u` within the limits.
 
-        The rows are the joint dampers, the motor velocity rows (relaxed to
-        the start point if the state already breaks them) and the motor
-        torque rows, on :math:`\dot u`. Each pass fixes the most violated one
-        (distance along its normal), :math:`E\dot u = e`, and takes
-        :math:`\dot u = \dot u_1 + \delta`: :math:`\min\|\bar B\delta\|`, then
-        :math:`\min\|\delta\|_W`, under :math:`E(\dot u_1 + \delta) = e`.
+        Only when the stage-1 result :math:`\dot u_1` breaks one of the rows
+        (motor torques, motor velocities relaxed to the start point, joint
+        dampers; all on :math:`\dot u`): :math:`\dot u = \dot u_1 +
+        L^{-T}d` with
+
+        .. math::
+
+            \min_d \|\bar BL^{-T}d\|^2 + \epsilon\|d\|^2
+            \quad\text{s.t. the rows,}
+
+        a small QP (nu variables): the other joints take over the task where a
+        limit holds some back. If it has no solution the joint dampers are
+        left out, then the motor velocity rows; if it still has none,
+        :math:`\dot u_1` is kept (and stage 3 clips the torques).
         """
         nu = v.shape[0]
         parts: list[_Rows] = []
-        kinds: list[np.ndarray] = []  # 0: a motor row, 1: a joint damper row
+        kinds: list[np.ndarray] = []  # 0: torque, 1: velocity, 2: damper rows
         v_s: np.ndarray | None = None
         for c, b in blocks:
-            if not isinstance(
-                c, (JointPositionLimit, MotorVelocityLimit, MotorTorqueLimit)
-            ):
+            if isinstance(c, MotorTorqueLimit):
+                kind = 0
+            elif isinstance(c, MotorVelocityLimit):
+                kind = 1
+            elif isinstance(c, JointPositionLimit):
+                kind = 2
+            else:
                 continue
             r = _on_v(b, "torque", state, dt, torque_map)
             if r is None:
                 continue
-            if isinstance(c, MotorVelocityLimit):
+            if kind == 1:
                 if v_s is None:
                     v_s = self._into_velocity_limits(state, dt, blocks)
                 r = r.relaxed_at(v_s)
             parts.append(r)
-            kinds.append(np.full(r.a.shape[0], isinstance(c, JointPositionLimit)))
+            kinds.append(np.full(r.a.shape[0], kind))
         if not parts:
             return v
         rows = _Rows.stack(parts, nu)
-        joint_row = np.concatenate(kinds)
-        norms = np.sqrt(np.einsum("ij,ij->i", rows.G, rows.G))
-        done = norms == 0.0  # rows fixed, or left out
-        norms[done] = 1.0
-        finite_upper = np.where(np.isfinite(rows.upper), rows.upper, 0.0)
-        finite_lower = np.where(np.isfinite(rows.lower), rows.lower, 0.0)
-        tolerance = SNS_TOLERANCE * (
-            1.0 + np.maximum(np.abs(finite_upper), np.abs(finite_lower))
+        value = rows.a + rows.G @ v
+        scale = 1.0 + np.minimum(np.abs(rows.upper), np.abs(rows.lower))
+        scale[~np.isfinite(scale)] = 1.0
+        broken = (value > rows.upper + HOLD_TOLERANCE * scale) | (
+            value < rows.lower - HOLD_TOLERANCE * scale
         )
-        v_1 = v
-        fixed: list[int] = []
-        targets: list[float] = []
+        if not broken.any():
+            return v  # no limit broken: eq. 26 as it is
+        kind_of = np.concatenate(kinds)
+        G_w = metric.columns(rows.G)  # rows on d
+        room_up, room_down = rows.upper - value, value - rows.lower
         C = inverse.C if inverse is not None else np.zeros((0, nu))
-        for _ in range(2 * nu):
-            value = rows.a + rows.G @ v
-            over = np.maximum(value - rows.upper, rows.lower - value)
-            violated = (over > tolerance) & ~done
-            if not violated.any():
-                break
-            motor = violated & ~joint_row  # physical limits first
-            pool = motor if motor.any() else violated
-            i = int(np.argmax(np.where(pool, over / norms, -np.inf)))
-            done[i] = True
-            bound = rows.upper[i] if value[i] > rows.upper[i] else rows.lower[i]
-            E = metric.columns(rows.G[fixed + [i]])  # (m, nu), on w = L^T u_dot
-            U, sigma, Vt = np.linalg.svd(E, full_matrices=True)
-            rank = int(np.sum(sigma > 1e-10 * max(1.0, float(sigma[0]))))
-            if rank <= len(fixed):  # depends on the rows already fixed: left out
-                continue
-            fixed.append(i)
-            targets.append(bound - rows.a[i])
-            e = np.asarray(targets) - rows.G[fixed] @ v_1  # E delta = e
-            delta = Vt[:rank].T @ ((U[:, :rank].T @ e) / sigma[:rank])
-            if rank < nu and C.shape[0]:
-                N = Vt[rank:].T  # (nu, nu - rank), ker E
-                delta = delta + N @ damped_solve(C @ N, -(C @ delta), 0.0)
-            v = v_1 + metric.down(delta)
-        if fixed:  # motor limits first: back off towards v_1 if a damper broke one
-            motor = _Rows(
-                rows.a[~joint_row],
-                rows.G[~joint_row],
-                rows.lower[~joint_row],
-                rows.upper[~joint_row],
-            ).relaxed_at(v_1)
-            v = v_1 + motor.fraction(v_1, v) * (v - v_1)
+        P = C.T @ C
+        epsilon = PROJECTION_REGULARIZATION * max(1.0, float(np.trace(P)) / nu)
+        P.flat[:: nu + 1] += epsilon
+        rho = SLACK_WEIGHT * max(1.0, float(np.trace(P)) / nu)
+        for soft in ((), (2,), (1, 2)):  # dampers, then velocities, made soft
+            d = self._least_violation(
+                P, rho, G_w, room_up, room_down, rows, kind_of, soft
+            )
+            if d is not None:
+                return v + metric.down(d)
         return v
+
+    def _least_violation(
+        self,
+        P: np.ndarray,
+        rho: float,
+        G_w: np.ndarray,
+        room_up: np.ndarray,
+        room_down: np.ndarray,
+        rows: _Rows,
+        kind_of: np.ndarray,
+        soft: tuple[int, ...],
+    ) -> np.ndarray | None:
+        r"""The QP of stage 2 with the rows of the ``soft`` kinds as penalties.
+
+        Soft rows get a slack :math:`s \ge 0`, :math:`g^Td - s \le r`, at
+        cost :math:`\rho s^2`: they are broken by the least amount the hard
+        rows allow. None if the QP has no solution.
+        """
+        nu = P.shape[0]
+        up, down = np.isfinite(rows.upper), np.isfinite(rows.lower)
+        G = np.vstack([G_w[up], -G_w[down]])
+        h = np.concatenate([room_up[up], room_down[down]])
+        kinds = np.concatenate([kind_of[up], kind_of[down]])
+        slack = np.isin(kinds, soft)
+        n_s = int(np.count_nonzero(slack))
+        if n_s:
+            S = np.zeros((G.shape[0], n_s))
+            S[np.flatnonzero(slack), np.arange(n_s)] = -1.0
+            G = np.block([[G, S], [np.zeros((n_s, nu)), -np.eye(n_s)]])
+            h = np.concatenate([h, np.zeros(n_s)])
+            P = np.block(
+                [[P, np.zeros((nu, n_s))], [np.zeros((n_s, nu)), rho * np.eye(n_s)]]
+            )
+        try:
+            x = self._backend().solve(
+                P, np.zeros(nu + n_s), G, h, key=("closed_form", G.shape)
+            )
+        except QPBackendError:
+            return None
+        return x[:nu]
+
+    def _backend(self) -> QPBackend:
+        """The QP solver of stage 2 (daqp if installed), made on first use."""
+        if self._qp is None:
+            solvers = available_solvers()
+            self._qp = QPBackend("daqp" if "daqp" in solvers else solvers[0])
+        return self._qp
 
     def _clip_torque(
         self,
