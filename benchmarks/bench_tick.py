@@ -128,7 +128,7 @@ def circle_target(center: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]
     return p, v
 
 
-def make_controller(kind: str, level: str):  # type: ignore[no-untyped-def]
+def make_controller(kind: str, level: str, solver: str = "proxqp"):  # type: ignore[no-untyped-def]
     from wbc.controllers import (
         ClosedFormController,
         HierarchicalQPController,
@@ -138,7 +138,7 @@ def make_controller(kind: str, level: str):  # type: ignore[no-untyped-def]
     if kind == "closed_form":
         return ClosedFormController(level=level)
     if kind == "weighted_qp":
-        return WeightedQPController(level=level)
+        return WeightedQPController(level=level, solver=solver)
     return HierarchicalQPController(level=level)
 
 
@@ -197,13 +197,19 @@ def controller_problem(robot, kind: str, level: str, n_tasks: int = 2):  # type:
 
 
 def controller_row(
-    name: str, kind: str, level: str, ticks: int, n_tasks: int = 2, dt: float = 1e-3
+    name: str,
+    kind: str,
+    level: str,
+    ticks: int,
+    n_tasks: int = 2,
+    dt: float = 1e-3,
+    solver: str = "proxqp",
 ) -> dict:
     """Median/p95 of compute_command (RobotState included) in closed loop."""
     from wbc.model.dynamics import forward_dynamics
 
     robot = wbc.robots.load(name)
-    controller = make_controller(kind, level)
+    controller = make_controller(kind, level, solver)
     q0, center, frame, tasks, constraints = controller_problem(
         robot, kind, level, n_tasks
     )
@@ -228,7 +234,9 @@ def controller_row(
     arr = np.asarray(samples)
     return {
         "robot": name,
-        "what": f"{kind} {level}" + (f" ({n_tasks} tasks)" if n_tasks != 2 else ""),
+        "what": f"{kind} {level}"
+        + (f" ({n_tasks} tasks)" if n_tasks != 2 else "")
+        + (f" ({solver})" if solver != "proxqp" else ""),
         "median_us": float(np.median(arr)),
         "p95_us": float(np.percentile(arr, 95)),
         "ticks": ticks,
@@ -292,10 +300,37 @@ def raw_proxsuite_floor(ticks: int, dt: float = 1e-3) -> dict:
     }
 
 
+def pink_model(robot):  # type: ignore[no-untyped-def]
+    """A copy of the robot's model that Pink's limits can read.
+
+    Pink knows no rolling constraint: its variables are all nv velocities, the
+    planar base moving freely. Its VelocityLimit skips limits above 1e20, so
+    the base (1.8e308 in pinocchio) would be unbounded: it gets 1 m/s and
+    1 rad/s. The wheel spin joints are unbounded, but pinocchio stores
+    their (cos, sin) limits as +-1.01, which Pink's ConfigurationLimit would
+    enforce: they are widened to +-1e30 (Pink then skips them).
+    """
+    model = pin.Model(robot.model)
+    model.velocityLimit[:3] = 1.0
+    for joint in model.joints[1:]:
+        if joint.shortname() == "JointModelRUBX":
+            model.lowerPositionLimit[joint.idx_q : joint.idx_q + joint.nq] = -1e30
+            model.upperPositionLimit[joint.idx_q : joint.idx_q + joint.nq] = 1e30
+    return model
+
+
 def pink_rows(ticks: int, dt: float = 1e-3) -> list[dict]:
-    """Pink 4.x solve_ik on TIAGo: tool frame on the circle + posture, per solver."""
+    """Pink 4.x solve_ik on TIAGo: tool frame on the circle + posture, with limits.
+
+    The same task, gains, posture weight and limit kinds as our velocity rows
+    (configuration and velocity limits; see :func:`pink_model`), per solver.
+    ``damping=1e-6``: with Pink's default (1e-12) its Hessian is singular
+    along the free base and daqp reports no solution within 80 ticks. A
+    solver failure ends the row; its median is over the ticks solved.
+    """
     try:
         import pink
+        from pink.limits import ConfigurationLimit, VelocityLimit
         from pink.tasks import FrameTask as PinkFrameTask
         from pink.tasks import PostureTask as PinkPostureTask
     except ImportError:  # pragma: no cover - the bench extra is optional
@@ -304,25 +339,22 @@ def pink_rows(ticks: int, dt: float = 1e-3) -> list[dict]:
     ee = wbc.robots.PRESETS["tiago"].end_effector
     q0 = home_configuration(robot)
     center = RobotState(robot, q0).frame_placement(ee).translation.copy()
-
+    model = pink_model(robot)
     rows = []
     for solver in ("daqp", "proxqp"):
-        # no limits: with Pink's VelocityLimit or ConfigurationLimit its QP is
-        # infeasible on this model within a few ticks (home torso at its lower
-        # limit; 1.8e308 velocity limits of the planar root), so Pink is timed
-        # on a smaller QP than ours
-        limits: list = []
-        configuration = pink.Configuration(robot.model, robot.model.createData(), q0)
+        configuration = pink.Configuration(model, model.createData(), q0)
+        limits = [ConfigurationLimit(model), VelocityLimit(model)]
         frame = PinkFrameTask(ee, position_cost=1.0, orientation_cost=0.0, gain=10.0)
         posture = PinkPostureTask(cost=1e-2, gain=1.0)
         posture.set_target(q0)
         samples = []
+        failure = ""
         clock = time.perf_counter_ns
-        try:
-            for k in range(ticks + 200):
-                p, _ = circle_target(center, k * dt)
-                frame.set_target(pin.SE3(np.eye(3), p))
-                t0 = clock()
+        for k in range(ticks + 200):
+            p, _ = circle_target(center, k * dt)
+            frame.set_target(pin.SE3(np.eye(3), p))
+            t0 = clock()
+            try:
                 configuration.update(configuration.q)
                 velocity = pink.solve_ik(
                     configuration,
@@ -330,24 +362,28 @@ def pink_rows(ticks: int, dt: float = 1e-3) -> list[dict]:
                     dt,
                     solver=solver,
                     limits=limits,
+                    damping=1e-6,
                     safety_break=False,
                 )
-                elapsed = (clock() - t0) * 1e-3
-                if k >= 200:
-                    samples.append(elapsed)
-                configuration.integrate_inplace(velocity, dt)
-        except Exception as exc:  # report, do not fail the benchmark
-            rows.append({"robot": "tiago", "what": f"pink {solver}: {exc}"})
+            except Exception as exc:  # report, do not fail the benchmark
+                failure = f"; failed at tick {k}: {exc}"
+                break
+            elapsed = (clock() - t0) * 1e-3
+            if k >= 200:
+                samples.append(elapsed)
+            configuration.integrate_inplace(velocity, dt)
+        if len(samples) < 100:
+            rows.append({"robot": "tiago", "what": f"pink {solver}{failure}"})
             continue
         arr = np.asarray(samples)
         rows.append(
             {
                 "robot": "tiago",
                 "what": f"pink {metadata.version('pin-pink')} solve_ik {solver} "
-                "velocity (frame + posture, no limits)",
+                f"velocity (frame + posture + limits){failure}",
                 "median_us": float(np.median(arr)),
                 "p95_us": float(np.percentile(arr, 95)),
-                "ticks": ticks,
+                "ticks": len(samples),
             }
         )
     return rows
@@ -370,6 +406,9 @@ def main() -> None:
         rows.append(
             controller_row("tiago", "weighted_qp", "velocity", args.ticks, n_tasks)
         )
+    rows.append(
+        controller_row("tiago", "weighted_qp", "velocity", args.ticks, solver="daqp")
+    )
     floor_qp = raw_proxsuite_floor(args.ticks)
     rows.append(floor_qp)
     rows.extend(pink_rows(args.ticks))
