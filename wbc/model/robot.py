@@ -94,6 +94,7 @@ class MobileManipulator:
         arm_velocity_limit: npt.ArrayLike | None = None,
         arm_torque_limit: npt.ArrayLike | None = None,
     ) -> None:
+        self._frame_ids: dict[str | int, int] = {}  # checked names/indices
         self.model = model
         self.data = model.createData()
         self.platform = platform
@@ -198,6 +199,18 @@ class MobileManipulator:
         Raises:
             FrameNotFound: listing the closest frame names.
         """
+        try:
+            known = self._frame_ids.get(name)
+        except TypeError:  # unhashable: not a name
+            names = [f.name for f in self.model.frames]
+            raise FrameNotFound(repr(name), names) from None
+        if known is not None:
+            return known
+        index = self._frame_index(name)
+        self._frame_ids[name] = index
+        return index
+
+    def _frame_index(self, name: str | int) -> int:
         if isinstance(name, (int, np.integer)):
             if not 0 <= int(name) < self.model.nframes:
                 raise FrameNotFound(str(name), [f.name for f in self.model.frames])
