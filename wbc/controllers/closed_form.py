@@ -713,7 +713,7 @@ class ClosedFormController(Controller):
             v, alpha = self._scaled(
                 state, dt, blocks, torque_map, c_op, c_red, paper_alpha
             )
-            v = self._project_into_limits(
+            v, saturated = self._project_into_limits(
                 state, dt, blocks, torque_map, metric, inverse, v
             )
         else:
@@ -725,9 +725,10 @@ class ClosedFormController(Controller):
             u_dot = v
             torque = torque_map[0] + torque_map[1] @ u_dot
             if self.scale_task_term:
-                u_dot, torque, saturated = self._clip_torque(
+                u_dot, torque, clipped = self._clip_torque(
                     constraints, dyn, metric, u_dot, torque
                 )
+                saturated = clipped or saturated
             command = Command(
                 u=state.u + dt * u_dot, level="torque", u_dot=u_dot, torque=torque
             )
@@ -931,7 +932,7 @@ class ClosedFormController(Controller):
         metric: _Metric,
         inverse: _DampedInverse | None,
         v: np.ndarray,
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, str]:
         r"""Stage 2, torque level: the nearest :math:`\dot u` within the limits.
 
         Only when the stage-1 result :math:`\dot u_1` breaks one of the rows
@@ -947,11 +948,14 @@ class ClosedFormController(Controller):
         a small QP (nu variables): the other joints take over the task where a
         limit holds some back. If it has no solution the joint dampers are
         left out, then the motor velocity rows; if it still has none,
-        :math:`\dot u_1` is kept (and stage 3 clips the torques).
+        :math:`\dot u_1` is kept (and stage 3 clips the torques). Returns
+        :math:`\dot u` and a message naming the motor torque limits that
+        :math:`\dot u_1` broke ("" if none).
         """
         nu = v.shape[0]
         parts: list[_Rows] = []
         kinds: list[np.ndarray] = []  # 0: torque, 1: velocity, 2: damper rows
+        owners: list[str] = []  # name of each part
         v_s: np.ndarray | None = None
         for c, b in blocks:
             if isinstance(c, MotorTorqueLimit):
@@ -971,8 +975,9 @@ class ClosedFormController(Controller):
                 r = r.relaxed_at(v_s)
             parts.append(r)
             kinds.append(np.full(r.a.shape[0], kind))
+            owners.append(c.name)
         if not parts:
-            return v
+            return v, ""
         rows = _Rows.stack(parts, nu)
         value = rows.a + rows.G @ v
         scale = 1.0 + np.minimum(np.abs(rows.upper), np.abs(rows.lower))
@@ -981,8 +986,24 @@ class ClosedFormController(Controller):
             value < rows.lower - HOLD_TOLERANCE * scale
         )
         if not broken.any():
-            return v  # no limit broken: eq. 26 as it is
+            return v, ""  # no limit broken: eq. 26 as it is
         kind_of = np.concatenate(kinds)
+        saturated: list[str] = []
+        excess, start = 0.0, 0
+        for part, kinds_of_part, name in zip(parts, kinds, owners, strict=True):
+            stop = start + part.a.shape[0]
+            if kinds_of_part[0] == 0 and broken[start:stop].any():
+                over = np.maximum(value - rows.upper, rows.lower - value)[start:stop]
+                excess = max(excess, float(over.max()))
+                if name not in saturated:
+                    saturated.append(name)
+            start = stop
+        message = (
+            f"closed form saturates {', '.join(repr(n) for n in saturated)} "
+            f"(eq. 26 violates it by {excess:.3g})"
+            if saturated
+            else ""
+        )
         G_w = metric.columns(rows.G)  # rows on d
         room_up, room_down = rows.upper - value, value - rows.lower
         C = inverse.C if inverse is not None else np.zeros((0, nu))
@@ -995,8 +1016,8 @@ class ClosedFormController(Controller):
                 P, rho, G_w, room_up, room_down, rows, kind_of, soft
             )
             if d is not None:
-                return v + metric.down(d)
-        return v
+                return v + metric.down(d), message
+        return v, message
 
     def _least_violation(
         self,
