@@ -264,7 +264,9 @@ class _DampedInverse:
     Away from singularities (:math:`\sigma_{min} \ge \sigma_0`, proved by a
     Cholesky factorisation of the shifted Gram matrix) it is
     :math:`C^T(CC^T)^{-1}` (k <= n) or :math:`(C^TC)^{-1}C^T` (k > n), by
-    Cholesky; otherwise the SVD
+    Cholesky; near one, with :math:`\lambda > 0` (:math:`\sigma_{min}` from
+    the Gram eigenvalues), :math:`C^T(CC^T + \lambda^2I)^{-1}` (or its tall
+    twin), the same as the SVD form; otherwise (undamped and singular) the SVD
     :math:`V\,\mathrm{diag}(\sigma/(\sigma^2+\lambda^2))\,U^T`.
     """
 
@@ -283,10 +285,22 @@ class _DampedInverse:
         shifted = gram.copy()
         shifted.flat[:: m + 1] -= probe * probe
         if lapack.dpotrf(shifted, lower=1, overwrite_a=1)[1] == 0:
-            factor, info = lapack.dpotrf(gram, lower=1)
+            factor, info = lapack.dpotrf(gram, lower=1)  # sigma_min >= sigma_0
             if info == 0:
                 self.factor = factor
                 return
+        if damping > 0.0 and threshold > 0.0:  # lambda from sigma_min
+            lowest = float(lapack.dsyevd(gram, compute_v=0)[0][0])
+            self.lam2 = adaptive_damping(
+                math.sqrt(max(lowest, 0.0)), damping, threshold
+            )
+            if self.lam2 > 1e-12 * max(1.0, float(gram.diagonal().max())):
+                damped = gram.copy()
+                damped.flat[:: m + 1] += self.lam2
+                factor, info = lapack.dpotrf(damped, lower=1)
+                if info == 0:  # C*(C C^T + lambda^2)^-1, or its tall twin
+                    self.factor = factor
+                    return
         U, sigma, Vt = np.linalg.svd(C, full_matrices=False)
         self.lam2 = adaptive_damping(float(sigma[-1]), damping, threshold)
         tol = max(C.shape) * np.finfo(float).eps * sigma[0]
@@ -494,6 +508,51 @@ def _single_joint_box(
     return lower, np.maximum(upper, lower)
 
 
+def _is_identity(C: np.ndarray) -> bool:
+    """True for a square identity matrix (the motor torque rows)."""
+    n = C.shape[0]
+    return (
+        C.shape[1] == n
+        and bool((C.diagonal() == 1.0).all())
+        and np.count_nonzero(C) == n
+    )
+
+
+class _TorqueLevelRows:
+    r"""The limits of the torque level as rows on :math:`\dot u`.
+
+    Kinds: 0 motor torques, 1 motor velocities (relaxed to the start point
+    :math:`v_s`), 2 joint dampers.
+    """
+
+    __slots__ = ("rows", "parts", "kinds", "owners", "v_s", "kind_of")
+
+    def __init__(
+        self,
+        rows: _Rows,
+        parts: list[_Rows],
+        kinds: list[int],
+        owners: list[str],
+        v_s: np.ndarray,
+    ) -> None:
+        self.rows, self.parts, self.kinds = rows, parts, kinds
+        self.owners, self.v_s = owners, v_s
+        self.kind_of = (
+            np.concatenate(
+                [np.full(p.a.shape[0], k) for p, k in zip(parts, kinds, strict=True)]
+            )
+            if parts
+            else np.zeros(0, dtype=int)
+        )
+
+    def motor(self) -> _Rows | None:
+        """The motor rows (torque and velocity), or None."""
+        motor = [p for p, k in zip(self.parts, self.kinds, strict=True) if k < 2]
+        if not motor:
+            return None
+        return _Rows.stack(motor, self.v_s.shape[0])
+
+
 class ClosedFormController(Controller):
     r"""Weighted damped pseudo-inverse, null-space gradient descent and α_s.
 
@@ -562,8 +621,13 @@ class ClosedFormController(Controller):
                 raise ControllerDefinitionError(
                     "metric 'inertia' needs the dynamics (torque level)"
                 )
-            L = np.linalg.cholesky(dyn.A_bar)
-            return _Metric(L=L, L_inv=np.linalg.inv(L))
+            L, info = lapack.dpotrf(dyn.A_bar, lower=1)
+            if info != 0:
+                L = np.linalg.cholesky(dyn.A_bar)  # raises: A_bar is not SPD
+            L_inv, info = lapack.dtrtri(L, lower=1)
+            if info != 0:
+                L_inv = np.linalg.inv(L)
+            return _Metric(L=L, L_inv=L_inv)
         if self._fixed_metric is None or self._fixed_metric[0] != nu:
             W = _metric(spec, nu)
             assert not isinstance(W, str)
@@ -710,12 +774,12 @@ class ClosedFormController(Controller):
             alpha = paper_alpha(c_op)
             v = c_op if c_red is None else c_op + alpha * c_red
         elif torque_level:
+            assert torque_map is not None
+            limits = self._torque_rows(state, dt, blocks, torque_map)
             v, alpha = self._scaled(
-                state, dt, blocks, torque_map, c_op, c_red, paper_alpha
+                limits.motor(), limits.v_s, c_op, c_red, paper_alpha
             )
-            v, saturated = self._project_into_limits(
-                state, dt, blocks, torque_map, metric, inverse, v
-            )
+            v, saturated = self._project_into_limits(limits, metric, inverse, v)
         else:
             v, alpha = self._velocity_within_limits(state, blocks, c_op, c_red, found)
 
@@ -787,38 +851,61 @@ class ClosedFormController(Controller):
         return command, status
 
     # ------------------------------------------------------------ limits
-    def _scaled(
+    def _torque_rows(
         self,
         state: RobotState,
         dt: float,
         blocks: list[tuple[Constraint, Bounds]],
-        torque_map: tuple[np.ndarray, np.ndarray] | None,
+        torque_map: tuple[np.ndarray, np.ndarray],
+    ) -> _TorqueLevelRows:
+        r"""The limits of the torque level as rows on :math:`\dot u`, built once."""
+        nu = state.robot.nu
+        parts: list[_Rows] = []
+        kinds: list[int] = []
+        owners: list[str] = []
+        v_s = self._into_velocity_limits(state, dt, blocks)
+        for c, b in blocks:
+            if isinstance(c, MotorTorqueLimit):
+                kind = 0
+            elif isinstance(c, MotorVelocityLimit):
+                kind = 1
+            elif isinstance(c, JointPositionLimit):
+                kind = 2
+            else:
+                continue
+            if kind == 0 and b.variable == "torque" and _is_identity(b.C):
+                r = _Rows(torque_map[0], torque_map[1], b.lower, b.upper)
+            else:
+                found = _on_v(b, "torque", state, dt, torque_map)
+                if found is None:
+                    continue
+                r = found
+            if kind == 1:  # from the start point: rows broken there get no worse
+                r = r.relaxed_at(v_s)
+            parts.append(r)
+            kinds.append(kind)
+            owners.append(c.name)
+        return _TorqueLevelRows(_Rows.stack(parts, nu), parts, kinds, owners, v_s)
+
+    def _scaled(
+        self,
+        motor: _Rows | None,
+        v_s: np.ndarray,
         c_op: np.ndarray,
         c_red: np.ndarray | None,
         paper_alpha: Callable[[np.ndarray], float],
     ) -> tuple[np.ndarray, float]:
         r"""Stage 1: :math:`v = c_{op} + \alpha_s c_{red}` within the motor rows.
 
-        Motor rows that hold at the start point :math:`v_s` (rest; torque
-        level: the acceleration that brings u within the motor velocity
-        limits) are kept, rows broken there get no worse; the task term is
-        scaled from :math:`v_s` if it breaks one (then :math:`\alpha_s = 0`).
+        Motor rows that hold at the start point :math:`v_s` (torque level:
+        the acceleration that brings u within the motor velocity limits) are
+        kept, rows broken there get no worse; the task term is scaled from
+        :math:`v_s` if it breaks one (then :math:`\alpha_s = 0`).
         """
-        nu = c_op.shape[0]
-        motor = [
-            r
-            for c, b in blocks
-            if isinstance(c, (MotorVelocityLimit, MotorTorqueLimit))
-            and (r := _on_v(b, self.level, state, dt, torque_map)) is not None
-        ]
         alpha = paper_alpha(c_op)
-        if not motor:
+        if motor is None or motor.G.shape[0] == 0:
             return (c_op if c_red is None else c_op + alpha * c_red), alpha
-        rows = _Rows.stack(motor, nu)
-        v_s = np.zeros(nu)
-        if self.level == "torque":
-            v_s = self._into_velocity_limits(state, dt, blocks)
-        rows = rows.relaxed_at(v_s)
+        rows = motor.relaxed_at(v_s)
         fit = rows.fraction(v_s, c_op)
         if fit < 1.0:  # eq. 27 fails: the task term slows down, no redundancy
             return v_s + fit * (c_op - v_s), 0.0
@@ -925,10 +1012,7 @@ class ClosedFormController(Controller):
 
     def _project_into_limits(
         self,
-        state: RobotState,
-        dt: float,
-        blocks: list[tuple[Constraint, Bounds]],
-        torque_map: tuple[np.ndarray, np.ndarray] | None,
+        limits: _TorqueLevelRows,
         metric: _Metric,
         inverse: _DampedInverse | None,
         v: np.ndarray,
@@ -953,32 +1037,9 @@ class ClosedFormController(Controller):
         :math:`\dot u_1` broke ("" if none).
         """
         nu = v.shape[0]
-        parts: list[_Rows] = []
-        kinds: list[np.ndarray] = []  # 0: torque, 1: velocity, 2: damper rows
-        owners: list[str] = []  # name of each part
-        v_s: np.ndarray | None = None
-        for c, b in blocks:
-            if isinstance(c, MotorTorqueLimit):
-                kind = 0
-            elif isinstance(c, MotorVelocityLimit):
-                kind = 1
-            elif isinstance(c, JointPositionLimit):
-                kind = 2
-            else:
-                continue
-            r = _on_v(b, "torque", state, dt, torque_map)
-            if r is None:
-                continue
-            if kind == 1:
-                if v_s is None:
-                    v_s = self._into_velocity_limits(state, dt, blocks)
-                r = r.relaxed_at(v_s)
-            parts.append(r)
-            kinds.append(np.full(r.a.shape[0], kind))
-            owners.append(c.name)
+        rows, parts, owners = limits.rows, limits.parts, limits.owners
         if not parts:
             return v, ""
-        rows = _Rows.stack(parts, nu)
         value = rows.a + rows.G @ v
         scale = 1.0 + np.minimum(np.abs(rows.upper), np.abs(rows.lower))
         scale[~np.isfinite(scale)] = 1.0
@@ -987,12 +1048,12 @@ class ClosedFormController(Controller):
         )
         if not broken.any():
             return v, ""  # no limit broken: eq. 26 as it is
-        kind_of = np.concatenate(kinds)
+        kind_of = limits.kind_of
         saturated: list[str] = []
         excess, start = 0.0, 0
-        for part, kinds_of_part, name in zip(parts, kinds, owners, strict=True):
+        for part, kind, name in zip(parts, limits.kinds, owners, strict=True):
             stop = start + part.a.shape[0]
-            if kinds_of_part[0] == 0 and broken[start:stop].any():
+            if kind == 0 and broken[start:stop].any():
                 over = np.maximum(value - rows.upper, rows.lower - value)[start:stop]
                 excess = max(excess, float(over.max()))
                 if name not in saturated:
