@@ -48,8 +48,8 @@ RANK_TOLERANCE = 1e-9  # singular values of a level below this leave its null sp
 LEVEL_REGULARIZATION = 0.0  # [relative to sigma_max^2] pull of a level's QP to c
 NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a level
 FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
-ROW_TOLERANCE = 1e-9  # [unit of the row] accepted excess of a level's step ...
-ROW_ROUNDING = 1e-12  # ... plus this fraction of |bound|
+ROW_TOLERANCE = 1e-8  # [unit of the row] accepted excess of a level's step ...
+ROW_ROUNDING = 1e-15  # ... plus this fraction of |bound| (the final check is absolute)
 ACTIVE_SET_TOLERANCE = 1e-11  # [unit-norm row] accepted excess in the active set
 MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
 
@@ -150,14 +150,17 @@ def _within_rows(
 
 
 def _holds_tightly(
-    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, y: np.ndarray
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    y: np.ndarray,
+    factor: float = 1.0,
 ) -> bool:
-    """l <= C y <= u to :data:`ROW_TOLERANCE` + :data:`ROW_ROUNDING` |bound|."""
+    """l <= C y <= u to factor (ROW_TOLERANCE + ROW_ROUNDING |bound|)."""
     value = C @ y
-    return bool(
-        (value <= upper + ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper)).all()
-        and (value >= lower - ROW_TOLERANCE - ROW_ROUNDING * np.abs(lower)).all()
-    )
+    tol_u = factor * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper))
+    tol_l = factor * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower))
+    return bool((value <= upper + tol_u).all() and (value >= lower - tol_l).all())
 
 
 def dual_active_set(q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
@@ -533,10 +536,11 @@ class HierarchicalQPController(QPController):
             exact = dual_active_set(q, G, h)
             if exact is not None and _holds_tightly(C_y, lower_y, upper_y, exact):
                 y = exact
-            elif y is None:
+            elif y is None or not _holds_tightly(C_y, lower_y, upper_y, y, 5.0):
+                # (nearly) no common point: the caller relaxes the rows
                 raise QPBackendError(
-                    f"{self.solver} failed on {level.name} and its rows have "
-                    "no common point"
+                    f"{self.solver}: the rows of {level.name} have no common "
+                    "point (to rounding)"
                 )
         return c + T @ y
 
