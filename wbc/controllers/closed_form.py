@@ -153,10 +153,10 @@ def redundancy_scaling(
     (the paper assumes eq. 27 holds).
     """
     moving = (np.abs(c_red) > 1e-15) & np.isfinite(c_max)
-    if not np.any(moving):
+    if not moving.any():
         return float(alpha_s_max)
     ratios = (c_max[moving] * np.sign(c_red[moving]) - c_op[moving]) / c_red[moving]
-    return float(np.clip(np.min(ratios), 0.0, alpha_s_max))
+    return min(max(float(ratios.min()), 0.0), float(alpha_s_max))
 
 
 def _metric(metric: str | npt.ArrayLike, nu: int) -> str | np.ndarray:
@@ -409,9 +409,9 @@ class _Rows:
         t = 1.0
         up, down = rate > 1e-15, rate < -1e-15
         if up.any():
-            t = min(t, float(np.min((self.upper[up] - value[up]) / rate[up])))
+            t = min(t, float(((self.upper[up] - value[up]) / rate[up]).min()))
         if down.any():
-            t = min(t, float(np.min((self.lower[down] - value[down]) / rate[down])))
+            t = min(t, float(((self.lower[down] - value[down]) / rate[down]).min()))
         return max(t, 0.0)
 
 
@@ -546,11 +546,14 @@ class _TorqueLevelRows:
         )
 
     def motor(self) -> _Rows | None:
-        """The motor rows (torque and velocity), or None."""
-        motor = [p for p, k in zip(self.parts, self.kinds, strict=True) if k < 2]
-        if not motor:
+        """The motor rows (torque and velocity; the first rows), or None."""
+        n = sum(
+            p.a.shape[0] for p, k in zip(self.parts, self.kinds, strict=True) if k < 2
+        )
+        if not n:
             return None
-        return _Rows.stack(motor, self.v_s.shape[0])
+        r = self.rows
+        return _Rows(r.a[:n], r.G[:n], r.lower[:n], r.upper[:n])
 
 
 class ClosedFormController(Controller):
@@ -885,6 +888,10 @@ class ClosedFormController(Controller):
             parts.append(r)
             kinds.append(kind)
             owners.append(c.name)
+        order = sorted(range(len(parts)), key=lambda k: kinds[k] == 2)  # motors first
+        parts = [parts[k] for k in order]
+        kinds = [kinds[k] for k in order]
+        owners = [owners[k] for k in order]
         return _TorqueLevelRows(_Rows.stack(parts, nu), parts, kinds, owners, v_s)
 
     def _scaled(
@@ -923,7 +930,7 @@ class ClosedFormController(Controller):
         task term, scaled from there, never finds a motor row already tight.
         """
         u = state.u
-        if not np.any(u):
+        if not u.any():
             return np.zeros_like(u)
         fit = 1.0
         for c, b in blocks:
@@ -932,7 +939,7 @@ class ClosedFormController(Controller):
                 c_max = np.minimum(-b.lower, b.upper)
                 over = rates > c_max
                 if over.any():
-                    fit = min(fit, float(np.min(c_max[over] / rates[over])))
+                    fit = min(fit, float((c_max[over] / rates[over]).min()))
         brake = max(0.0, 1.0 - dt / BRAKING_TIME)
         return (fit * brake - 1.0) * u / dt
 
@@ -1145,7 +1152,7 @@ class ClosedFormController(Controller):
         for c in constraints:
             if not isinstance(c, MotorTorqueLimit):
                 continue
-            over = float(np.max(np.abs(clipped) - c.torque_max))
+            over = float((np.abs(clipped) - c.torque_max).max())
             if over > HOLD_TOLERANCE:
                 names.append(c.name)
                 excess = max(excess, over)
