@@ -3,6 +3,11 @@ r"""MotorVelocityLimit: every motor within its rated speed, :math:`|M(q)u| \le c
 The motor rates are a linear map of u (arm joint rates, wheel spin rates
 :math:`-J_2^{-1}J_1\Sigma u_{mobp}`, steering rates; eq. 9–13):
 ``state.motor_rate_map`` :math:`= M^T S(q)`, shape (n_motors, nu).
+
+A physical limit: not relaxable by default (``relaxable=False``). When the
+constraints of a tick cannot all hold, the controllers relax the others
+(joint dampers, obstacle dampers, acceleration limits) or brake, but never
+command a motor beyond its rating.
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ class MotorVelocityLimit(Constraint):
         scale: Factor applied to the limits (e.g. 0.9 for a margin).
         name: Status name.
         priority: 0 is the most important.
+        relaxable: Let a controller exceed the rating when the constraints
+            of a tick contradict each other (False: relax the others or brake).
 
     Raises:
         ConstraintDefinitionError: for bad limits or scale.
@@ -38,8 +45,9 @@ class MotorVelocityLimit(Constraint):
         scale: float = 1.0,
         name: str = "motor_velocity_limit",
         priority: int = 0,
+        relaxable: bool = False,
     ) -> None:
-        super().__init__(name, priority)
+        super().__init__(name, priority, relaxable=relaxable)
         self.rate_max = motor_limits(  # (n_motors,) [rad/s]
             rate_max, robot.motor_velocity_limit, robot.n_motors, scale, name
         )
