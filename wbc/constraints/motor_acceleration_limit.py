@@ -49,7 +49,7 @@ class MotorAccelerationLimit(Constraint):
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         r""":math:`\pm(M\dot u + \dot M u) \le a_{max}` on ``u_dot``."""
         M = state.motor_rate_map  # (n_motors, nu)
-        drift = state.S_dot[self._motor_v_index].dot(state.u)  # (n_motors,)
+        drift = state.drift_joint_acceleration[self._motor_v_index]  # (n_motors,)
         a = self.acceleration_max
         return Inequality(
             G=np.vstack([M, -M]),
@@ -59,7 +59,7 @@ class MotorAccelerationLimit(Constraint):
 
     def compute_bounds(self, state: RobotState, dt: float) -> Bounds:
         r""":math:`-a_{max} - \dot M u \le M\dot u \le a_{max} - \dot M u`."""
-        drift = state.S_dot[self._motor_v_index].dot(state.u)  # (n_motors,)
+        drift = state.drift_joint_acceleration[self._motor_v_index]  # (n_motors,)
         a = self.acceleration_max
         return Bounds(state.motor_rate_map, -a - drift, a - drift, "u_dot")
 

@@ -228,9 +228,7 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     A = pin.crba(model, data, state.q)  # upper triangle
     A = np.where(terms.strictly_lower, A.T, A)  # symmetric
     S = state.S
-    constant_S = robot.platform.n_steered == 0
-    a = terms.zero_acceleration if constant_S else state.S_dot.dot(state.u)
-    bias = pin.rnea(model, data, state.q, state.v, a)  # (nv,)
+    bias = pin.rnea(model, data, state.q, state.v, state.drift_joint_acceleration)
     A_bar = S.T.dot(A.dot(S))
     A_bar = 0.5 * (A_bar + A_bar.T)
     return ReducedDynamics(
@@ -338,8 +336,9 @@ class Formulation:
     def _stacked_weights(self) -> tuple[np.ndarray, np.ndarray]:
         """Stacked weights and their square roots, reused while the tasks keep theirs.
 
-        Task weights are read-only arrays replaced by ``set_weight``, so the
-        same array objects mean the same values.
+        Task weights are read-only arrays (:attr:`wbc.tasks.Task.weight`), so
+        the same array objects mean the same values; a writeable one (a task
+        not derived from Task) is never reused.
         """
         weights = tuple(rows.weight for rows in self.tasks)
         terms = _robot_terms(self.state.robot)

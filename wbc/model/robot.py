@@ -180,6 +180,8 @@ class MobileManipulator:
         self._flat_castor = flat(self._steer_oc_v)
         self._S_constant: np.ndarray | None = None
         self._motor_rate_map_constant: np.ndarray | None = None
+        self._zero_velocity = np.zeros(self.nv)  # S_dot u when S is constant
+        self._zero_velocity.setflags(write=False)
         if platform.n_steered == 0:  # S does not depend on q
             self._S_constant = self._fill_S(np.zeros(0))
             self._S_constant.setflags(write=False)

@@ -107,6 +107,20 @@ class RobotState:
         return self.robot.D(self.q)
 
     @cached_property
+    def drift_joint_acceleration(self) -> np.ndarray:
+        r""":math:`\dot S u`, the joint acceleration at :math:`\dot u = 0`, (nv,).
+
+        Zero without steered wheels (S constant). Read-only.
+        """
+        robot = self.robot
+        if robot._S_constant is not None:
+            zeros = robot._zero_velocity
+        else:
+            zeros = self.S_dot.dot(self.u)
+            zeros.setflags(write=False)
+        return zeros
+
+    @cached_property
     def S_dot(self) -> np.ndarray:
         """Ṡ(q, u), shape (nv, nu)."""
         return self.robot.S_dot(self.q, self.u, self.S)
@@ -236,7 +250,7 @@ class RobotState:
         data = self._kinematics()
         if not self._second_order:
             pin.forwardKinematics(
-                robot.model, data, self.q, self.v, self.S_dot.dot(self.u)
+                robot.model, data, self.q, self.v, self.drift_joint_acceleration
             )
             self._second_order = True
         fid = robot.frame_id(frame)

@@ -96,7 +96,7 @@ class Task(abc.ABC):
         self.gain: float = _check_gain(gain, "gain", "[1/s]") or 0.0
         self._kp = _check_gain(kp, "kp", "[1/s^2]")
         self._kd = _check_gain(kd, "kd", "[1/s]")
-        self.weight = self._check_weight(weight)
+        self.weight = weight
         if isinstance(priority, bool) or not isinstance(priority, (int, np.integer)):
             raise TaskDefinitionError(f"priority must be an int >= 0, got {priority!r}")
         if priority < 0:
@@ -126,9 +126,18 @@ class Task(abc.ABC):
         w.setflags(write=False)  # change it with set_weight (controllers cache it)
         return w
 
+    @property
+    def weight(self) -> np.ndarray:
+        """Weight of each error coordinate, shape (k,) (read-only array)."""
+        return self._weight
+
+    @weight.setter
+    def weight(self, weight: npt.ArrayLike) -> None:
+        self._weight = self._check_weight(weight)
+
     def set_weight(self, weight: npt.ArrayLike) -> None:
         """Change the weight (scalar or one per error coordinate, > 0)."""
-        self.weight = self._check_weight(weight)
+        self.weight = weight
 
     @property
     def kp(self) -> float:
