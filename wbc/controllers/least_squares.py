@@ -139,16 +139,23 @@ def solve_bounded(
 ) -> SolveResult:
     r"""One level with two-sided rows: :math:`\min \tfrac12 z^TPz + q^Tz`, l <= Cz <= u.
 
-    ``z_free`` :math:`= -P^{-1}q` (the unconstrained optimum) is the answer
-    if it satisfies the rows; otherwise the backend solves the QP (``factor``,
-    the lower Cholesky factor of P, speeds up its hot start). If the
+    The last tick's active set (the backend's hot start) is tried first: an
+    exact KKT point is the optimum. Otherwise ``z_free`` :math:`= -P^{-1}q`
+    (the unconstrained optimum) is the answer if it satisfies the rows, and
+    else the backend solves the QP (``factor``, the lower Cholesky factor of
+    P, speeds up the hot start). If the
     backend fails while z = 0 is feasible, :func:`primal_active_set` solves
     the level from there.
 
     Raises:
         QPBackendError: if the QP is needed and fails with z = 0 infeasible.
     """
+    n, m = q.shape[0], C.shape[0]
+    z = backend.hot_start(P, q, C, lower, upper, key, factor, z_free)
+    if z is not None:  # the last active set still gives the optimum
+        return SolveResult(z, used_qp=True)
     if holds(C, lower, upper, z_free):
+        backend.forget_active_set(key, n, m)  # none is active: next tick too
         return SolveResult(z_free, used_qp=False)
     try:
         z = backend.solve_bounds(

@@ -374,6 +374,39 @@ class QPBackend:
         self._warm[key] = x
         return x
 
+    def hot_start(
+        self,
+        P: np.ndarray,
+        q: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        key: object = None,
+        factor: np.ndarray | None = None,
+        x_free: np.ndarray | None = None,
+    ) -> np.ndarray | None:
+        """The optimum from the last active set of ``key``, or None.
+
+        None when there is none (or it was forgotten) or when it no longer
+        gives a KKT point; arguments as in :meth:`solve_bounds`.
+        """
+        guess = self._active_sets.get((key, q.shape[0], C.shape[0]))
+        if guess is None:  # same key and sizes: the row indices still apply
+            return None
+        if factor is not None and x_free is not None:
+            z = kkt_point_factored(factor, x_free, C, lower, upper, *guess)
+        else:
+            z = kkt_point(P, q, C, lower, upper, *guess)
+        if z is not None:
+            self.calls += 1
+            self.hot_starts += 1
+            self._warm[key] = z
+        return z
+
+    def forget_active_set(self, key: object, n: int, m: int) -> None:
+        """Drop the active set of ``key`` (n variables, m rows): none is active."""
+        self._active_sets.pop((key, n, m), None)
+
     def solve_bounds(
         self,
         P: np.ndarray,
@@ -405,18 +438,10 @@ class QPBackend:
         Raises:
             QPBackendError: if the solver finds no (finite, feasible) solution.
         """
-        guess = self._active_sets.get((key, q.shape[0], C.shape[0]))
-        if guess is not None:  # same key and sizes: the row indices still apply
-            if factor is not None and x_free is not None:
-                z = kkt_point_factored(factor, x_free, C, lower, upper, *guess)
-            else:
-                z = kkt_point(P, q, C, lower, upper, *guess)
-            if z is not None:
-                self.calls += 1
-                self.hot_starts += 1
-                self._warm[key] = z
-                return z
-        z = duals = None
+        z = self.hot_start(P, q, C, lower, upper, key, factor, x_free)
+        if z is not None:
+            return z
+        duals = None
         if self.solver == "proxqp":
             solved = self._solve_proxqp_bounds(P, q, C, lower, upper, key)
             if solved is not None:
