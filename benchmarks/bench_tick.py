@@ -467,6 +467,30 @@ def summary(rows: list[dict], floor_qp: dict) -> list[str]:
         hqp3 = median("tiago", f"hqp3 {level}")
         if weighted and hqp3:
             lines.append(f"TIAGo hqp3 {level} = {hqp3 / weighted:.2f} x weighted QP")
+    counts, ticks = [], []
+    for n_tasks in (1, 2, 5, 10, 20):
+        value = median(
+            "tiago",
+            "weighted_qp velocity" + (f" ({n_tasks} tasks)" if n_tasks != 2 else ""),
+        )
+        if value is not None:
+            counts.append(n_tasks)
+            ticks.append(value)
+    if len(counts) >= 2:
+        slope, intercept = np.polyfit(counts, ticks, 1)
+        shown = ", ".join(f"{n}: {t:.0f}" for n, t in zip(counts, ticks, strict=True))
+        lines.append(
+            f"task scaling (TIAGo weighted QP velocity, tasks: us) {shown}; "
+            f"linear fit {intercept:.0f} + {slope:.1f} us per task"
+        )
+    for kind in ("weighted_qp", "hqp3"):
+        sizes = []
+        for name in ("tiago", "tiago_pro", "pr2"):
+            value = median(name, f"{kind} velocity")
+            if value is not None:
+                sizes.append(f"{name} (nu {wbc.robots.load(name).nu}) {value:.0f}")
+        if len(sizes) >= 2:
+            lines.append(f"size scaling ({kind} velocity, us): " + ", ".join(sizes))
     if closed:
         lines.append(f"TIAGo closed form velocity {closed:.1f} us")
     if torque:
