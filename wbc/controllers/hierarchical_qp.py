@@ -208,7 +208,7 @@ def dual_active_set(q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray |
             if active:
                 Q, R = np.linalg.qr(G[active].T)
                 direction = normal - Q @ (Q.T @ normal)  # primal, (n,)
-                dual = np.linalg.solve(R, Q.T @ normal)  # (k,)
+                dual = np.linalg.lstsq(R, Q.T @ normal, rcond=None)[0]  # (k,)
             else:
                 direction, dual = normal, np.zeros(0)
             t1, drop = np.inf, -1
@@ -299,7 +299,7 @@ def projection_active_set(
         if np.sqrt(p @ p) <= 1e-12 * (1.0 + np.sqrt(g @ g)):
             if not working:
                 return y, np.zeros(0, dtype=int)
-            mu = -np.linalg.solve(R, Q.T @ (y + q))
+            mu = -np.linalg.lstsq(R, Q.T @ (y + q), rcond=None)[0]
             if mu.min() >= -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
                 return y, np.array(working)
             working.pop(int(np.argmin(mu)))
@@ -519,7 +519,7 @@ class HierarchicalQPController(QPController):
             key = (index, n, G.shape[0])
             y, working = projection_active_set(q, G, h, y0, self._working.get(key))
             self._working[key] = working
-            return c + T @ y
+            return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y)
         P = np.eye(n)
         try:
             y = self.backend.solve_bounds(
@@ -529,11 +529,16 @@ class HierarchicalQPController(QPController):
             y = None  # type: ignore[assignment]
         if y is None or not _holds_tightly(C_y, lower_y, upper_y, y):
             # the backend failed or stopped short of the rows (badly scaled
-            # rows): the exact dual active set, if the rows have a common point
+            # rows): an exact active set (primal from s = 0 if feasible, else
+            # dual), if the rows have a common point
             up, low = np.isfinite(upper_y), np.isfinite(lower_y)
             G = np.concatenate([C_y[up], -C_y[low]])
             h = np.concatenate([upper_y[up], -lower_y[low]])
-            exact = dual_active_set(q, G, h)
+            exact: np.ndarray | None
+            if holds(C, lower, upper, np.zeros(n)):  # s = 0 feasible: primal
+                exact = projection_active_set(q, G, h, y0)[0]
+            else:
+                exact = dual_active_set(q, G, h)
             if exact is not None and _holds_tightly(C_y, lower_y, upper_y, exact):
                 y = exact
             elif y is None or not _holds_tightly(C_y, lower_y, upper_y, y, 5.0):
@@ -542,7 +547,66 @@ class HierarchicalQPController(QPController):
                     f"{self.solver}: the rows of {level.name} have no common "
                     "point (to rounding)"
                 )
-        return c + T @ y
+        return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y)
+
+    def _exact_on_active(
+        self,
+        level: _Level,
+        r: np.ndarray,
+        c: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        s: np.ndarray,
+    ) -> np.ndarray:
+        r"""The level's optimum without :math:`\rho`, on the rows active at s.
+
+        On the active rows :math:`C_W s = d_W` (:math:`s = s_p + N_W t`), the
+        level's own cost :math:`\|As - r\|^2 + w\|s - c\|^2` is minimised
+        by least squares, t held near the regularised solution only in the
+        directions the cost does not see. Returned if it keeps every row and
+        costs no more than s, else s: the regularisation then biases the
+        level's residual by :math:`O(\rho)` at most.
+        """
+        if C.shape[0] == 0:
+            return s
+        value = C @ s
+        tol_u = 10.0 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper))
+        tol_l = 10.0 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower))
+        with np.errstate(invalid="ignore"):  # inf - inf: never at that bound
+            at_upper = value >= upper - tol_u
+            at_lower = (value <= lower + tol_l) & ~at_upper
+        active = at_upper | at_lower
+        if not active.any():
+            return s
+        C_w = C[active]  # (k, n)
+        d_w = np.where(at_upper, upper, lower)[active]
+        U, sigma, Vt = np.linalg.svd(C_w, full_matrices=True)
+        rank = int(np.sum(sigma > RANK_TOLERANCE * max(1.0, float(sigma[0]))))
+        s_p = Vt[:rank].T @ ((U[:, :rank].T @ d_w) / sigma[:rank])
+        N_w = Vt[rank:].T  # (n, n - rank)
+        if N_w.shape[1] == 0:
+            return s
+        A = level.A
+        n_t = N_w.shape[1]
+        top2 = max(1.0, float(level.sigma2[0])) if level.sigma2.shape[0] else 1.0
+        w = level.lam2 + QP_REGULARIZATION
+        hold = np.sqrt(QP_REGULARIZATION * top2)  # pull to the regularised t
+        M = np.vstack([A @ N_w, np.sqrt(w) * N_w, hold * np.eye(n_t)])
+        rhs = np.concatenate(
+            [r - A @ s_p, np.sqrt(w) * (c - s_p), hold * (N_w.T @ (s - s_p))]
+        )
+        s_exact = s_p + N_w @ np.linalg.lstsq(M, rhs, rcond=None)[0]
+        if not _holds_tightly(C, lower, upper, s_exact):
+            return s
+
+        def cost(x: np.ndarray) -> float:
+            e = A @ x - r
+            d = x - c
+            return float(e @ e + w * (d @ d))
+
+        before = cost(s)
+        return s_exact if cost(s_exact) <= before + 1e-12 * (1.0 + before) else s
 
     def _alignment(
         self, T: np.ndarray, basis: np.ndarray | None, index: int
