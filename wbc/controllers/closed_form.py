@@ -444,7 +444,7 @@ def _on_v(
 class _OneJointRows:
     r"""The rows of a matrix with one nonzero entry: row indices, columns, entries."""
 
-    __slots__ = ("C", "rows", "columns", "entries", "simple", "unit")
+    __slots__ = ("C", "rows", "columns", "entries", "simple", "unit", "every_row")
 
     def __init__(self, C: np.ndarray) -> None:
         self.C = C  # kept: the cache is keyed by its id
@@ -458,6 +458,7 @@ class _OneJointRows:
             and np.unique(self.columns).size == self.columns.size
         )
         self.unit = bool(np.all(self.entries == 1.0))
+        self.every_row = single.size == C.shape[0]
 
 
 def _one_joint_rows(C: np.ndarray, cache: dict[int, _OneJointRows]) -> _OneJointRows:
@@ -977,17 +978,17 @@ class ClosedFormController(Controller):
         self, blocks: list[tuple[Constraint, Bounds]], nu: int, u: np.ndarray
     ) -> np.ndarray:
         """Stage 2, velocity level: arm joint rates into their dampers and motors."""
-        boxes: list[tuple[type, Bounds]] = [
-            (kind, b)
-            for kind in (JointPositionLimit, MotorVelocityLimit)  # motors win
-            for c, b in blocks
-            if isinstance(c, kind) and b.variable == "u"
-        ]
-        kinds = [kind for kind, _ in boxes]
-        if (
-            kinds.count(JointPositionLimit) <= 1
-            and kinds.count(MotorVelocityLimit) <= 1
-        ):
+        joint_boxes: list[tuple[type, Bounds]] = []
+        motor_boxes: list[tuple[type, Bounds]] = []
+        for c, b in blocks:
+            if b.variable != "u":
+                continue
+            if isinstance(c, JointPositionLimit):
+                joint_boxes.append((JointPositionLimit, b))
+            elif isinstance(c, MotorVelocityLimit):
+                motor_boxes.append((MotorVelocityLimit, b))
+        boxes = joint_boxes + motor_boxes  # motors win
+        if len(joint_boxes) <= 1 and len(motor_boxes) <= 1:
             u = np.array(u)
             for kind, bounds in boxes:
                 one = _one_joint_rows(bounds.C, self._structure)
@@ -1003,11 +1004,14 @@ class ClosedFormController(Controller):
                     assert box is not None
                     u = np.minimum(np.maximum(u, box[0]), box[1])
                     continue
-                lo, hi = bounds.lower[one.rows], bounds.upper[one.rows]
+                if one.every_row:
+                    lo, hi = bounds.lower, bounds.upper
+                else:
+                    lo, hi = bounds.lower[one.rows], bounds.upper[one.rows]
                 if not one.unit:
                     lo, hi = lo / one.entries, hi / one.entries
-                j = one.columns
-                u[j] = np.minimum(np.maximum(u[j], lo), np.maximum(hi, lo))
+                j = one.columns  # an inverted box gives its lower bound:
+                u[j] = np.maximum(np.minimum(u[j], hi), lo)
             return u
         joints = _single_joint_box(blocks, JointPositionLimit, nu, self._structure)
         motors = _single_joint_box(blocks, MotorVelocityLimit, nu, self._structure)
