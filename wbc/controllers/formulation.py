@@ -209,10 +209,18 @@ _ROBOT_TERMS: weakref.WeakKeyDictionary[MobileManipulator, _RobotTerms] = (
 )
 
 
+_last_terms: tuple[weakref.ref[MobileManipulator], _RobotTerms] | None = None
+
+
 def _robot_terms(robot: MobileManipulator) -> _RobotTerms:
+    global _last_terms
+    last = _last_terms
+    if last is not None and last[0]() is robot:  # the common case: one robot
+        return last[1]
     terms = _ROBOT_TERMS.get(robot)
     if terms is None:
         terms = _ROBOT_TERMS[robot] = _RobotTerms(robot)
+    _last_terms = (weakref.ref(robot), terms)
     return terms
 
 
@@ -261,16 +269,16 @@ class Formulation:
         robot = state.robot
         self.state, self.level, self.dt = state, level, dt
         self.nu, self.n_motors = robot.nu, robot.n_motors
-        self._terms = _robot_terms(robot) if level == "torque" else None
+        self._robot_terms = terms = _robot_terms(robot)
+        self._terms = terms if level == "torque" else None
         self.torque_weight = (
-            _robot_terms(robot).default_weight
-            if torque_weight is None
-            else torque_weight
+            terms.default_weight if torque_weight is None else torque_weight
         )
         self.dynamics: ReducedDynamics | None = None
         self.wrenches: tuple[ExternalWrench, ...] = ()
         self.n_null = 0  # columns of N (torque distribution)
         self._Z: np.ndarray | None = None
+        self._weights: tuple[np.ndarray, np.ndarray] | None = None
         self._stacked: tuple[np.ndarray, np.ndarray, np.ndarray, list[int]] | None = (
             None
         )
@@ -340,8 +348,10 @@ class Formulation:
         the same array objects mean the same values; a writeable one (a task
         not derived from Task) is never reused.
         """
+        if self._weights is not None:
+            return self._weights
         weights = tuple(rows.weight for rows in self.tasks)
-        terms = _robot_terms(self.state.robot)
+        terms = self._robot_terms
         cached = terms.weights
         if (
             cached is not None
@@ -349,12 +359,14 @@ class Formulation:
             and all(a is b for a, b in zip(cached[0], weights, strict=True))
             and not any(w.flags.writeable for w in weights)
         ):
-            return cached[1], cached[2]
+            self._weights = (cached[1], cached[2])
+            return self._weights
         w = np.concatenate(weights) if weights else np.zeros(0)
         root = np.sqrt(w)
         w.setflags(write=False)
         root.setflags(write=False)
         terms.weights = (weights, w, root)
+        self._weights = (w, root)
         return w, root
 
     @property
