@@ -35,14 +35,15 @@ class Command:
 
     def is_finite(self) -> bool:
         """True if every entry is finite."""
-        total = float(np.sum(self.u))
-        if self.u_dot is not None:
-            total += float(np.sum(self.u_dot))
-        if self.torque is not None:
-            total += float(np.sum(self.torque))
+        u = np.asarray(self.u, dtype=float)
+        total = float(u.dot(u))
+        for value in (self.u_dot, self.torque):
+            if value is not None:
+                array = np.asarray(value, dtype=float)
+                total += float(array.dot(array))
         if math.isfinite(total):  # no NaN or inf anywhere (one check)
             return True
-        return bool(  # the sum overflowed, or an entry is not finite
+        return bool(  # the squares overflowed, or an entry is not finite
             np.isfinite(self.u).all()
             and (self.u_dot is None or np.isfinite(self.u_dot).all())
             and (self.torque is None or np.isfinite(self.torque).all())

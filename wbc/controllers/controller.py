@@ -121,13 +121,14 @@ class Controller(abc.ABC):
             dt_ok = False
         if not dt_ok:
             return f"dt must be finite and > 0 [s], got {dt!r}; braking"
-        if math.isfinite(state.q.sum() + state.u.sum()):  # one check, no NaN/inf
+        q, u = state.q, state.u
+        if math.isfinite(q.dot(q) + u.dot(u)):  # one check: no NaN or inf
             return ""
         if not np.isfinite(state.q).all():
             return "non-finite configuration q; zero command"
         if not np.isfinite(state.u).all():
             return "non-finite velocity u; braking"
-        return ""  # finite entries whose sum overflows
+        return ""  # finite entries whose squares overflow
 
     def _non_finite_inputs(
         self,

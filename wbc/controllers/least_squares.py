@@ -113,7 +113,7 @@ def holds(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, z: np.ndarray) ->
     if C.shape[0] == 0:
         return True
     value = C.dot(z)
-    if (value <= upper).all() and (value >= lower).all():
+    if np.maximum(value - upper, lower - value).max() <= 0.0:  # NaN: not held
         return True
     tol_u = FEASIBILITY_TOLERANCE * (1.0 + np.abs(upper))
     tol_l = FEASIBILITY_TOLERANCE * (1.0 + np.abs(lower))

@@ -160,7 +160,9 @@ def kkt_point(
         lowest = signed.min()
         if lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
             return None
-    if not math.isfinite(z.sum()) or not _within(C.dot(z), lower, upper, KKT_TOLERANCE):
+    if not math.isfinite(z.dot(z)) or not _within(
+        C.dot(z), lower, upper, KKT_TOLERANCE
+    ):
         return None
     return z
 
@@ -213,7 +215,9 @@ def kkt_point_factored(
         if lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
             return None
         z = z_free - lapack.dpotrs(factor, C_a.T.dot(mu), lower=1)[0]
-    if not math.isfinite(z.sum()) or not _within(C.dot(z), lower, upper, KKT_TOLERANCE):
+    if not math.isfinite(z.dot(z)) or not _within(
+        C.dot(z), lower, upper, KKT_TOLERANCE
+    ):
         return None
     return z
 

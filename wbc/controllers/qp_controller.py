@@ -17,6 +17,7 @@ brakes rather than follow it.
 from __future__ import annotations
 
 import abc
+import math
 from typing import Any
 
 import numpy as np
@@ -157,7 +158,7 @@ class QPController(Controller):
         messages += [f"relaxed {name!r} by {s:.3g}" for name, s in relaxed.items()]
         messages += failures
         x = f.x_of(z)
-        if not np.isfinite(x).all():
+        if not math.isfinite(x.dot(x)) and not np.isfinite(x).all():
             raise QPBackendError(f"{self.solver} returned a non-finite point")
         violations = rows.violations(z)
         broken = {  # a backend may return a wrong point: never pass it on
