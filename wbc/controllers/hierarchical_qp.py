@@ -568,8 +568,8 @@ class HierarchicalQPController(QPController):
         costs no more than s, else s: the regularisation then biases the
         level's residual by :math:`O(\rho)` at most.
         """
-        if C.shape[0] == 0:
-            return s
+        if C.shape[0] == 0 or level.null.shape[1] == 0:
+            return s  # no rows, or no regularisation in ker A: s is exact
         value = C @ s
         tol_u = 10.0 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper))
         tol_l = 10.0 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower))
