@@ -187,7 +187,8 @@ def null_space(M: np.ndarray, tolerance: float = 1e-10) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- per-robot caches
-_WeightCache = tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray]
+# (ids of the task weight arrays, the arrays, stacked, square roots)
+_WeightCache = tuple[tuple[int, ...], tuple[np.ndarray, ...], np.ndarray, np.ndarray]
 
 
 class _RobotTerms:
@@ -200,7 +201,6 @@ class _RobotTerms:
         nv = robot.model.nv
         self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale
         self.actuation: tuple[bytes, np.ndarray, np.ndarray] | None = None
-        # (task weight arrays, stacked, square roots) of the last tick
         self.weights: _WeightCache | None = None
 
 
@@ -350,22 +350,19 @@ class Formulation:
         """
         if self._weights is not None:
             return self._weights
-        weights = tuple(rows.weight for rows in self.tasks)
+        weights = tuple([rows.weight for rows in self.tasks])
+        key = tuple(map(id, weights))  # valid while the cache holds the arrays
         terms = self._robot_terms
         cached = terms.weights
-        if (
-            cached is not None
-            and len(cached[0]) == len(weights)
-            and all(a is b for a, b in zip(cached[0], weights, strict=True))
-            and not any(w.flags.writeable for w in weights)
-        ):
-            self._weights = (cached[1], cached[2])
+        if cached is not None and cached[0] == key:
+            self._weights = (cached[2], cached[3])
             return self._weights
         w = np.concatenate(weights) if weights else np.zeros(0)
         root = np.sqrt(w)
         w.setflags(write=False)
         root.setflags(write=False)
-        terms.weights = (weights, w, root)
+        if not any(weight.flags.writeable for weight in weights):
+            terms.weights = (key, weights, w, root)
         self._weights = (w, root)
         return w, root
 

@@ -72,7 +72,8 @@ class PostureTask(Task):
         )
         self._any_continuous = bool(self._continuous.any())
         self._jacobian = np.zeros((len(self._index), robot.nu))
-        self._jacobian[np.arange(len(self._index)), robot.idx_u_arm[self._index]] = 1.0
+        self._u_columns = robot.idx_u_arm[self._index]  # the entries of u it reads
+        self._jacobian[np.arange(len(self._index)), self._u_columns] = 1.0
         self._jacobian.setflags(write=False)
         super().__init__(len(self._index), weight, gain, priority, name, kp, kd)
         self.target = np.zeros(self.dimension)
@@ -125,6 +126,27 @@ class PostureTask(Task):
     def compute_jacobian(self, state: RobotState) -> np.ndarray:
         """Rows of the identity on :math:`u_m`, shape (k, nu)."""
         return self._jacobian
+
+    def compute_desired_velocity(self, state: RobotState) -> np.ndarray:
+        r""":math:`-K e` [rad/s or m/s], shape (k,) (no feed-forward)."""
+        if type(self).compute_reference_velocity is not Task.compute_reference_velocity:
+            return super().compute_desired_velocity(state)
+        return -self.gain * self.compute_error(state)
+
+    def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
+        r""":math:`-K_p e - K_d \dot q_m` [rad/s² or m/s²], shape (k,).
+
+        :math:`\dot e = \dot q_m`: the Jacobian selects entries of u.
+        """
+        cls = type(self)
+        if (
+            cls.compute_reference_velocity is not Task.compute_reference_velocity
+            or cls.compute_reference_acceleration
+            is not Task.compute_reference_acceleration
+        ):
+            return super().compute_desired_acceleration(state)
+        e = self.compute_error(state)
+        return -self.kp * e - self.kd * state.u[self._u_columns]
 
     def __repr__(self) -> str:
         return f"PostureTask(joints={list(self.joints)}, gain={self.gain})"
