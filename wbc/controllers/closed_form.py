@@ -557,6 +557,32 @@ class _TorqueLevelRows:
         return _Rows(r.a[:n], r.G[:n], r.lower[:n], r.upper[:n])
 
 
+def _joints_past_their_limits(
+    blocks: list[tuple[Constraint, Bounds]], dt: float, worst: dict[str, float]
+) -> list[str]:
+    r"""Messages for the joint dampers whose joint is already past its limit.
+
+    The damper then holds (it pulls the joint back at rate k), but the
+    state breaks the limit: :math:`k(q_{max} - q) < -km` or
+    :math:`k(q_{min} - q) > km` (m the damper's margin). Dampers already
+    reported as violated are left out.
+    """
+    out = []
+    for c, b in blocks:
+        if not isinstance(c, JointPositionLimit) or b.variable != "u":
+            continue
+        if worst.get(c.name, -np.inf) > VIOLATION_TOLERANCE:
+            continue
+        k = min(c.gain, 1.0 / dt) if dt > 0 else c.gain
+        past = max(float((-b.upper).max()), float(b.lower.max())) / k - c.margin
+        if past > VIOLATION_TOLERANCE:
+            out.append(
+                f"closed form violates {c.name!r}: a joint is past its limit by "
+                f"{past:.3g} (pulled back)"
+            )
+    return out
+
+
 class ClosedFormController(Controller):
     r"""Weighted damped pseudo-inverse, null-space gradient descent and α_s.
 
@@ -826,6 +852,7 @@ class ClosedFormController(Controller):
                 active.append(name)
             if excess > VIOLATION_TOLERANCE:
                 broken.append(f"closed form violates {name!r} by {excess:.3g}")
+        broken += _joints_past_their_limits(blocks, dt, worst)
         residuals: dict[str, float] = {}
         x_u = u_dot if torque_level else u_new
         rows = [(t, J, b) for t, J, b in named]
