@@ -541,13 +541,44 @@ class HierarchicalQPController(QPController):
                 exact = dual_active_set(q, G, h)
             if exact is not None and _holds_tightly(C_y, lower_y, upper_y, exact):
                 y = exact
-            elif y is None or not _holds_tightly(C_y, lower_y, upper_y, y, 5.0):
-                # (nearly) no common point: the caller relaxes the rows
+            elif y is None or not _holds_tightly(C_y, lower_y, upper_y, y, 10.0):
+                # (nearly) no common point: last, the level unwhitened (rows
+                # of very different scale), else the caller relaxes the rows
+                s = self._unwhitened(level, index, r, c, C, lower, upper, weight)
+                if s is not None:
+                    return s
                 raise QPBackendError(
                     f"{self.solver}: the rows of {level.name} have no common "
                     "point (to rounding)"
                 )
         return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y)
+
+    def _unwhitened(
+        self,
+        level: _Level,
+        index: int,
+        r: np.ndarray,
+        c: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        weight: float,
+    ) -> np.ndarray | None:
+        r""":math:`\min\|As - r\|^2 + w\|s - c\|^2` by the backend in s, or None.
+
+        Accepted if it keeps the rows to the controller's final tolerance.
+        """
+        A = level.A
+        n = A.shape[1]
+        P = A.T @ A
+        P.flat[:: n + 1] += weight
+        try:
+            s = self.backend.solve_bounds(
+                P, -(A.T @ r) - weight * c, C, lower, upper, ("level s", index, n)
+            )
+        except QPBackendError:
+            return None
+        return s if _holds_tightly(C, lower, upper, s, 10.0) else None
 
     def _exact_on_active(
         self,
