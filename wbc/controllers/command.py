@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Literal
 
@@ -50,9 +50,8 @@ class Command:
         )
 
 
-@dataclass(frozen=True)
 class Status:
-    r"""What happened during one tick.
+    r"""What happened during one tick (read-only).
 
     Attributes:
         ok: True if the command satisfies every hard constraint as given (no
@@ -68,17 +67,106 @@ class Status:
             :math:`\|\bar J u - \dot\xi_d\|`; torque level: acceleration).
         solve_time: Wall time of ``compute_command`` [s].
         relaxed: Names of the constraints relaxed this tick.
+
+    ``alpha_s`` and ``task_residuals`` may be given as functions of no
+    argument: they are then computed on first read (a control loop that never
+    reads them does not pay for them).
     """
 
     ok: bool
-    message: str = ""
-    alpha_s: float = 1.0
-    active_constraints: tuple[str, ...] = ()
-    task_residuals: Mapping[str, float] = field(default_factory=dict)
-    solve_time: float = 0.0
-    relaxed: tuple[str, ...] = ()
+    message: str
+    _alpha_s: float | Callable[[], float]
+    active_constraints: tuple[str, ...]
+    _task_residuals: Mapping[str, float] | Callable[[], Mapping[str, float]] | None
+    solve_time: float
+    relaxed: tuple[str, ...]
 
-    def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "task_residuals", MappingProxyType(dict(self.task_residuals))
+    __slots__ = (
+        "ok",
+        "message",
+        "_alpha_s",
+        "active_constraints",
+        "_task_residuals",
+        "solve_time",
+        "relaxed",
+    )
+
+    def __init__(
+        self,
+        ok: bool,
+        message: str = "",
+        alpha_s: float | Callable[[], float] = 1.0,
+        active_constraints: tuple[str, ...] = (),
+        task_residuals: Mapping[str, float]
+        | Callable[[], Mapping[str, float]]
+        | None = None,
+        solve_time: float = 0.0,
+        relaxed: tuple[str, ...] = (),
+    ) -> None:
+        setattr_ = object.__setattr__
+        setattr_(self, "ok", ok)
+        setattr_(self, "message", message)
+        setattr_(self, "_alpha_s", alpha_s)
+        setattr_(self, "active_constraints", active_constraints)
+        if task_residuals is not None and not callable(task_residuals):
+            task_residuals = MappingProxyType(dict(task_residuals))
+        setattr_(self, "_task_residuals", task_residuals)
+        setattr_(self, "solve_time", solve_time)
+        setattr_(self, "relaxed", relaxed)
+
+    @property
+    def alpha_s(self) -> float:
+        """See the class docstring."""
+        value = self._alpha_s
+        if callable(value):
+            value = float(value())
+            object.__setattr__(self, "_alpha_s", value)
+        return value
+
+    @property
+    def task_residuals(self) -> Mapping[str, float]:
+        """See the class docstring (a read-only mapping)."""
+        value = self._task_residuals
+        if value is None:
+            value = _EMPTY
+        elif callable(value):
+            value = MappingProxyType(dict(value()))
+            object.__setattr__(self, "_task_residuals", value)
+        return value
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"Status is read-only (cannot set {name!r})")
+
+    def _with_solve_time(self, seconds: float) -> None:
+        """Set the wall time of the tick (the controller base class only)."""
+        object.__setattr__(self, "solve_time", seconds)
+
+    def _fields(self) -> tuple[object, ...]:
+        return (
+            self.ok,
+            self.message,
+            self.alpha_s,
+            self.active_constraints,
+            dict(self.task_residuals),
+            self.solve_time,
+            self.relaxed,
         )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Status):
+            return NotImplemented
+        return self._fields() == other._fields()
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return (
+            f"Status(ok={self.ok!r}, message={self.message!r}, "
+            f"alpha_s={self.alpha_s!r}, "
+            f"active_constraints={self.active_constraints!r}, "
+            f"task_residuals={dict(self.task_residuals)!r}, "
+            f"solve_time={self.solve_time!r}, relaxed={self.relaxed!r})"
+        )
+
+
+_EMPTY: Mapping[str, float] = MappingProxyType({})

@@ -109,9 +109,7 @@ class Controller(abc.ABC):
                 dt,
                 f"{culprits + ' (' + cause + ')' if culprits else cause}; braking",
             )
-        # status is this tick's own, fresh object: set its time in place
-        # (dataclasses.replace would build and check it a second time)
-        object.__setattr__(status, "solve_time", time.perf_counter() - start)
+        status._with_solve_time(time.perf_counter() - start)  # its own, fresh one
         return command, status
 
     def _check_inputs(self, state: RobotState, dt: float) -> str:

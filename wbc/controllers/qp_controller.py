@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -170,18 +171,26 @@ class QPController(Controller):
             shown = ", ".join(f"{n!r} by {v:.3g}" for n, v in broken.items())
             raise QPBackendError(f"{self.solver} returned a point violating {shown}")
         active = tuple(n for n, v in violations.items() if v > -ACTIVE_TOLERANCE)
-        alpha = 1.0
-        if active:
-            z_free = self._free_z(f, problem)
-            alpha = largest_fraction_within(C, lower, upper, z_free)
         u, u_dot, torque = f.split(x)
         command = Command(u=u, level=self.level, u_dot=u_dot, torque=torque)
         status = Status(
             ok=not relaxed and not failures and not messages,
             message="; ".join(messages),
-            alpha_s=alpha,
+            alpha_s=self._alpha(f, problem, C, lower, upper) if active else 1.0,
             active_constraints=active,
-            task_residuals=f.residuals(x),
+            task_residuals=lambda: f.residuals(x),  # computed when read
             relaxed=tuple(relaxed),
         )
         return command, status
+
+    def _alpha(
+        self,
+        f: Formulation,
+        problem: object,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> Callable[[], float]:
+        """alpha_s of the status, computed when read (the rows are this tick's)."""
+        z_free = self._free_z(f, problem)  # now: the problem may change later
+        return lambda: largest_fraction_within(C, lower, upper, z_free)
