@@ -204,8 +204,13 @@ def controller_row(
     n_tasks: int = 2,
     dt: float = 1e-3,
     solver: str = "proxqp",
+    read_status: bool = False,
 ) -> dict:
-    """Median/p95 of compute_command (RobotState included) in closed loop."""
+    """Median/p95 of compute_command (RobotState included) in closed loop.
+
+    ``read_status``: also read ``status.alpha_s`` and ``status.task_residuals``
+    within the timed region (they are computed when first read).
+    """
     from wbc.model.dynamics import forward_dynamics
 
     robot = wbc.robots.load(name)
@@ -222,6 +227,8 @@ def controller_row(
         t0 = clock()
         state = RobotState(robot, q, u)
         command, status = controller.compute_command(state, tasks, constraints, dt)
+        if read_status:
+            _ = status.alpha_s, status.task_residuals
         elapsed = (clock() - t0) * 1e-3
         if k >= 200:
             samples.append(elapsed)
@@ -236,7 +243,8 @@ def controller_row(
         "robot": name,
         "what": f"{kind} {level}"
         + (f" ({n_tasks} tasks)" if n_tasks != 2 else "")
-        + (f" ({solver})" if solver != "proxqp" else ""),
+        + (f" ({solver})" if solver != "proxqp" else "")
+        + (" + status read" if read_status else ""),
         "median_us": float(np.median(arr)),
         "p95_us": float(np.percentile(arr, 95)),
         "ticks": ticks,
@@ -409,6 +417,10 @@ def main() -> None:
     rows.append(
         controller_row("tiago", "weighted_qp", "velocity", args.ticks, solver="daqp")
     )
+    for level in ("velocity", "torque"):
+        rows.append(
+            controller_row("tiago", "weighted_qp", level, args.ticks, read_status=True)
+        )
     floor_qp = raw_proxsuite_floor(args.ticks)
     rows.append(floor_qp)
     rows.extend(pink_rows(args.ticks))
