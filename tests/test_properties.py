@@ -252,10 +252,10 @@ def test_the_loop_never_raises_and_keeps_the_motor_limits(data, controller, leve
     if not status.ok:
         assert status.message
     rates = np.abs(state.motor_rate_map @ command.u)
-    if level == "velocity" or controller is not ClosedFormController:
-        # the closed form at torque level cannot always hold them (see its doc)
-        assert np.all(rates <= velocity.rate_max + 1e-7), status.message
-    if command.torque is not None and controller is not ClosedFormController:
+    assert np.all(rates <= velocity.rate_max + 1e-7), status.message
+    if command.torque is not None:
         assert np.all(np.abs(command.torque) <= torque.torque_max + 1e-7)
     if controller is ClosedFormController and not status.ok:
-        assert "violates" in status.message or "braking" in status.message
+        assert any(
+            word in status.message for word in ("violates", "braking", "saturates")
+        ), status.message

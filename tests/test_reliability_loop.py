@@ -188,8 +188,7 @@ def test_a_joint_beyond_its_limit_is_named_then_recovers(
     command, status = controller.compute_command(state, tasks, constraints, DT)
     assert not status.ok and "joint_position_limit" in status.message
     assert_safe(robot, state, command)
-    if controller_class is not ClosedFormController or level == "velocity":
-        assert command.u[robot.idx_u_arm[1]] < 0.0  # pulled back
+    assert command.u[robot.idx_u_arm[1]] < 0.0  # pulled back
     good_tick(controller, robot, tasks, constraints)
 
 

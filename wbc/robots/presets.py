@@ -27,6 +27,12 @@ Modelling decisions, stated:
   trail d = 0.049 m (the URDF's wheel offset), its spin and steering both
   driven. Wheel limits are assumed: spin 12.7 rad/s (1 m/s at r = 0.079 m),
   steering 10 rad/s; torques from the URDF (100 N·m, marked "alpha tested").
+  PR2's arms hang on a spring counterbalance that carries their weight; the
+  URDF has none, and with its 30 N·m the shoulder-lift motors could not hold
+  the arm (gravity reaches 52 N·m there). Until passive springs are modelled,
+  the shoulder-lift joints are rated at PR2_COUNTERBALANCE_FACTOR = 2 times
+  the URDF's effort (60 N·m), which covers the arm's weight everywhere in
+  its range; every other arm joint keeps the URDF's rating.
 - synthetic wheels (assumed): spin 12 rad/s and 20 N·m, steering 3 rad/s and
   15 N·m; Panda and UR5 joint limits from their URDFs (the Panda's fingers
   are locked).
@@ -145,6 +151,9 @@ def _build_tiago_pro() -> MobileManipulator:
     )
 
 
+PR2_COUNTERBALANCE_FACTOR = 2.0  # shoulder-lift rating / URDF effort (see above)
+
+
 def _build_pr2() -> MobileManipulator:
     robot = _erd("pr2")
     names = [n for n in robot.model.names[1:] if n != "root_joint"]
@@ -171,12 +180,15 @@ def _build_pr2() -> MobileManipulator:
         )
         for c in ("fl", "fr", "bl", "br")
     }
+    urdf, packages = _urdf_of(robot), _package_dirs(robot)
+    locked = _lock(names, keep.__contains__)
+    as_in_urdf = load_urdf_robot(urdf, wheels, packages, locked, name="pr2")
+    torque = as_in_urdf.model.effortLimit[as_in_urdf.idx_v_arm].copy()
+    for i, joint in enumerate(as_in_urdf.arm_joint_names):
+        if joint.endswith("_shoulder_lift_joint"):  # the counterbalance's share
+            torque[i] *= PR2_COUNTERBALANCE_FACTOR
     return load_urdf_robot(
-        _urdf_of(robot),
-        wheels,
-        _package_dirs(robot),
-        locked_joints=_lock(names, keep.__contains__),
-        name="pr2",
+        urdf, wheels, packages, locked, name="pr2", arm_torque_limit=torque
     )
 
 
