@@ -76,6 +76,26 @@ class Inequality:
         return float(np.max(self.G @ x - self.h))
 
 
+_IDENTITIES: dict[int, np.ndarray] = {}
+
+
+def identity_rows(n: int) -> np.ndarray:
+    """A shared read-only identity (n, n): rows that select every variable.
+
+    Controllers recognise it (:func:`is_identity_rows`) and skip the product.
+    """
+    eye = _IDENTITIES.get(n)
+    if eye is None:
+        eye = _IDENTITIES[n] = np.eye(n)
+        eye.setflags(write=False)
+    return eye
+
+
+def is_identity_rows(C: np.ndarray) -> bool:
+    """True if C is the shared identity of :func:`identity_rows`."""
+    return _IDENTITIES.get(C.shape[0]) is C
+
+
 class Bounds(NamedTuple):
     r"""Two-sided rows :math:`l \le C x \le u` on one decision variable.
 

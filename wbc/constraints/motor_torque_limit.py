@@ -11,7 +11,12 @@ import numpy as np
 import numpy.typing as npt
 
 from wbc.constraints._limits import motor_limits
-from wbc.constraints.constraint import Bounds, Constraint, Inequality
+from wbc.constraints.constraint import (
+    Bounds,
+    Constraint,
+    Inequality,
+    identity_rows,
+)
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 
@@ -43,7 +48,7 @@ class MotorTorqueLimit(Constraint):
         self.torque_max = motor_limits(
             torque_max, robot.motor_torque_limit, robot.n_motors, scale, name
         )
-        eye = np.eye(robot.n_motors)
+        eye = identity_rows(robot.n_motors)
         self._inequality = Inequality(
             G=np.vstack([eye, -eye]),
             h=np.concatenate([self.torque_max, self.torque_max]),

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from wbc.constraints.constraint import Bounds, Constraint
+from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.controllers.command import Level
 from wbc.model.dynamics import (
     ExternalWrench,
@@ -451,8 +451,11 @@ class Formulation:
                     shift = C.dot(state.u) / dt
                     C, lower, upper = C / dt, lower + shift, upper + shift
             elif var == "torque":  # Γ = Γ_0 + torque_map z
-                shift = C.dot(self.torque_offset)
-                C, lower, upper = C.dot(self.torque_map), lower - shift, upper - shift
+                if is_identity_rows(C):  # every torque (MotorTorqueLimit)
+                    shift, C = self.torque_offset, self.torque_map
+                else:
+                    shift, C = C.dot(self.torque_offset), C.dot(self.torque_map)
+                lower, upper = lower - shift, upper - shift
             else:
                 if var == "u":  # u = u_prev + dt u_dot
                     shift = C.dot(state.u)
