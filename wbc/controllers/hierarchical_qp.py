@@ -27,6 +27,28 @@ The SVD of each level's rows (its damping, its damped minimum-norm step and
 the null space :math:`Z_k`) does not depend on the constraints: it is
 computed once per tick and serves both the constrained pass and the
 unconstrained one that :math:`\alpha_s` needs.
+
+How a tick is solved (issues 6 and 7):
+
+- If the unconstrained hierarchy keeps every row (and no level above the
+  last is damped) it is the answer: no QP at all.
+- Otherwise level by level; a level whose unconstrained step keeps the rows
+  takes it. Rows the higher levels already fixed (:math:`CZ_k \approx 0`)
+  are dropped from a level's QP (their rounding noise would otherwise be
+  scaled to unit rows by the backend).
+- A level's QP is solved in whitened coordinates :math:`y = D^{1/2}V^T(s-c)`
+  from its SVD, where the Hessian is the identity (the directions of
+  :math:`\ker A` get a small :data:`NULL_REGULARIZATION` so it is
+  definite). Below the first level s = 0 is feasible and an exact primal
+  active set (:func:`projection_active_set`, warm-started by the previous
+  tick's working set) solves it. The first level goes to the backend, and
+  if the point it returns exceeds a row by more than :data:`ROW_TOLERANCE`
+  an exact active set replaces it (primal if s = 0 is feasible, else
+  :func:`dual_active_set`), then the unwhitened backend; if none holds the
+  rows the controller relaxes them.
+- Each QP level's solution is polished to the exact optimum of its own cost
+  on its active rows (no bias from the regularisation), and every step is
+  checked against all rows.
 """
 
 from __future__ import annotations
