@@ -277,6 +277,18 @@ def relax_constraints(
         key=lambda i: (constraints[i].priority, i),
         reverse=True,
     )
+    hard_only = [j for j, c in enumerate(constraints) if not c.relaxable]
+    if hard_only and order:  # no relaxation helps if these alone cannot hold
+        try:
+            backend.solve(
+                1e-8 * np.eye(n),
+                np.zeros(n),
+                np.vstack([G[j] for j in hard_only]),
+                np.concatenate([h[j] for j in hard_only]),
+                key=("relax", "fixed"),
+            )
+        except QPBackendError:
+            order = []  # straight to the error below
     soft: list[int] = []
     for i in order:
         soft.append(i)
