@@ -173,12 +173,15 @@ def test_closed_form_alpha_s_keeps_limits_when_the_task_term_does(robot, rng):
         task = random_frame_task(robot, state, rng, gain=0.5)
         potential = JointLimitPotential(robot, gain=30.0, priority=1)
         c_op, _ = controller.compute_command(state, [task], [], DT)
-        M = state.motor_rate_map
+        # the rows as the constraint states them (held to the end of the tick
+        # on steered bases, see MotorVelocityLimit.compute_bounds)
+        M, lower, upper, _ = limit.compute_bounds(state, DT)
         command, status = controller.compute_command(
             state, [task, potential], [limit], DT
         )
-        if np.all(np.abs(M @ c_op.u) <= limit.rate_max):
-            assert np.all(np.abs(M @ command.u) <= limit.rate_max + 1e-9)
+        if np.all((M @ c_op.u <= upper) & (M @ c_op.u >= lower)):
+            rates = M @ command.u
+            assert np.all((rates <= upper + 1e-9) & (rates >= lower - 1e-9))
             assert status.ok, status.message
             kept += 1
             scaled += status.alpha_s < 5.0

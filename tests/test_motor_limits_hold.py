@@ -66,3 +66,41 @@ def test_a_contradictory_constraint_never_pushes_a_motor_past_its_rating(
             assert rates[first] == pytest.approx(rating, abs=1e-6)
         else:  # nothing can hold both: the robot brakes and says why
             assert "first_joint_at_least" in status.message
+
+
+def test_motor_rates_stay_within_ratings_after_the_tick_on_steered_bases(rng):
+    """With steered wheels M(q) changes during the tick; the bound holds at its end.
+
+    A task asks for twice a velocity at 99 % of the ratings; with acceleration
+    limits the command stays close to it. Applied for one tick
+    (q+ = q + dt S u), the motor rates of the command at q+ are within the
+    ratings to second order in dt (the bounds as given are not enough on a
+    steered drive wheel: 2e-3 rad/s over without the end-of-tick bound).
+    """
+    import pinocchio as pin
+
+    import wbc.robots
+    from wbc.constraints import MotorAccelerationLimit
+    from wbc.tasks import ReducedVelocityTask
+
+    robot = wbc.robots.load("trike_panda")
+    limit = MotorVelocityLimit(robot)
+    acceleration = MotorAccelerationLimit(robot, 5.0 * robot.motor_velocity_limit)
+    controller = WeightedQPController()
+    worst_now = worst_after = -np.inf
+    for _ in range(20):
+        q = robot.random_configuration(rng)
+        u = rng.normal(size=robot.nu)
+        u *= 0.99 / np.max(np.abs(robot.motor_rate_map(q) @ u) / limit.rate_max)
+        state = RobotState(robot, q, u)
+        task = ReducedVelocityTask(robot, velocity=2.0 * u)
+        command, _ = controller.compute_command(
+            state, [task], [limit, acceleration], DT
+        )
+        q_next = pin.integrate(robot.model, q, state.S @ command.u * DT)
+        now = np.abs(state.motor_rate_map @ command.u) - limit.rate_max
+        after = np.abs(robot.motor_rate_map(q_next) @ command.u) - limit.rate_max
+        worst_now = max(worst_now, float(now.max()))
+        worst_after = max(worst_after, float(after.max()))
+    assert worst_now <= 1e-7
+    assert worst_after <= 1e-6 * limit.rate_max.max()

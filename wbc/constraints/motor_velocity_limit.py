@@ -55,13 +55,30 @@ class MotorVelocityLimit(Constraint):
         self._lower = -self.rate_max
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
-        r""":math:`[M; -M] u \le [c_{max}; c_{max}]`."""
-        M = state.motor_rate_map  # (n_motors, nu): arm, wheel spin, steering
-        return Inequality(G=np.vstack([M, -M]), h=self._h, variable="u")
+        r""":math:`[M; -M] u \le [c_{max}; c_{max}]` (see :meth:`compute_bounds`)."""
+        M, lower, upper, _ = self.compute_bounds(state, dt)
+        return Inequality(
+            G=np.vstack([M, -M]), h=np.concatenate([upper, -lower]), variable="u"
+        )
 
     def compute_bounds(self, state: RobotState, dt: float) -> Bounds:
-        r""":math:`-c_{max} \le M u \le c_{max}`."""
-        return Bounds(state.motor_rate_map, self._lower, self.rate_max, "u")
+        r""":math:`-c_{max} \le M u \le c_{max}`, held to the end of the tick.
+
+        With steered wheels M depends on q: at the end of the tick the rates
+        are :math:`(M + \Delta t\,\dot M)u`. With :math:`\delta = \Delta t\,
+        \dot M u` (the current u; the error is second order in
+        :math:`\Delta t`) the bound on the side the rates drift to is
+        tightened by :math:`|\delta|`, so the rates stay within the ratings
+        both now and after the tick (a torque-level controller could not
+        bring a motor that drifted past its rating back in one tick).
+        """
+        M = state.motor_rate_map
+        if state.robot._S_constant is not None or not dt > 0.0:
+            return Bounds(M, self._lower, self.rate_max, "u")
+        drift = dt * state.drift_joint_acceleration[state.robot.motor_v_index]
+        lower = self._lower - np.minimum(drift, 0.0)
+        upper = self.rate_max - np.maximum(drift, 0.0)
+        return Bounds(M, np.minimum(lower, 0.0), np.maximum(upper, 0.0), "u")
 
     def __repr__(self) -> str:
         return f"MotorVelocityLimit(rate_max={np.round(self.rate_max, 3)})"

@@ -783,6 +783,11 @@ class ClosedFormController(Controller):
             if isinstance(c, limit_kind):
                 value = getattr(c, attribute)
                 found = value if found is None else np.minimum(found, value)
+        if not torque_level:  # the rates' bounds as given (held to the tick's end)
+            for c, b in blocks:
+                if isinstance(c, MotorVelocityLimit):
+                    value = np.minimum(-b.lower, b.upper)
+                    found = value if found is None else np.minimum(found, value)
         c_limit = np.full(robot.n_motors, np.inf) if found is None else found
 
         def paper_alpha(c_op: np.ndarray) -> float:
