@@ -51,7 +51,6 @@ class MotorVelocityLimit(Constraint):
         self.rate_max = motor_limits(  # (n_motors,) [rad/s]
             rate_max, robot.motor_velocity_limit, robot.n_motors, scale, name
         )
-        self._h = np.concatenate([self.rate_max, self.rate_max])
         self._lower = -self.rate_max
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
@@ -73,7 +72,7 @@ class MotorVelocityLimit(Constraint):
         bring a motor that drifted past its rating back in one tick).
         """
         M = state.motor_rate_map
-        if state.robot._S_constant is not None or not dt > 0.0:
+        if state.robot.platform.n_steered == 0 or not dt > 0.0:  # M constant
             return Bounds(M, self._lower, self.rate_max, "u")
         drift = dt * state.drift_joint_acceleration[state.robot.motor_v_index]
         lower = self._lower - np.minimum(drift, 0.0)

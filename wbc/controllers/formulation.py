@@ -196,7 +196,6 @@ class _RobotTerms:
 
     def __init__(self, robot: MobileManipulator) -> None:
         self.data = robot.model.createData()  # for CRBA/RNEA only
-        self.zero_acceleration = np.zeros(robot.model.nv)
         self.default_weight = 1.0 / robot.motor_torque_limit**2
         nv = robot.model.nv
         self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale

@@ -143,7 +143,7 @@ def solve_bounded(
     exact KKT point is the optimum. Otherwise ``z_free`` :math:`= -P^{-1}q`
     (the unconstrained optimum) is the answer if it satisfies the rows, and
     else the backend solves the QP (``factor``, the lower Cholesky factor of
-    P, speeds up the hot start). If the
+    P, speeds up the hot start, tried once per tick). If the
     backend fails while z = 0 is feasible, :func:`primal_active_set` solves
     the level from there.
 
@@ -158,9 +158,7 @@ def solve_bounded(
         backend.forget_active_set(key, n, m)  # none is active: next tick too
         return SolveResult(z_free, used_qp=False)
     try:
-        z = backend.solve_bounds(
-            P, q, C, lower, upper, key, factor=factor, x_free=z_free
-        )
+        z = backend.solve_bounds(P, q, C, lower, upper, key, hot_start=False)
         return SolveResult(z, used_qp=True)
     except QPBackendError:
         if not holds(C, lower, upper, np.zeros(q.shape[0])):

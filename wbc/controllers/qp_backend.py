@@ -155,11 +155,23 @@ def kkt_point(
     if info != 0:
         return None
     z, mu = solution[:n], solution[n:]
-    if a:
-        signed = np.where(upper_side, mu, -mu)
-        lowest = signed.min()
-        if lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
-            return None
+    if a and not _signs_hold(mu, upper_side):
+        return None
+    return _kkt_feasible(z, C, lower, upper)
+
+
+def _signs_hold(mu: np.ndarray, upper_side: np.ndarray) -> bool:
+    """Every multiplier of the right sign (>= 0 at an upper bound), to tolerance."""
+    lowest = np.where(upper_side, mu, -mu).min()
+    return not (
+        lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max())
+    )
+
+
+def _kkt_feasible(
+    z: np.ndarray, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray | None:
+    """z if it is finite and keeps every row within KKT_TOLERANCE, else None."""
     if not math.isfinite(z.dot(z)) or not _within(
         C.dot(z), lower, upper, KKT_TOLERANCE
     ):
@@ -211,15 +223,10 @@ def kkt_point_factored(
         if diagonal.min() < _FACTOR_RATIO * diagonal.max():
             return None  # near-dependent active rows
         mu = lapack.dpotrs(G_factor, residual, lower=1)[0]
-        lowest = np.where(upper_side, mu, -mu).min()
-        if lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
+        if not _signs_hold(mu, upper_side):
             return None
         z = z_free - lapack.dpotrs(factor, C_a.T.dot(mu), lower=1)[0]
-    if not math.isfinite(z.dot(z)) or not _within(
-        C.dot(z), lower, upper, KKT_TOLERANCE
-    ):
-        return None
-    return z
+    return _kkt_feasible(z, C, lower, upper)
 
 
 _FACTOR_RATIO = 1e-4  # Cholesky diagonal ratio ~ sqrt(PIVOT_RATIO): near-singular
@@ -392,7 +399,10 @@ class QPBackend:
         """The optimum from the last active set of ``key``, or None.
 
         None when there is none (or it was forgotten) or when it no longer
-        gives a KKT point; arguments as in :meth:`solve_bounds`.
+        gives a KKT point; arguments as in :meth:`solve_bounds`, plus
+        ``factor``, the lower Cholesky factor of P, with ``x_free`` =
+        :math:`-P^{-1}q`: the KKT system is then solved by
+        :func:`kkt_point_factored`.
         """
         guess = self._active_sets.get((key, q.shape[0], C.shape[0]))
         if guess is None:  # same key and sizes: the row indices still apply
@@ -420,8 +430,7 @@ class QPBackend:
         upper: np.ndarray,
         key: object = None,
         feasible_start: bool = False,
-        factor: np.ndarray | None = None,
-        x_free: np.ndarray | None = None,
+        hot_start: bool = True,
     ) -> np.ndarray:
         r"""Solve the QP with two-sided rows :math:`l \le C x \le u`.
 
@@ -435,14 +444,13 @@ class QPBackend:
             feasible_start: x = 0 satisfies every row (a lower level of a
                 hierarchy): if every solver fails, the primal active-set method
                 solves from there (every iterate feasible).
-            factor: Lower Cholesky factor of P, with ``x_free`` = :math:`-P^{-1}q`:
-                the hot start then uses :func:`kkt_point_factored`.
-            x_free: The unconstrained optimum (with ``factor``).
+            hot_start: Try the last active set first (False when the caller
+                has just tried it with :meth:`hot_start`).
 
         Raises:
             QPBackendError: if the solver finds no (finite, feasible) solution.
         """
-        z = self.hot_start(P, q, C, lower, upper, key, factor, x_free)
+        z = self.hot_start(P, q, C, lower, upper, key) if hot_start else None
         if z is not None:
             return z
         duals = None

@@ -251,6 +251,18 @@ class FrameTask(Task):
             raise TaskDefinitionError(f"{self.name}: no target set (call set_target)")
         return self.target
 
+    def _target_parts(self, target: pin.SE3) -> tuple[pin.SE3, np.ndarray, np.ndarray]:
+        """(target, R_d, p_d), read from the SE3 once per target."""
+        parts = self._target_arrays
+        if parts is None or parts[0] is not target:
+            parts = self._target_arrays = (target, target.rotation, target.translation)
+        return parts
+
+    def _world_position_error(self, state: RobotState) -> np.ndarray:
+        """:math:`p - p_d` in world axes [m], shape (3,)."""
+        p_d = self._target_parts(self._require_target())[2]
+        return state.frame_pose_matrix(self.frame_index)[:3, 3] - p_d
+
     # ------------------------------------------------------------ full 6-D terms
     def _terms(self, state: RobotState, rotation: bool = True) -> _FrameTerms:
         r"""Pose, errors and :math:`J_{l/r}^{-1}` at ``state``, once per state.
@@ -261,9 +273,7 @@ class FrameTask(Task):
         terms = self._memo
         if terms is None or terms.state is not state or terms.target is not target:
             H = state.frame_pose_matrix(self.frame_index)
-            if self._target_arrays is None or self._target_arrays[0] is not target:
-                self._target_arrays = (target, target.rotation, target.translation)
-            _, R_d, p_d = self._target_arrays
+            _, R_d, p_d = self._target_parts(target)
             R = H[:3, :3]
             e_p = H[:3, 3] - p_d
             if self.local:
@@ -296,22 +306,13 @@ class FrameTask(Task):
         if not self._all_position or self.local:
             return super().compute_desired_velocity(state)
         # world position rows (the common case): the same terms, fewer calls
-        target = self._require_target()
-        arrays = self._target_arrays
-        if arrays is None or arrays[0] is not target:
-            arrays = self._target_arrays = (target, target.rotation, target.translation)
-        e_p = state.frame_pose_matrix(self.frame_index)[:3, 3] - arrays[2]
-        return self.target_velocity[:3] - self.gain * e_p
+        return self.target_velocity[:3] - self.gain * self._world_position_error(state)
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`\ddot\xi_{ref} - K_p e - K_d \dot e` [m/s², rad/s²], shape (k,)."""
         if not self._all_position or self.local:
             return super().compute_desired_acceleration(state)
-        target = self._require_target()
-        arrays = self._target_arrays
-        if arrays is None or arrays[0] is not target:
-            arrays = self._target_arrays = (target, target.rotation, target.translation)
-        e_p = state.frame_pose_matrix(self.frame_index)[:3, 3] - arrays[2]
+        e_p = self._world_position_error(state)
         J = state.frame_jacobian_u(self.frame_index)
         e_dot = J[:3].dot(state.u) - self.target_velocity[:3]
         return self.target_acceleration[:3] - self.kp * e_p - self.kd * e_dot
