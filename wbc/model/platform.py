@@ -143,6 +143,7 @@ class Platform:
         self._J2 = self._radius * np.cos(self._gamma)  # (N,) [m]
         self.delta_mob, self.delta_st = self._classify()
         self._setup_mobility_basis()
+        self._setup_flat_maps()
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -282,6 +283,198 @@ class Platform:
             self._sigma_scale = distance
             self._skid_a = list(self.skid_index).index(self._row_a)
             self._skid_b = list(self.skid_index).index(self._row_b)
+
+    # ------------------------------------------------------------------ fast S
+    def _setup_flat_maps(self) -> None:
+        """Python-float constants of :meth:`flat_rate_maps` (no numpy per tick)."""
+        n = self.n_wheels
+        steer_of = [-1] * n
+        for k, i in enumerate(self.steered_index.tolist()):
+            steer_of[i] = k
+        self._flat_steered = [
+            (float(self._alpha[i]), float(self._beta0[i]))
+            for i in self.steered_index.tolist()
+        ]
+        rows0 = self.constraint_rows(np.zeros(self.n_steered))
+        self._flat_wheels = [
+            (
+                steer_of[i],
+                float(self._ell[i]),
+                float(self._J2[i]),
+                tuple(rows0.J1[i].tolist()) if steer_of[i] < 0 else None,
+            )
+            for i in range(n)
+        ]
+        self._flat_castors = [
+            (steer_of[i], float(self._ell[i]), float(self._offset[i]))
+            for i in self.off_centered_index.tolist()
+        ]
+        kind = self.type
+        self._flat_sigma: tuple[tuple[float, ...], ...] | None = None
+        self._flat_b: tuple[int, float, tuple[float, float, float]] | None = None
+        self._flat_pair: tuple[tuple[int, float, tuple[float, ...]], ...] | None = None
+        self._flat_identity = kind == (3, 0)  # J1 Sigma = J1 exactly
+        if kind in ((3, 0), (2, 0)):
+            sigma = np.eye(3) if kind == (3, 0) else self._sigma_constant
+            self._flat_sigma = tuple(tuple(c) for c in sigma.T.tolist())  # columns
+        elif kind == (2, 1):
+            b = int(self.centered_index[0])
+            px, py = self._centres[b].tolist()
+            self._flat_b = (
+                self._b_in_steered,
+                float(self._alpha[b] + self._beta0[b]),
+                (py, -px, 1.0),
+            )
+        else:
+            skid = self.skid_index.tolist()
+            self._flat_pair = tuple(
+                (
+                    steer_of[i],
+                    float(self._ell[i]),
+                    tuple(rows0.C1[skid.index(i)].tolist()),
+                )
+                for i in (self._row_a, self._row_b)
+            )
+
+    def flat_rate_maps(
+        self, steering: Sequence[float], rates: Sequence[float] | None = None
+    ) -> tuple[list[float], list[float] | None]:
+        r"""Σ, spin map and castor map of :meth:`wheel_rate_maps`, flattened.
+
+        Eq. (9)–(11) in scalar math (a few µs, no numpy call): the entries of
+        Σ (3, δ_mob), :math:`-J_2^{-1}J_1\Sigma` (N, δ_mob) and
+        :math:`-C_{2oc}^{-1}C_{1oc}\Sigma` (N_oc, δ_mob), each row-major,
+        concatenated. With ``rates`` (:math:`\dot\beta` of the steering
+        joints [rad/s]) it also returns their time derivatives, in the same
+        order: the entries of Ṡ (eq. 13 differentiated,
+        :math:`\sum_k \partial S/\partial\beta_k\,\dot\beta_k`), exact.
+
+        Args:
+            steering: Steering-joint angles [rad], length N_st (floats).
+            rates: Steering-joint rates [rad/s], length N_st, or None.
+
+        Returns:
+            ``(values, derivatives)``; ``derivatives`` is None without rates.
+        """
+        sin, cos = math.sin, math.cos
+        trig = []  # per steering joint: cos psi, sin psi, cos beta, sin beta
+        for k, (alpha, beta0) in enumerate(self._flat_steered):
+            beta = beta0 + steering[k]
+            psi = alpha + beta
+            trig.append((cos(psi), sin(psi), cos(beta), sin(beta)))
+        cols, dcols = self._sigma_columns(steering, trig, rates)
+        identity = self._flat_identity
+        values = [col[r] for r in range(3) for col in cols]  # Sigma, row-major
+        derive = rates is not None
+        if not derive:
+            dvalues = []
+        elif dcols is None:
+            dvalues = [0.0] * len(values)
+        else:
+            dvalues = [dcol[r] for r in range(3) for dcol in dcols]
+        append, dappend = values.append, dvalues.append
+        for k, ell, J2, j1 in self._flat_wheels:  # spin map: -J1 Sigma / J2
+            if j1 is None:
+                c, s, cb, sb = trig[k]
+                x, y, z = -s, c, ell * cb
+            else:
+                x, y, z = j1
+            if identity:
+                values += (-x / J2, -y / J2, -z / J2)
+            else:
+                for col in cols:
+                    append(-(x * col[0] + y * col[1] + z * col[2]) / J2)
+            if derive:
+                if j1 is None:
+                    rho = rates[k]  # type: ignore[index]
+                    dx, dy, dz = -rho * c, -rho * s, -rho * (ell * sb)
+                else:
+                    dx = dy = dz = 0.0
+                if dcols is None:
+                    for col in cols:
+                        dappend(-(dx * col[0] + dy * col[1] + dz * col[2]) / J2)
+                else:
+                    for col, dcol in zip(cols, dcols, strict=True):
+                        dappend(
+                            -(
+                                (dx * col[0] + dy * col[1] + dz * col[2])
+                                + (x * dcol[0] + y * dcol[1] + z * dcol[2])
+                            )
+                            / J2
+                        )
+        for k, ell, d in self._flat_castors:  # castor map: -C1oc Sigma / C2oc
+            c, s, cb, sb = trig[k]
+            x, y, z = c, s, d + ell * sb
+            if identity:
+                values += (-x / d, -y / d, -z / d)
+            else:
+                for col in cols:
+                    append(-(x * col[0] + y * col[1] + z * col[2]) / d)
+            if derive:
+                rho = rates[k]  # type: ignore[index]
+                dx, dy, dz = -rho * s, rho * c, rho * (ell * cb)
+                if dcols is None:
+                    for col in cols:
+                        dappend(-(dx * col[0] + dy * col[1] + dz * col[2]) / d)
+                else:
+                    for col, dcol in zip(cols, dcols, strict=True):
+                        dappend(
+                            -(
+                                (dx * col[0] + dy * col[1] + dz * col[2])
+                                + (x * dcol[0] + y * dcol[1] + z * dcol[2])
+                            )
+                            / d
+                        )
+        return values, (dvalues if derive else None)
+
+    def _sigma_columns(
+        self,
+        steering: Sequence[float],
+        trig: list[tuple[float, float, float, float]],
+        rates: Sequence[float] | None,
+    ) -> tuple[tuple[tuple[float, ...], ...], tuple[tuple[float, ...], ...] | None]:
+        r"""Columns of Σ (eq. 9) and of :math:`\dot\Sigma` (None if Σ is constant)."""
+        if self._flat_sigma is not None:
+            return self._flat_sigma, None
+        if (
+            self._flat_b is not None
+        ):  # (2,1): (sin psi_b, -cos psi_b, 0), (p_y, -p_x, 1)
+            k, psi0, col1 = self._flat_b
+            psi_b = psi0 + steering[k]
+            s, c = math.sin(psi_b), math.cos(psi_b)
+            cols = ((s, -c, 0.0), col1)
+            if rates is None:
+                return cols, None
+            rho = rates[k]
+            return cols, ((rho * c, rho * s, 0.0), (0.0, 0.0, 0.0))
+        # (1,1), (1,2): (c_a x c_b) / scale
+        rows = []
+        for k, ell, constant in self._flat_pair:  # type: ignore[union-attr]
+            if k < 0:
+                rows.append((constant, (0.0, 0.0, 0.0)))
+                continue
+            c, s, cb, sb = trig[k]
+            if rates is None:
+                rows.append(((c, s, ell * sb), (0.0, 0.0, 0.0)))
+            else:
+                rho = rates[k]
+                rows.append(((c, s, ell * sb), (-rho * s, rho * c, rho * (ell * cb))))
+        (a0, a1, a2), (da0, da1, da2) = rows[0]
+        (b0, b1, b2), (db0, db1, db2) = rows[1]
+        scale = self._sigma_scale
+        col = (
+            (a1 * b2 - a2 * b1) / scale,
+            (a2 * b0 - a0 * b2) / scale,
+            (a0 * b1 - a1 * b0) / scale,
+        )
+        if rates is None:
+            return (col,), None
+        dcol = (
+            ((da1 * b2 + a1 * db2) - (da2 * b1 + a2 * db1)) / scale,
+            ((da2 * b0 + a2 * db0) - (da0 * b2 + a0 * db2)) / scale,
+            ((da0 * b1 + a0 * db1) - (da1 * b0 + a1 * db0)) / scale,
+        )
+        return (col,), (dcol,)
 
     # ------------------------------------------------------------------ type
     def _generic_rank(self, rows_of: str) -> int:

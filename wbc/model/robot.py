@@ -29,8 +29,6 @@ from wbc.exceptions import FrameNotFound, JointNotFound, ModelDefinitionError
 from wbc.model.builder import ROOT_JOINT
 from wbc.model.platform import Platform
 
-_COMPLEX_STEP = 1e-20
-
 
 class _AngleReader:
     """Joint positions from q for joints with nq = 1 (q) or nq = 2 (cos, sin).
@@ -178,6 +176,10 @@ class MobileManipulator:
         self._flat_platform = flat(self.idx_v_platform)
         self._flat_spin = flat(self.idx_v_spin)
         self._flat_castor = flat(self._steer_oc_v)
+        # Sigma, spin map, castor map: the order of Platform.flat_rate_maps
+        self._flat_maps = np.concatenate(
+            [self._flat_platform, self._flat_spin, self._flat_castor]
+        ).astype(np.intp)
         self._S_constant: np.ndarray | None = None
         self._motor_rate_map_constant: np.ndarray | None = None
         self._zero_velocity = np.zeros(self.nv)  # S_dot u when S is constant
@@ -362,13 +364,9 @@ class MobileManipulator:
 
     # ------------------------------------------------------------ S, D
     def _fill_S(self, steering: np.ndarray) -> np.ndarray:
-        S = self._S_template.astype(np.result_type(steering, float))
-        Sigma, spin_map, castor_map = self.platform.wheel_rate_maps(steering)
-        flat = S.reshape(-1)
-        flat[self._flat_platform] = Sigma.ravel()
-        flat[self._flat_spin] = spin_map.ravel()
-        if len(self._steer_oc_v):
-            flat[self._flat_castor] = castor_map.ravel()
+        S = self._S_template.copy()
+        values, _ = self.platform.flat_rate_maps(steering.tolist())
+        S.reshape(-1)[self._flat_maps] = values
         return S
 
     def S(self, q: np.ndarray) -> np.ndarray:
@@ -406,21 +404,25 @@ class MobileManipulator:
         r"""Time derivative of S along v = S(q) u, shape (nv, nu).
 
         S depends on q only through the steering angles, so
-        :math:`\dot S = \sum_k \partial S/\partial\beta_k\,\dot\beta_k`, computed by
-        a complex step (exact to rounding).
+        :math:`\dot S = \sum_k \partial S/\partial\beta_k\,\dot\beta_k`, in closed
+        form (:meth:`Platform.flat_rate_maps`).
 
         Args:
             q: Configuration, shape (nq,).
             u: Reduced velocity, shape (nu,).
             S: S(q) if already computed.
         """
+        S_dot = np.zeros((self.nv, self.nu))
         if self.platform.n_steered == 0:
-            return np.zeros((self.nv, self.nu))
+            return S_dot
         steering = self.steering_angles(q)
         S = self._fill_S(steering) if S is None else S
-        steering_rate = S[self.idx_v_steer] @ u
-        S_c = self._fill_S(steering + 1j * _COMPLEX_STEP * steering_rate)
-        return S_c.imag / _COMPLEX_STEP
+        steering_rate = S[self.idx_v_steer].dot(u)  # (N_st,) [rad/s]
+        _, derivatives = self.platform.flat_rate_maps(
+            steering.tolist(), steering_rate.tolist()
+        )
+        S_dot.reshape(-1)[self._flat_maps] = derivatives
+        return S_dot
 
     def D(self, q: np.ndarray) -> np.ndarray:
         """Rows of eq. (7): no slipping is D v = 0, shape (2N - N_s, nv)."""
