@@ -4,6 +4,12 @@
 raises: a non-finite state, a task that cannot be evaluated, or a solver
 failure gives the safe command of :mod:`wbc.controllers.safe_command` with
 ``ok=False`` and a message naming the cause.
+
+Such a fallback is logged at WARNING, rate-limited per controller and cause
+(the exception type and its message with numbers stripped): the first
+occurrence with its traceback, then one line every
+:data:`WARNING_EVERY` occurrences giving the count; the others at DEBUG.
+A long run thus logs each distinct cause a few times instead of once a tick.
 """
 
 from __future__ import annotations
@@ -11,6 +17,7 @@ from __future__ import annotations
 import abc
 import logging
 import math
+import re
 import time
 from collections.abc import Sequence
 
@@ -25,6 +32,14 @@ from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
 
 logger = logging.getLogger(__name__)
+
+WARNING_EVERY = 1000  # [occurrences] of one cause between two warnings
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
+def failure_cause(exc: BaseException) -> str:
+    """The cause of a failure, for counting: type and message, numbers as ``#``."""
+    return f"{type(exc).__name__}: {_NUMBER.sub('#', str(exc))}"[:200]
 
 
 def torque_weight_of(value: npt.ArrayLike | None) -> np.ndarray | None:
@@ -64,6 +79,7 @@ class Controller(abc.ABC):
                 f"level must be one of {LEVELS}, got {level!r}"
             )
         self.level: Level = level
+        self._failures: dict[str, int] = {}  # cause -> fallbacks (rate limit)
 
     def compute_command(
         self,
@@ -96,9 +112,7 @@ class Controller(abc.ABC):
                         f"non-finite command ({hint}); braking",
                     )
         except Exception as exc:  # never raise in the loop
-            logger.warning(
-                "controller fell back on the safe command: %s", exc, exc_info=True
-            )
+            self._log_failure(exc)
             culprits = self._non_finite_inputs(state, tasks, constraints, dt)
             cause = f"{type(exc).__name__}: {exc}"
             command, status = safe_command(
@@ -111,6 +125,26 @@ class Controller(abc.ABC):
             )
         status._with_solve_time(time.perf_counter() - start)  # its own, fresh one
         return command, status
+
+    def _log_failure(self, exc: BaseException) -> None:
+        """Log a fallback: first of its cause with traceback, then every Nth."""
+        failures = self.__dict__.setdefault("_failures", {})
+        cause = failure_cause(exc)
+        count = failures.get(cause, 0) + 1
+        failures[cause] = count
+        if count == 1:
+            logger.warning(
+                "controller fell back on the safe command: %s", exc, exc_info=True
+            )
+        elif count % WARNING_EVERY == 0:
+            logger.warning(
+                "controller fell back on the safe command %d times for: %s (last: %s)",
+                count,
+                cause,
+                exc,
+            )
+        else:
+            logger.debug("controller fell back on the safe command: %s", exc)
 
     def _check_inputs(self, state: RobotState, dt: float) -> str:
         try:
