@@ -30,6 +30,7 @@ import pinocchio as pin
 from wbc.model.robot_state import RobotState
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_strictly_lower: dict[int, np.ndarray] = {}  # nv -> mask below the diagonal
 
 
 @dataclass(frozen=True)
@@ -74,11 +75,15 @@ def reduced_dynamics(state: RobotState) -> ReducedDynamics:
     :math:`A\dot S u + C v + g` is one RNEA call with :math:`\ddot q = \dot S u`.
     """
     robot = state.robot
-    model, data = robot.model, state.data
+    model, data = robot.model, robot.data  # CRBA and RNEA need no kinematics
     A = pin.crba(model, data, state.q)
-    A = np.triu(A) + np.triu(A, 1).T  # pinocchio fills the upper triangle
+    nv = A.shape[0]
+    lower = _strictly_lower.get(nv)
+    if lower is None:
+        lower = _strictly_lower[nv] = np.tri(nv, nv, -1, dtype=bool)
+    A = np.where(lower, A.T, A)  # pinocchio fills the upper triangle
     S = state.S
-    bias = pin.rnea(model, data, state.q, state.v, state.S_dot @ state.u)  # (nv,)
+    bias = pin.rnea(model, data, state.q, state.v, state.drift_joint_acceleration)
     robot._owner = None  # rnea overwrote the kinematics of data
     A_bar = S.T @ A @ S
     A_bar = 0.5 * (A_bar + A_bar.T)
