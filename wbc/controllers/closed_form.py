@@ -90,7 +90,11 @@ Limits (``scale_task_term=True``, the default), in three stages:
    :class:`~wbc.constraints.MotorTorqueLimit` (the torque command is always
    within them; where eq. 26 asks for more, for example gravity alone above a
    rating, the status is ``ok=False`` and names the saturated constraint, and
-   the returned :math:`\dot u` is the one the clipped torques give). At
+   the returned :math:`\dot u` is the one the clipped torques give). If the
+   clipped torques break a motor velocity row, the torques are chosen within
+   the torque limits to keep those rows, or to break them by the least
+   amount the torques allow, nearest to the stage-2 :math:`\dot u`
+   (:func:`~wbc.controllers.safe_command.torques_within`). At
    velocity level stage 1 and 2 already keep every
    :class:`~wbc.constraints.MotorVelocityLimit`.
 
@@ -128,7 +132,7 @@ from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import fast_reduced_dynamics, weighted_inverse
 from wbc.controllers.least_squares import adaptive_damping
 from wbc.controllers.qp_backend import QPBackend, available_solvers
-from wbc.controllers.safe_command import BRAKING_TIME
+from wbc.controllers.safe_command import BRAKING_TIME, torques_within
 from wbc.exceptions import ControllerDefinitionError, QPBackendError
 from wbc.model.dynamics import ReducedDynamics, generalized_wrench_force
 from wbc.model.robot import MobileManipulator
@@ -825,7 +829,7 @@ class ClosedFormController(Controller):
             torque = torque_map[0] + torque_map[1] @ u_dot
             if self.scale_task_term:
                 u_dot, torque, clipped = self._clip_torque(
-                    constraints, dyn, metric, u_dot, torque
+                    state, dt, constraints, blocks, dyn, n_bar_c, u_dot, torque
                 )
                 saturated = clipped or saturated
             command = Command(
@@ -1172,22 +1176,34 @@ class ClosedFormController(Controller):
 
     def _clip_torque(
         self,
+        state: RobotState,
+        dt: float,
         constraints: Sequence[Constraint],
+        blocks: list[tuple[Constraint, Bounds]],
         dyn: ReducedDynamics,
-        metric: _Metric,
+        n_bar_c: np.ndarray,
         u_dot: np.ndarray,
         torque: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, str]:
-        r"""Stage 3: Γ clipped into the motor torque limits, and its :math:`\dot u`.
+        r"""Stage 3: Γ into the motor torque limits, and its :math:`\dot u`.
 
-        Returns ``(u_dot, torque, message)``; the message names the
-        saturated constraints ("" if none).
+        Γ is clipped; if the clipped torques break a motor velocity row
+        (:math:`M(u + \Delta t\,\dot u)` within the MotorVelocityLimit
+        bounds, held to the end of the tick) that the torques could keep, the
+        torques are :func:`~wbc.controllers.safe_command.torques_within` those
+        rows instead: the least largest excess of the rates the torque limits
+        allow (none if they can be kept), then the :math:`\dot u` nearest to
+        the stage-2 one in the metric :math:`\bar A` (the torque-space
+        distance of eq. 25). Returns ``(u_dot, torque, message)``; the message
+        names the saturated constraints ("" if none).
         """
         names, excess = [], 0.0
         clipped = torque
+        tau = np.full(torque.shape, np.inf)
         for c in constraints:
             if not isinstance(c, MotorTorqueLimit):
                 continue
+            tau = np.minimum(tau, c.torque_max)
             over = float((np.abs(clipped) - c.torque_max).max())
             if over > HOLD_TOLERANCE:
                 names.append(c.name)
@@ -1198,7 +1214,34 @@ class ClosedFormController(Controller):
         # A_bar u_dot + n_bar + f = M_bar Γ: the change of Γ, through A_bar^-1
         change = dyn.M_bar @ (clipped - torque)
         factor = lapack.dpotrf(dyn.A_bar, lower=1)[0]
+        wanted = u_dot
         u_dot = u_dot + lapack.dpotrs(factor, change, lower=1)[0]
+        lower = upper = None
+        for c, b in blocks:
+            if isinstance(c, MotorVelocityLimit) and b.variable == "u":
+                lower = b.lower if lower is None else np.maximum(lower, b.lower)
+                upper = b.upper if upper is None else np.minimum(upper, b.upper)
+        if lower is not None and upper is not None and dt > 0.0:
+            rates = state.motor_rate_map @ (state.u + dt * u_dot)
+            if np.any(rates > upper + HOLD_TOLERANCE) or np.any(
+                rates < lower - HOLD_TOLERANCE
+            ):
+                try:
+                    found, found_u_dot = torques_within(
+                        state,
+                        dyn,
+                        n_bar_c,
+                        tau,
+                        (lower, np.maximum(upper, lower)),
+                        dt,
+                        clipped,
+                        dyn.A_bar,
+                        wanted,
+                    )
+                    if np.all(np.isfinite(found)) and np.all(np.isfinite(found_u_dot)):
+                        clipped, u_dot = found, found_u_dot
+                except (np.linalg.LinAlgError, ValueError):  # keep the clipped Γ
+                    pass
         listed = ", ".join(repr(n) for n in names)
         return (
             u_dot,
