@@ -160,10 +160,16 @@ class ConstraintRows:
     def violations(self, z: np.ndarray) -> dict[str, float]:
         """Constraint name -> largest excess of its rows at z."""
         out: dict[str, float] = {}
-        if not self.owners:
+        owners = self.owners
+        if not owners:
             return out
-        per_owner = np.maximum.reduceat(self.excess(z), self.starts[:-1]).tolist()
-        for owner, value in zip(self.owners, per_owner, strict=True):
+        Cz = self.C.dot(z)
+        excess = np.maximum(Cz - self.upper, self.lower - Cz)  # self.excess(z)
+        if len(owners) == 1:
+            per_owner = [float(excess.max())]  # the one block: reduceat's value
+        else:
+            per_owner = np.maximum.reduceat(excess, self.starts[:-1]).tolist()
+        for owner, value in zip(owners, per_owner, strict=True):
             name = owner.name
             previous = out.get(name)
             out[name] = value if previous is None or value > previous else previous
@@ -286,7 +292,7 @@ class Formulation:
             self._contact_force: np.ndarray | None = None
         else:
             self._setup_torque(state, tasks)
-        self.tasks = [self._task_rows(t) for t in tasks]
+        self.tasks = self._all_task_rows(tasks)
         self._blocks: list[tuple[Constraint, Bounds]] = []
         self.rows = self._constraint_rows(constraints)
         self._inequalities: list[InequalityRows] | None = None
@@ -318,22 +324,29 @@ class Formulation:
         The last item holds the first row of each task (``len(tasks) + 1``
         entries). Computed once per tick and read-only.
         """
-        if self._stacked is None:
+        stacked = self._stacked
+        if stacked is None:
             tasks = self.tasks
             starts = [0]
-            for rows in tasks:
-                starts.append(starts[-1] + rows.b.shape[0])
             if not tasks:
                 J, b, w = np.zeros((0, self.nu)), np.zeros(0), np.zeros(0)
             elif len(tasks) == 1:
                 J, b = tasks[0].jacobian, tasks[0].b
+                starts.append(b.shape[0])
                 w = self._stacked_weights()[0]
             else:
-                J = np.concatenate([t.jacobian for t in tasks])
-                b = np.concatenate([t.b for t in tasks])
+                jacobians, targets = [], []
+                total = 0
+                for rows in tasks:
+                    jacobians.append(rows.jacobian)
+                    targets.append(rows.b)
+                    total += rows.b.shape[0]
+                    starts.append(total)
+                J = np.concatenate(jacobians)
+                b = np.concatenate(targets)
                 w = self._stacked_weights()[0]
-            self._stacked = (J, b, w, starts)
-        return self._stacked
+            stacked = self._stacked = (J, b, w, starts)
+        return stacked
 
     @property
     def sqrt_weights(self) -> np.ndarray:
@@ -419,6 +432,24 @@ class Formulation:
         return M_star, N
 
     # ------------------------------------------------------------ rows
+    def _all_task_rows(self, tasks: Sequence[Task]) -> list[TaskRows]:
+        """:meth:`_task_rows` of every task, in one loop (the hot path)."""
+        state, nx = self.state, self.nx
+        velocity = self.level == "velocity"
+        out = []
+        for task in tasks:
+            J = task.compute_jacobian(state)  # (k, nu)
+            if type(J) is not np.ndarray or J.dtype != np.float64:
+                J = np.asarray(J, dtype=float)
+            if velocity:
+                b = task.compute_desired_velocity(state)
+            else:
+                b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+            if type(b) is not np.ndarray or b.dtype != np.float64:
+                b = np.asarray(b, dtype=float)
+            out.append(TaskRows(task, J, b, task.weight, nx))
+        return out
+
     def _task_rows(self, task: Task) -> TaskRows:
         state = self.state
         J = task.compute_jacobian(state)  # (k, nu)

@@ -225,7 +225,10 @@ class RobotState:
         key = (frame, local)
         J_bar = self._frame_jacobians_u.get(key)
         if J_bar is None:
-            J_bar = self.frame_jacobian(frame, local).dot(self.S)  # (6, nu)
+            J = self._frame_jacobians.get(key)
+            if J is None:
+                J = self.frame_jacobian(frame, local)
+            J_bar = J.dot(self.S)  # (6, nu)
             J_bar.setflags(write=False)
             self._frame_jacobians_u[key] = J_bar
         return J_bar

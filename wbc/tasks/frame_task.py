@@ -306,7 +306,12 @@ class FrameTask(Task):
         if not self._all_position or self.local:
             return super().compute_desired_velocity(state)
         # world position rows (the common case): the same terms, fewer calls
-        return self.target_velocity[:3] - self.gain * self._world_position_error(state)
+        target = self.target
+        parts = self._target_arrays
+        if parts is None or parts[0] is not target:
+            parts = self._target_parts(self._require_target())
+        H = state.frame_pose_matrix(self.frame_index)
+        return self.target_velocity[:3] - self.gain * (H[:3, 3] - parts[2])
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`\ddot\xi_{ref} - K_p e - K_d \dot e` [m/s², rad/s²], shape (k,)."""

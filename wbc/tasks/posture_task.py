@@ -75,6 +75,8 @@ class PostureTask(Task):
         self._u_columns = robot.idx_u_arm[self._index]  # the entries of u it reads
         self._jacobian[np.arange(len(self._index)), self._u_columns] = 1.0
         self._jacobian.setflags(write=False)
+        # every arm joint in order: read q_m without a fancy-index copy
+        self._all_joints = self._index.tolist() == list(range(robot.n_arm))
         super().__init__(len(self._index), weight, gain, priority, name, kp, kd)
         self.target = np.zeros(self.dimension)
         self.set_target(
@@ -118,7 +120,8 @@ class PostureTask(Task):
 
     def compute_error(self, state: RobotState) -> np.ndarray:
         """:math:`q_m - q_{m,d}` [rad or m] (wrapped for continuous joints), (k,)."""
-        e = state.arm_positions[self._index] - self.target
+        q_m = state.arm_positions
+        e = (q_m if self._all_joints else q_m[self._index]) - self.target
         if not self._any_continuous:
             return e
         return np.where(self._continuous, wrap_angle(e), e)
