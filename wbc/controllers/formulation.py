@@ -237,13 +237,14 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     """
     robot = state.robot
     terms = _robot_terms(robot)
-    model, data = robot.model, terms.data
-    A = pin.crba(model, data, state.q)  # upper triangle
+    model, data, q = robot.model, terms.data, state.q
+    A = pin.crba(model, data, q)  # upper triangle
     A = np.where(terms.strictly_lower, A.T, A)  # symmetric
     S = state.S
-    bias = pin.rnea(model, data, state.q, state.v, state.drift_joint_acceleration)
+    bias = pin.rnea(model, data, q, state.v, state.drift_joint_acceleration)
     A_bar = S.T.dot(A.dot(S))
-    A_bar = 0.5 * (A_bar + A_bar.T)
+    A_bar += A_bar.T  # numpy buffers the overlapping operand: A_bar + A_bar.T
+    A_bar *= 0.5
     return ReducedDynamics(
         A=A, A_bar=A_bar, n_bar=S.T.dot(bias), M_bar=state.motor_rate_map.T
     )
@@ -391,7 +392,12 @@ class Formulation:
         robot = state.robot
         dyn = fast_reduced_dynamics(state)
         self.dynamics = dyn
-        self.wrenches = tuple(w for t in tasks for w in t.external_wrenches(state))
+        wrenches: list[ExternalWrench] = []
+        for task in tasks:
+            found = task.external_wrenches(state)
+            if found:
+                wrenches.extend(found)
+        self.wrenches = tuple(wrenches)
         self._contact_force = None
         if self.wrenches:
             self._contact_force = state.S.T @ generalized_wrench_force(
