@@ -16,7 +16,10 @@ simulator), ticks with ``ok=False`` and their causes. One table is printed;
 the exit code is 1 if any excess, crossing, NaN or exception was seen.
 
 Usage: ``python benchmarks/soak.py --ticks 100000 [--presets tiago,pr2]
-[--controllers closed_form/velocity,hierarchical_qp/torque] [--seed 42]``.
+[--controllers closed_form/velocity,hierarchical_qp/torque] [--seed 42]
+[--digest]``. A run depends on its seed only: the same seed gives the same
+table (ms/tick aside) and, with ``--digest``, the same SHA-1 of every command
+in any process, whatever ``PYTHONHASHSEED`` or the heap layout.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import collections  # noqa: E402
+import hashlib  # noqa: E402
 import logging  # noqa: E402
 import math  # noqa: E402
 import re  # noqa: E402
@@ -110,6 +114,8 @@ class SoakResult:
         causes: Cause (message without numbers) -> ticks.
         switches: Mode switches.
         seconds: Wall time of the run [s].
+        digest: SHA-1 of every command and state of the run (bit for bit):
+            two runs with the same seed must give the same digest.
     """
 
     preset: str
@@ -126,6 +132,7 @@ class SoakResult:
     causes: collections.Counter[str] = field(default_factory=collections.Counter)
     switches: int = 0
     seconds: float = 0.0
+    digest: str = ""
 
     @property
     def failed(self) -> bool:
@@ -346,6 +353,7 @@ def soak(
     next_switch = 0
     constraints: list[Constraint] = []
     start = time.perf_counter()
+    digest = hashlib.sha1()
     for tick in range(ticks):
         state = RobotState(robot, q, u)
         if tick == next_switch:
@@ -371,6 +379,9 @@ def soak(
             result.non_finite += 1
             u = np.zeros(robot.nu)
             continue
+        digest.update(command.u.tobytes())
+        if command.torque is not None:
+            digest.update(command.torque.tobytes())
         excess = _excess(robot, state, command)
         result.worst_excess = max(result.worst_excess, excess)
         if excess > LIMIT_TOLERANCE:
@@ -400,6 +411,8 @@ def soak(
             result.joint_crossings += 1
             result.silent += status.ok and excess <= LIMIT_TOLERANCE
     result.seconds = time.perf_counter() - start
+    digest.update(q.tobytes() + u.tobytes())
+    result.digest = digest.hexdigest()
     return result
 
 
@@ -447,6 +460,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--controllers", default=None, help="comma-separated name[/level]"
     )
     parser.add_argument("--seed", type=int, default=42)
+    parser.add_argument(
+        "--digest",
+        action="store_true",
+        help="also print a SHA-1 of each run's commands (reproducibility check)",
+    )
     args = parser.parse_args(argv)
     presets = args.presets.split(",") if args.presets else wbc.robots.names()
     unknown = [p for p in presets if p not in PRESETS]
@@ -458,6 +476,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name, level in _runs(args.controllers):
             results.append(soak(preset, name, level, int(args.ticks), args.seed))
     print(table(results))
+    if args.digest:
+        for r in results:
+            print(f"digest {r.preset} {r.controller}/{r.level}: {r.digest}")
     failed = [r for r in results if r.failed]
     total = sum(r.ticks for r in results)
     print(

@@ -50,3 +50,60 @@ def test_soak_runs_every_controller_without_a_silent_fault(preset, capsys):
         else:
             strict_failed |= bool(excess or crossings)
     assert code == (1 if strict_failed else 0)
+
+
+# long enough for the old code (proxqp's raw points passed on) to diverge
+DETERMINISM_TICKS = 3000
+DETERMINISM_RUNS = "weighted_qp/torque"
+# a different heap layout in the second process (proxqp's rounding depends on it)
+SHIFTED = (
+    "import runpy, sys, numpy; "
+    "_heap = [numpy.empty(k) for k in range(3, 11)]; "
+    "sys.argv = [{script!r}] + sys.argv[1:]; "
+    "runpy.run_path({script!r}, run_name='__main__')"
+)
+
+
+def _table_without_timing(out: str) -> list[list[str]]:
+    rows = []
+    for line in out.splitlines():
+        if line.startswith("| ") and not line.startswith("| preset"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            rows.append(cells[:11] + cells[12:])  # ms/tick dropped
+        elif line.startswith("digest "):
+            rows.append([line])
+    return rows
+
+
+def test_the_same_seed_gives_the_same_run_in_another_process():
+    """Two processes, different PYTHONHASHSEED and heap: identical tables, digests."""
+    import os
+    import subprocess
+
+    args = [
+        "--ticks",
+        str(DETERMINISM_TICKS),
+        "--presets",
+        "trike_panda",
+        "--controllers",
+        DETERMINISM_RUNS,
+        "--digest",
+    ]
+    commands = [
+        [sys.executable, str(SCRIPT), *args],
+        [sys.executable, "-c", SHIFTED.format(script=str(SCRIPT)), *args],
+    ]
+    processes = [
+        subprocess.Popen(
+            command,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            env={**os.environ, "PYTHONHASHSEED": str(seed)},
+        )
+        for seed, command in zip((1, 2), commands, strict=True)
+    ]
+    outs = [p.communicate(timeout=600)[0] for p in processes]
+    tables = [_table_without_timing(out) for out in outs]
+    assert len(tables[0]) == 2, outs[0]  # a row and its digest
+    assert tables[0] == tables[1]

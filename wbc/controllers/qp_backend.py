@@ -230,6 +230,26 @@ def kkt_point_factored(
 
 
 _FACTOR_RATIO = 1e-4  # Cholesky diagonal ratio ~ sqrt(PIVOT_RATIO): near-singular
+INDEPENDENCE_TOLERANCE = 1e-9  # a unit row this close to the span of others: dependent
+EXACT_OPTIONS: dict[str, Any] = {"primal_tol": 1e-12}  # daqp, when refining fails
+
+
+def independent_rows(C: np.ndarray, tol: float = INDEPENDENCE_TOLERANCE) -> np.ndarray:
+    """Indices of a maximal independent subset of the unit rows C, greedily in order.
+
+    A row is kept if its distance to the span of the rows kept before it
+    exceeds ``tol`` (Gram–Schmidt, twice for orthogonality).
+    """
+    basis = np.zeros((0, C.shape[1]))
+    keep = []
+    for i, row in enumerate(C):
+        r = row - basis.T.dot(basis.dot(row))
+        r = r - basis.T.dot(basis.dot(r))
+        length = float(np.sqrt(r.dot(r)))
+        if length > tol:
+            basis = np.vstack([basis, r / length])
+            keep.append(i)
+    return np.array(keep, dtype=int)
 
 
 def polish(
@@ -382,6 +402,9 @@ class QPBackend:
                 break
             else:
                 raise
+        # the exact KKT point of its active set: independent of the solver's
+        # rounding (the caller may derive bounds from x, as the relaxation)
+        self._refine(P, q, G, np.full(h.shape, -np.inf), h, key, x)
         self._warm[key] = x
         return x
 
@@ -489,43 +512,112 @@ class QPBackend:
         """Replace z by the exact KKT point of its active set, kept for next time.
 
         The active set is read off the solver's multipliers when given (rows
-        with a nonzero one: at most n independent rows even at a degenerate
-        vertex), else (or if that fails) off the rows within 1e-7 of a bound.
-        If neither gives a KKT point, :func:`polish` refines z.
+        with a nonzero one), else (or if that fails) off the rows within 1e-7
+        of a bound. At a degenerate vertex these rows are dependent (e.g. a
+        velocity and an acceleration bound of the same motor, both reached;
+        proxqp splits the multiplier between them) and their KKT matrix is
+        singular: the guess is then cut to a maximal independent subset
+        (:func:`independent_rows`, strongest multiplier first), which has
+        the same KKT point. If no guess gives a KKT point, the dual
+        active-set solver daqp solves the QP from scratch, and only if that
+        fails too, :func:`polish` refines z.
+
+        The result then depends on the problem only, not on the rounding of
+        the iterative solver (proxqp's varies with the heap layout, so a run
+        would not repeat bit for bit in another process).
         """
+        n = q.shape[0]
         guesses = []
+        order: np.ndarray | None = None
         if duals is not None and duals.shape == upper.shape:
             strong = np.abs(duals) > 1e-8 * (1.0 + np.abs(duals).max(initial=0.0))
             guesses.append((strong & (duals > 0.0), strong & (duals < 0.0)))
+            order = np.argsort(-np.abs(duals), kind="stable")
         value = C.dot(z)
         with np.errstate(invalid="ignore"):  # inf - inf: never at that bound
             at_upper = value >= upper - 1e-7 * (1.0 + np.abs(upper))
             at_lower = value <= lower + 1e-7 * (1.0 + np.abs(lower))
         guesses.append((at_upper, at_lower & ~at_upper))
         tried: list[np.ndarray] = []
+        norms: np.ndarray | None = None
         for at_upper, at_lower in guesses:
             active = np.flatnonzero(at_upper | at_lower)
-            if active.shape[0] > z.shape[0] or any(
-                np.array_equal(active, other) for other in tried
-            ):
-                continue
-            tried.append(active)
-            guess = (active, at_upper[active])
-            exact = kkt_point(P, q, C, lower, upper, *guess)
-            if exact is not None:
-                self._active_sets[(key, q.shape[0], C.shape[0])] = guess
-                z[:] = exact
-                self._warm[key] = z
-                return
-        self._active_sets.pop((key, q.shape[0], C.shape[0]), None)
-        if C.shape[0]:  # degenerate: a few active-set steps (lstsq) instead
-            up, low = np.isfinite(upper), np.isfinite(lower)
-            G = np.concatenate([C[up], -C[low]])
-            h = np.concatenate([upper[up], -lower[low]])
-            norms = np.sqrt(np.einsum("ij,ij->i", G, G))
-            norms[norms <= 1e-12] = 1.0
-            z[:] = polish(P, q, G / norms[:, None], h / norms, z)
-            self._warm[key] = z
+            candidates = [active]
+            if active.shape[0] > 1:
+                if norms is None:
+                    norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+                    norms[norms <= 1e-12] = 1.0
+                ranked = active if order is None else order[np.isin(order, active)]
+                candidates.append(independent_rows(C[ranked] / norms[ranked, None]))
+                candidates[-1] = np.sort(ranked[candidates[-1]])
+            for rows in candidates:
+                if rows.shape[0] > n or any(
+                    np.array_equal(rows, other) for other in tried
+                ):
+                    continue
+                tried.append(rows)
+                guess = (rows, at_upper[rows])
+                exact = kkt_point(P, q, C, lower, upper, *guess)
+                if exact is not None:
+                    self._active_sets[(key, n, C.shape[0])] = guess
+                    z[:] = exact
+                    self._warm[key] = z
+                    return
+        self._active_sets.pop((key, n, C.shape[0]), None)
+        if not C.shape[0]:
+            return
+        up, low = np.flatnonzero(np.isfinite(upper)), np.flatnonzero(np.isfinite(lower))
+        G = np.concatenate([C[up], -C[low]])
+        h = np.concatenate([upper[up], -lower[low]])
+        row_norms = np.sqrt(np.einsum("ij,ij->i", G, G))
+        row_norms[row_norms <= 1e-12] = 1.0
+        G, h = G / row_norms[:, None], h / row_norms
+        solved = self._exact_solution(P, q, G, h)
+        if solved is not None and _within(
+            C.dot(solved[0]), lower, upper, KKT_TOLERANCE
+        ):
+            x, mu = solved
+            z[:] = x
+            # its active set (rows with a positive multiplier) for the hot start
+            rows = np.concatenate([up, low])
+            side = np.concatenate(
+                [np.ones(up.shape[0], bool), np.zeros(low.shape[0], bool)]
+            )
+            strong = mu > 1e-9 * (1.0 + np.abs(mu).max(initial=0.0))
+            active, upper_side = rows[strong], side[strong]
+            order = np.argsort(active, kind="stable")
+            guess = (active[order], upper_side[order])
+            if np.unique(guess[0]).shape[0] == guess[0].shape[0]:
+                exact = kkt_point(P, q, C, lower, upper, *guess)
+                if exact is not None:
+                    self._active_sets[(key, n, C.shape[0])] = guess
+                    z[:] = exact
+        else:  # degenerate: a few active-set steps (lstsq) instead
+            z[:] = polish(P, q, G, h, z)
+        self._warm[key] = z
+
+    def _exact_solution(
+        self, P: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The QP (unit rows G x <= h) by daqp: (x, multipliers), or None."""
+        if "daqp" not in qpsolvers.available_solvers:
+            return None
+        problem = qpsolvers.Problem(P, q, G, h)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                solution = qpsolvers.solve_problem(
+                    problem, solver="daqp", **EXACT_OPTIONS
+                )
+        except Exception:  # a solver crash: polish instead
+            return None
+        if not solution.found or solution.x is None or solution.z is None:
+            return None
+        x = np.asarray(solution.x, dtype=float)
+        mu = np.asarray(solution.z, dtype=float)
+        if x.shape != q.shape or mu.shape != h.shape or not np.isfinite(x).all():
+            return None
+        return x, mu
 
     def _solve_proxqp_bounds(
         self,
