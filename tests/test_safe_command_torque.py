@@ -111,3 +111,47 @@ def test_bad_tick_length_still_gives_a_consistent_brake(robot, rng, dt):
     assert not status.ok and command.is_finite()
     assert np.all(np.abs(command.torque) <= limit.torque_max + 1e-12)
     np.testing.assert_allclose(command.u, state.u)  # no time passes
+
+
+@pytest.mark.parametrize("preset", ["trike_panda", "twin_steer_ur5"])
+def test_closed_loop_from_over_the_rating_recovers_and_keeps_the_rates(preset):
+    """Weighted QP at torque level, started 3 times over a rating: the rows
+    that may not be relaxed have no common point, the brake takes over; every
+    command is what the dynamics do, the excess never grows, and once back
+    within the ratings the rates stay there (1e-7) for the rest of the run."""
+    import pinocchio as pin
+
+    import wbc.robots
+    from wbc.constraints import JointPositionLimit
+    from wbc.controllers import WeightedQPController
+    from wbc.robots.presets import home_configuration
+    from wbc.tasks import PostureTask
+
+    robot = wbc.robots.load(preset)
+    rng = np.random.default_rng(3)
+    q = home_configuration(robot, preset)
+    u = rng.normal(size=robot.nu)
+    state = RobotState(robot, q, u)
+    ratio = np.abs(state.motor_rate_map @ u) / robot.motor_velocity_limit
+    u = 3.0 * u / ratio.max()
+    limits = [
+        MotorVelocityLimit(robot),
+        JointPositionLimit(robot, gain=10.0),
+        MotorTorqueLimit(robot),
+    ]
+    controller = WeightedQPController(level="torque")
+    tasks = [PostureTask(robot, gain=1.0)]
+    excess, braked = [], 0
+    for _ in range(200):
+        state = RobotState(robot, q, u)
+        command, status = controller.compute_command(state, tasks, limits, DT)
+        braked += not status.ok
+        check_consistent(state, command, robot.motor_torque_limit)
+        excess.append(max(rate_excess(state, command.u), 0.0))
+        u = command.u
+        q = pin.integrate(robot.model, q, state.S @ u * DT)
+    assert braked >= 1 and excess[0] > 1e-7  # the case is the one we want
+    back = next(k for k, e in enumerate(excess) if e <= 1e-7)
+    assert back <= 100
+    assert np.all(np.diff(excess[: back + 1]) <= 1e-9)
+    assert max(excess[back:]) <= 1e-7
