@@ -70,6 +70,20 @@ class MotorVelocityLimit(Constraint):
         tightened by :math:`|\delta|`, so the rates stay within the ratings
         both now and after the tick (a torque-level controller could not
         bring a motor that drifted past its rating back in one tick).
+
+        Decision (torque level): when a rate is past its bound by more than
+        the torques can take back in one tick, these rows and the torque
+        limits have no common point. The bound is not moved (a physical
+        limit, and the same rows serve the velocity level, where they always
+        hold at u = 0); the controller brakes, and the torque-level brake
+        (:func:`wbc.controllers.safe_command.torque_brake`) breaks the rows by
+        the least amount the torque limits allow, so the excess never grows
+        and the state comes back within the ratings as fast as the torques
+        can. Known limit of the tightening: :math:`\delta` is linear about
+        the current u, so a command that reverses a steering rate near a
+        steering singularity (the wheel rates then change by several rad/s
+        per 0.01 rad of steering), or a castor that swivels fast, leaves the
+        state past a rating after the tick.
         """
         M = state.motor_rate_map
         if state.robot.platform.n_steered == 0 or not dt > 0.0:  # M constant
