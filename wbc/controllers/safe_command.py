@@ -63,7 +63,8 @@ def _solve_from(
     """
     if not _BACKEND:
         solvers = available_solvers()
-        _BACKEND.append(QPBackend("daqp" if "daqp" in solvers else solvers[0]))
+        solver = "daqp" if "daqp" in solvers else solvers[0]
+        _BACKEND.append(QPBackend(solver, fallback=False))
 
     def cost(x: np.ndarray) -> float:
         return float(0.5 * x @ P @ x + q @ x)
@@ -209,6 +210,12 @@ def torques_within(
     H[:nu, :nu] = P_u
     H[nu:, nu:] = np.eye(n_null) / tau_mean**2
     H += 1e-10 * (np.trace(H) / nz + 1e-300) * np.eye(nz)
+
+    # the target itself when the torques and the bounds allow it (no QP)
+    z_free = np.concatenate([u_dot_target, np.zeros(n_null)])
+    if excess(z_free) == 0.0 and np.all(G_tau @ z_free <= h_tau):
+        torque = np.clip(offset + T @ z_free, -tau, tau)
+        return torque, dynamics(torque)
 
     # phase 1: the least largest excess t >= 0 (x = (z, t)), from the start
     z1, t_s = z_s, excess(z_s)
