@@ -390,7 +390,9 @@ class Platform:
                     dx, dy, dz = -rho * c, -rho * s, -rho * (ell * sb)
                 else:
                     dx = dy = dz = 0.0
-                if dcols is None:
+                if identity:  # Sigma = I, constant
+                    dvalues += (-dx / J2, -dy / J2, -dz / J2)
+                elif dcols is None:
                     for col in cols:
                         dappend(-(dx * col[0] + dy * col[1] + dz * col[2]) / J2)
                 else:
@@ -413,7 +415,9 @@ class Platform:
             if derive:
                 rho = rates[k]  # type: ignore[index]
                 dx, dy, dz = -rho * s, rho * c, rho * (ell * cb)
-                if dcols is None:
+                if identity:  # Sigma = I, constant
+                    dvalues += (-dx / d, -dy / d, -dz / d)
+                elif dcols is None:
                     for col in cols:
                         dappend(-(dx * col[0] + dy * col[1] + dz * col[2]) / d)
                 else:
