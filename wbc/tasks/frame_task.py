@@ -90,6 +90,10 @@ def parse_axes(axes: str | Sequence[bool] | Sequence[str]) -> np.ndarray:
     return mask
 
 
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
+
+
 def _as_target(target: pin.SE3 | npt.ArrayLike, mask: np.ndarray, name: str) -> pin.SE3:
     if isinstance(target, pin.SE3):
         out = pin.SE3(target)
@@ -111,8 +115,11 @@ def _as_target(target: pin.SE3 | npt.ArrayLike, mask: np.ndarray, name: str) -> 
                 f"{name}: a position-only target cannot drive orientation axes; give a "
                 "pin.SE3 or use axes='position'"
             )
-        out = pin.SE3(np.eye(3), p)
-    if not (np.all(np.isfinite(out.translation)) and np.all(np.isfinite(out.rotation))):
+        out = pin.SE3(_EYE3, p)  # SE3 copies the rotation
+        if not np.isfinite(p).all():
+            raise TaskDefinitionError(f"{name}: target must be finite, got {out}")
+        return out
+    if not (np.isfinite(out.translation).all() and np.isfinite(out.rotation).all()):
         raise TaskDefinitionError(f"{name}: target must be finite, got {out}")
     return out
 
@@ -122,8 +129,10 @@ def _as_twist(value: npt.ArrayLike | None, what: str, name: str) -> np.ndarray:
         return np.zeros(6)
     v = np.array(value, dtype=float).ravel()
     if v.shape == (3,):
-        v = np.concatenate([v, np.zeros(3)])
-    if v.shape != (6,) or not np.all(np.isfinite(v)):
+        linear = v
+        v = np.zeros(6)
+        v[:3] = linear
+    if v.shape != (6,) or not np.isfinite(v).all():
         raise TaskDefinitionError(
             f"{name}: {what} must be finite, shape (6,) [linear; angular] or (3,) "
             f"linear, got {value!r}"
