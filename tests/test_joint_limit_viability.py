@@ -1,0 +1,239 @@
+"""JointPositionLimit is viable at torque level: a joint always stops before its limit.
+
+The viable bound (Del Prete 2018) in a hand-built case, the damper unchanged
+without a braking deceleration, the gravity torque along the way against
+pinocchio, and closed loops (forward dynamics) in which the damper alone
+crosses the limit under gravity with tight torque ratings and the viable
+bound does not, for the QPs and the closed form.
+"""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import arm_home, make_test_robot
+
+from wbc.constraints import JointPositionLimit, MotorTorqueLimit, MotorVelocityLimit
+from wbc.constraints._braking import _gravity_along_the_path, viable_speed
+from wbc.controllers import (
+    ClosedFormController,
+    HierarchicalQPController,
+    WeightedQPController,
+)
+from wbc.model import RobotState
+from wbc.model.dynamics import forward_dynamics, reduced_dynamics
+from wbc.tasks import PostureTask
+
+DT = 0.01  # [s]
+K = 10.0  # [1/s] damper gain
+SHOULDER = 1  # arm index of the shoulder pitch (arm_joint2), loaded by gravity
+CONTROLLERS = [HierarchicalQPController, WeightedQPController, ClosedFormController]
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return make_test_robot(2, 0)
+
+
+def with_joint(robot, q, arm_index, value):
+    q = q.copy()
+    joint = robot.model.joints[robot.arm_joint_ids[arm_index]]
+    q[joint.idx_q] = value
+    return q
+
+
+def test_the_bound_is_k_d_near_the_limit_and_the_braking_parabola_away(robot):
+    """Hand-built: a = 2 rad/s², k = 10 /s, dt = 10 ms, at rest."""
+    a = 2.0
+    limit = JointPositionLimit(
+        robot, gain=K, torque_aware=False, deceleration=a, margin=0.0
+    )
+    lo, hi = robot.arm_position_limits
+    j = SHOULDER
+    c = a * (1 - K * DT) / (2 * K**2)  # where the parabola stops
+    for d in (0.005, 0.01, 0.02, 0.1, 0.5, 1.0):
+        q = with_joint(robot, robot.neutral(), j, hi[j] - d)
+        b = limit.compute_bounds(RobotState(robot, q), DT)
+        if d <= a / K**2:
+            expected = K * d
+        else:
+            half = a * DT / 2
+            expected = -half + np.sqrt(half**2 + 2 * a * (d - c))
+        assert b.upper[j] == pytest.approx(expected, rel=1e-12)
+        # the continuous-time sqrt(2 a d) is an upper envelope, within a dt
+        assert b.upper[j] <= np.sqrt(2 * a * d) + 1e-12
+        if d > 0.1:
+            assert b.upper[j] >= np.sqrt(2 * a * d) - a * DT - a / K**2
+        # the other side is far: the lower row is the parabola on lo's side
+        d_lo = q[robot.model.joints[robot.arm_joint_ids[j]].idx_q] - lo[j]
+        assert b.lower[j] == pytest.approx(-viable_speed(d_lo, a, K, DT), rel=1e-12)
+
+
+@pytest.mark.parametrize("d", [0.003, 0.02, 0.05, 0.3, 1.2])
+def test_braking_at_a_from_the_bound_stops_before_the_limit(d):
+    """Discrete braking (q+ = q + dt v+) from v = B(d) never crosses, any a."""
+    for a in (0.5, 3.0, 40.0):
+        for fraction in (0.5, 0.9, 1.0):
+            v = float(viable_speed(np.array([d]), np.array([fraction * a]), K, DT)[0])
+            x = 0.0  # travelled [rad]
+            x += DT * v
+            while v > 0:
+                v = max(0.0, v - a * DT)  # the true deceleration a >= planned
+                x += DT * v
+            assert x <= d + 1e-12, (d, a, fraction)
+
+
+def test_without_a_deceleration_the_bounds_are_the_damper(robot, rng):
+    """torque_aware=False, no deceleration: -k(q - q_min) <= u <= k(q_max - q)."""
+    limit = JointPositionLimit(robot, gain=K, torque_aware=False)
+    lo, hi = robot.arm_position_limits
+    for _ in range(20):
+        q = pin.randomConfiguration(robot.model)
+        u = rng.normal(size=robot.nu)
+        b = limit.compute_bounds(RobotState(robot, q, u), DT)
+        q_m = robot.arm_positions(q)
+        np.testing.assert_array_equal(b.upper, K * (hi - q_m))
+        np.testing.assert_array_equal(b.lower, K * (lo - q_m))
+
+
+def test_strong_motors_far_from_gravity_leave_the_damper_near_the_limits(robot):
+    """Torque aware, at rest, close to a limit: the bound is k d (the line)."""
+    limit = JointPositionLimit(robot, gain=K)
+    plain = JointPositionLimit(robot, gain=K, torque_aware=False)
+    lo, hi = robot.arm_position_limits
+    q = with_joint(robot, arm_home(robot), 2, hi[2] - 0.01)
+    state = RobotState(robot, q)
+    b, b0 = limit.compute_bounds(state, DT), plain.compute_bounds(state, DT)
+    assert b.upper[2] == pytest.approx(b0.upper[2], rel=1e-12)
+
+
+def test_gravity_along_the_path_matches_pinocchio(robot, rng):
+    """The sinusoid's extremes against computeGeneralizedGravity on a grid."""
+    data = robot.model.createData()
+    arm = np.arange(robot.n_arm)
+    for _ in range(5):
+        q = with_joint(robot, robot.neutral(), 1, rng.uniform(-1.5, 1.5))
+        q = with_joint(robot, q, 2, rng.uniform(-2.0, 2.0))
+        d_up, d_down = rng.uniform(0.1, 1.5, robot.n_arm), rng.uniform(0.1, 1.5, 3)
+        fall, rise = _gravity_along_the_path(robot, data, q, arm, d_up, d_down)
+        g0 = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
+        for k in arm:
+            iv = robot.idx_v_arm[k]
+            values = {}
+            for side, span in (("up", d_up[k]), ("down", -d_down[k])):
+                out = []
+                for s in np.linspace(0.0, span, 201):
+                    step = np.zeros(robot.model.nv)
+                    step[iv] = s
+                    qs = pin.integrate(robot.model, q, step)
+                    g = pin.computeGeneralizedGravity(
+                        robot.model, robot.model.createData(), qs
+                    )
+                    out.append(g[iv] - g0[iv])
+                values[side] = np.array(out)
+            # sampled at 9 points: within the sinusoid's curvature between them
+            tol = 1e-9 + 0.01 * np.abs(values["up"]).max()
+            assert fall[k] == pytest.approx(values["up"].min(), abs=tol)
+            tol = 1e-9 + 0.01 * np.abs(values["down"]).max()
+            assert rise[k] == pytest.approx(values["down"].max(), abs=tol)
+
+
+def _tight_ratings(robot, factor):
+    """The shoulder pitch rated ``factor`` times its gravity torque held level."""
+    q = with_joint(robot, robot.neutral(), SHOULDER, np.pi / 2)
+    dyn = reduced_dynamics(RobotState(robot, q))
+    ratings = robot.motor_torque_limit.copy()
+    ratings[SHOULDER] = factor * abs(dyn.n_bar[robot.idx_u_arm[SHOULDER]])
+    return ratings
+
+
+def _drive_at_the_limit(robot, controller, ratings, q, ticks, **limit_options):
+    """A posture target 1 rad past the shoulder's upper limit, forward dynamics."""
+    lo, hi = robot.arm_position_limits
+    target = robot.arm_positions(q).copy()
+    target[SHOULDER] = hi[SHOULDER] + 1.0
+    tasks = [PostureTask(robot, target=target, gain=8.0)]
+    constraints = [
+        MotorVelocityLimit(robot),
+        MotorTorqueLimit(robot, torque_max=ratings),
+        JointPositionLimit(robot, gain=K, torque_max=ratings, **limit_options),
+    ]
+    u = np.zeros(robot.nu)
+    for _ in range(ticks):
+        state = RobotState(robot, q, u)
+        command, status = controller.compute_command(state, tasks, constraints, DT)
+        yield state, command, status
+        u = u + DT * forward_dynamics(state, command.torque)
+        q = pin.integrate(robot.model, q, state.S @ u * DT)
+
+
+@pytest.mark.parametrize("controller_type", CONTROLLERS)
+@pytest.mark.parametrize("factor", [1.05, 1.1, 1.3])
+def test_a_joint_driven_at_its_limit_under_gravity_never_crosses(
+    robot, controller_type, factor
+):
+    """Gravity pulls the shoulder toward its limit; torques just above holding."""
+    lo, hi = robot.arm_position_limits
+    ratings = _tight_ratings(robot, factor)
+    q0 = with_joint(robot, robot.neutral(), SHOULDER, 0.3)
+    controller = controller_type(level="torque")
+    closest = np.inf
+    for state, command, status in _drive_at_the_limit(
+        robot, controller, ratings, q0, 250
+    ):
+        q_m = state.arm_positions
+        assert np.all(q_m <= hi + 1e-9) and np.all(q_m >= lo - 1e-9)
+        assert np.all(np.abs(command.torque) <= ratings + 1e-7)
+        assert "joint_position_limit" not in status.relaxed
+        closest = min(closest, hi[SHOULDER] - q_m[SHOULDER])
+    assert closest < 0.01  # it did get to the limit
+
+
+@pytest.mark.parametrize("controller_type", CONTROLLERS[:2])
+def test_the_damper_alone_crosses_in_the_same_loop(robot, controller_type):
+    """The loop above exercises viability: without it the joint crosses."""
+    hi = robot.arm_position_limits[1]
+    ratings = _tight_ratings(robot, 1.1)
+    q0 = with_joint(robot, robot.neutral(), SHOULDER, 0.3)
+    loop = _drive_at_the_limit(
+        robot, controller_type(level="torque"), ratings, q0, 250, torque_aware=False
+    )
+    assert any(s.arm_positions[SHOULDER] > hi[SHOULDER] + 1e-3 for s, _, _ in loop)
+
+
+@pytest.mark.parametrize("controller_type", CONTROLLERS[:2])
+def test_a_joint_past_its_limit_is_named_and_pulled_back(robot, controller_type):
+    """Start 0.05 rad past the limit, moving out at 1 rad/s, tight torques."""
+    lo, hi = robot.arm_position_limits
+    ratings = _tight_ratings(robot, 1.1)
+    q = with_joint(robot, robot.neutral(), SHOULDER, hi[SHOULDER] + 0.05)
+    target = robot.arm_positions(q).copy()
+    target[SHOULDER] = hi[SHOULDER] + 1.0
+    tasks = [PostureTask(robot, target=target, gain=8.0)]
+    constraints = [
+        MotorVelocityLimit(robot),
+        MotorTorqueLimit(robot, torque_max=ratings),
+        JointPositionLimit(robot, gain=K, torque_max=ratings),
+    ]
+    controller = controller_type(level="torque")
+    u = np.zeros(robot.nu)
+    u[robot.idx_u_arm[SHOULDER]] = 1.0
+    past = []
+    for _ in range(200):
+        state = RobotState(robot, q, u)
+        command, status = controller.compute_command(state, tasks, constraints, DT)
+        assert np.all(np.abs(command.torque) <= ratings + 1e-7)
+        past.append(state.arm_positions[SHOULDER] - hi[SHOULDER])
+        if "joint_position_limit" in status.relaxed:
+            assert not status.ok  # never silent while it cannot hold
+        u = u + DT * forward_dynamics(state, command.torque)
+        q = pin.integrate(robot.model, q, state.S @ u * DT)
+    past = np.array(past)
+    assert past[-1] <= 1e-4  # back (the damper returns at rate k)
+    peak = int(np.argmax(past))
+    assert np.all(np.diff(past[peak:]) <= 1e-9)  # turned back, then monotone
+    # the peak is within what braking at the torque-limited rate allows
+    v0 = 1.0
+    dyn = reduced_dynamics(RobotState(robot, q))
+    i = robot.idx_u_arm[SHOULDER]
+    a = (ratings[SHOULDER] + dyn.n_bar[i]) / dyn.A_bar[i, i]  # own-motor braking
+    assert past[peak] <= 0.05 + v0**2 / (2 * a * 0.5) + 1e-3
