@@ -134,3 +134,50 @@ def test_a_joint_driven_at_its_limit_never_crosses_it_at_torque_level(robot):
         for state, _, _ in simulate(robot, free, tasks, [], q, 300)
     )
     assert crossed
+
+
+def least_rate_excess(state, torque_max, rate_max):
+    """Least largest excess of M(u + dt u_dot(Γ)) over rate_max, |Γ| <= Γ_max (LP)."""
+    from scipy.optimize import linprog
+
+    dyn = reduced_dynamics(state)
+    M = state.motor_rate_map
+    K = DT * M @ np.linalg.solve(dyn.A_bar, dyn.M_bar)  # rates per torque
+    r0 = M @ (state.u - DT * np.linalg.solve(dyn.A_bar, dyn.n_bar))
+    n = K.shape[1]
+    ones = np.ones((K.shape[0], 1))
+    result = linprog(
+        np.r_[np.zeros(n), 1.0],
+        A_ub=np.block([[K, -ones], [-K, -ones]]),
+        b_ub=np.r_[rate_max - r0, rate_max + r0],
+        bounds=[(-t, t) for t in torque_max] + [(0.0, None)],
+        method="highs",
+    )
+    assert result.status == 0
+    return float(result.x[-1])
+
+
+def test_saturated_torques_keep_the_ratings_when_they_can(robot, rng):
+    """Stage 3: clipped torques never leave a rate further past its rating than
+    the torque limits force (the least excess, by linear programming)."""
+    velocity = MotorVelocityLimit(robot)
+    torque = MotorTorqueLimit(robot, scale=0.3)
+    controller = ClosedFormController(level="torque")
+    for _ in range(40):
+        q = robot.random_configuration(rng)
+        u = rng.normal(size=robot.nu)
+        state = RobotState(robot, q, u)
+        ratio = np.abs(state.motor_rate_map @ u) / velocity.rate_max
+        state = state.with_u(u * rng.uniform(0.9, 1.0) / ratio.max())
+        target = state.frame_placement("ee").translation + rng.normal(size=3)
+        tasks = [FrameTask(robot, "ee", target, axes="position", gain=30.0)]
+        command, status = controller.compute_command(
+            state, tasks, [velocity, torque], DT
+        )
+        rates = state.motor_rate_map @ command.u
+        excess = max(0.0, float(np.max(np.abs(rates) - velocity.rate_max)))
+        least = least_rate_excess(state, torque.torque_max, velocity.rate_max)
+        assert excess <= least + 1e-6, (excess, least)
+        np.testing.assert_allclose(
+            forward_dynamics(state, command.torque), command.u_dot, atol=1e-8
+        )

@@ -829,7 +829,7 @@ class ClosedFormController(Controller):
             torque = torque_map[0] + torque_map[1] @ u_dot
             if self.scale_task_term:
                 u_dot, torque, clipped = self._clip_torque(
-                    state, dt, constraints, blocks, dyn, n_bar_c, u_dot, torque
+                    state, dt, constraints, dyn, n_bar_c, u_dot, torque
                 )
                 saturated = clipped or saturated
             command = Command(
@@ -1179,7 +1179,6 @@ class ClosedFormController(Controller):
         state: RobotState,
         dt: float,
         constraints: Sequence[Constraint],
-        blocks: list[tuple[Constraint, Bounds]],
         dyn: ReducedDynamics,
         n_bar_c: np.ndarray,
         u_dot: np.ndarray,
@@ -1187,14 +1186,17 @@ class ClosedFormController(Controller):
     ) -> tuple[np.ndarray, np.ndarray, str]:
         r"""Stage 3: Γ into the motor torque limits, and its :math:`\dot u`.
 
-        Γ is clipped; if the clipped torques break a motor velocity row
-        (:math:`M(u + \Delta t\,\dot u)` within the MotorVelocityLimit
-        bounds, held to the end of the tick) that the torques could keep, the
-        torques are :func:`~wbc.controllers.safe_command.torques_within` those
-        rows instead: the least largest excess of the rates the torque limits
-        allow (none if they can be kept), then the :math:`\dot u` nearest to
-        the stage-2 one in the metric :math:`\bar A` (the torque-space
-        distance of eq. 25). Returns ``(u_dot, torque, message)``; the message
+        Γ is clipped; if the (clipped) torques put a motor rate after the tick,
+        :math:`M(u + \Delta t\,\dot u)`, past its rating (the tightest
+        MotorVelocityLimit's ``rate_max``), the torques are
+        :func:`~wbc.controllers.safe_command.torques_within` the ratings
+        instead: the least largest excess the torque limits allow (none if
+        the ratings can be kept), then the :math:`\dot u` nearest to the
+        stage-2 one in the metric :math:`\bar A` (the torque-space distance
+        of eq. 25). The ratings, not the bounds held to the end of the tick:
+        those may be out of the torques' reach when the state is already past
+        them, and aiming at them could leave the ratings broken when they
+        could be kept. Returns ``(u_dot, torque, message)``; the message
         names the saturated constraints ("" if none).
         """
         names, excess = [], 0.0
@@ -1209,30 +1211,28 @@ class ClosedFormController(Controller):
                 names.append(c.name)
                 excess = max(excess, over)
                 clipped = np.clip(clipped, -c.torque_max, c.torque_max)
-        if not names:
-            return u_dot, torque, ""
-        # A_bar u_dot + n_bar + f = M_bar Γ: the change of Γ, through A_bar^-1
-        change = dyn.M_bar @ (clipped - torque)
-        factor = lapack.dpotrf(dyn.A_bar, lower=1)[0]
         wanted = u_dot
-        u_dot = u_dot + lapack.dpotrs(factor, change, lower=1)[0]
-        lower = upper = None
-        for c, b in blocks:
-            if isinstance(c, MotorVelocityLimit) and b.variable == "u":
-                lower = b.lower if lower is None else np.maximum(lower, b.lower)
-                upper = b.upper if upper is None else np.minimum(upper, b.upper)
-        if lower is not None and upper is not None and dt > 0.0:
+        if names:  # A_bar u_dot + n_bar + f = M_bar Γ: the change of Γ, via A_bar^-1
+            change = dyn.M_bar @ (clipped - torque)
+            factor = lapack.dpotrf(dyn.A_bar, lower=1)[0]
+            u_dot = u_dot + lapack.dpotrs(factor, change, lower=1)[0]
+        rating = None  # the tightest MotorVelocityLimit's rates [rad/s, m/s]
+        for c in constraints:
+            if isinstance(c, MotorVelocityLimit):
+                rating = (
+                    c.rate_max if rating is None else np.minimum(rating, c.rate_max)
+                )
+        if rating is not None and dt > 0.0:
             rates = state.motor_rate_map @ (state.u + dt * u_dot)
-            if np.any(rates > upper + HOLD_TOLERANCE) or np.any(
-                rates < lower - HOLD_TOLERANCE
-            ):
+            if np.any(np.abs(rates) > rating + HOLD_TOLERANCE):
+                lower, upper = -rating, rating
                 try:
                     found, found_u_dot = torques_within(
                         state,
                         dyn,
                         n_bar_c,
                         tau,
-                        (lower, np.maximum(upper, lower)),
+                        (lower, upper),
                         dt,
                         clipped,
                         dyn.A_bar,
@@ -1242,6 +1242,8 @@ class ClosedFormController(Controller):
                         clipped, u_dot = found, found_u_dot
                 except (np.linalg.LinAlgError, ValueError):  # keep the clipped Γ
                     pass
+        if not names:
+            return u_dot, clipped, ""
         listed = ", ".join(repr(n) for n in names)
         return (
             u_dot,
