@@ -192,3 +192,43 @@ def test_pr2_soak_never_brakes_on_a_backend_error(level):
     assert result.motor_excess == result.joint_crossings == 0
     brakes = {c: n for c, n in result.causes.items() if c.startswith("QPBackendError")}
     assert not brakes, brakes
+
+
+def slab_rows(f, rng, gap):
+    """Random rows on z plus a slab a^T z in [b + gap, b] of a small-norm row.
+
+    The slab's two rows (norm 1e-2, as torque-level velocity rows) have a
+    common point only if gap <= 0; for 0 < gap << 1e-7 they miss by gap in
+    their own units but by 100 gap on unit rows (as a relaxation's bounds,
+    held to 1e-9 in the rows' units).
+    """
+    nz = f.nz
+    a = rng.normal(size=nz)
+    a *= 1e-2 / np.linalg.norm(a)
+    point = rng.normal(size=nz)  # keeps the random rows strictly
+    other = rng.normal(size=(6, nz))
+    b = float(a @ point)
+    C = np.vstack([a, other])
+    lower = np.concatenate([[b + gap], other @ point - 1.0])
+    upper = np.concatenate([[b], other @ point + 1.0])
+    return C, lower, upper
+
+
+def test_first_level_rows_apart_by_less_than_the_tolerance_are_solved(robot, rng):
+    """No brake for rows that hold to 1e-7 in their own units; a brake beyond."""
+    from wbc.controllers.formulation import Formulation
+    from wbc.exceptions import QPBackendError
+
+    controller = HierarchicalQPController()
+    for _ in range(5):
+        state, tasks = aggressive_case(robot, rng)
+        f = Formulation(state, tasks, [], DT, "velocity", None)
+        problem = controller._prepare(f)
+        C, lower, upper = slab_rows(f, rng, gap=2e-8)
+        z, _ = controller._solve_z(f, problem, C, lower, upper)
+        value = C @ z
+        excess = max(np.max(value - upper), np.max(lower - value))
+        assert excess <= 1e-7  # the controller's final check (SOLUTION_TOLERANCE)
+        C, lower, upper = slab_rows(f, rng, gap=1e-5)  # really apart
+        with pytest.raises(QPBackendError):
+            controller._solve_z(f, problem, C, lower, upper)

@@ -74,6 +74,10 @@ ROW_TOLERANCE = 1e-8  # [unit of the row] accepted excess of a level's step ...
 ROW_ROUNDING = 1e-15  # ... plus this fraction of |bound| (the final check is absolute)
 ACTIVE_SET_TOLERANCE = 1e-11  # [unit-norm row] accepted excess in the active set
 MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
+# [unit of the row] the first level's bounds are widened by this when its rows
+# have no common point to the solvers' tolerance (a third of the controller's
+# SOLUTION_TOLERANCE: the final check still holds)
+WIDENING = 3e-8
 
 
 class _Level:
@@ -502,6 +506,7 @@ class HierarchicalQPController(QPController):
         C: np.ndarray,
         lower: np.ndarray,
         upper: np.ndarray,
+        widened: bool = False,
     ) -> np.ndarray:
         r""":math:`\min\|A s - r\|^2 + w\|s - c\|^2 + \rho\|N^T(s - c)\|^2` (backend).
 
@@ -569,6 +574,22 @@ class HierarchicalQPController(QPController):
                 s = self._unwhitened(level, index, r, c, C, lower, upper, weight)
                 if s is not None:
                     return s
+                if not widened:
+                    # a common point to the controller's tolerance but not to
+                    # the solvers' (on unit rows): e.g. a relaxation's bounds,
+                    # held to KKT_TOLERANCE in the rows' own units, miss by
+                    # 1e-7 on rows of norm 1e-2. Once more, every bound
+                    # widened by WIDENING [unit of the row]
+                    return self._level_qp(
+                        level,
+                        index,
+                        r,
+                        c,
+                        C,
+                        lower - WIDENING,
+                        upper + WIDENING,
+                        widened=True,
+                    )
                 raise QPBackendError(
                     f"{self.solver}: the rows of {level.name} have no common "
                     "point (to rounding)"

@@ -19,7 +19,10 @@ is feasible (always so below the first level of a hierarchy),
 When the hard inequalities have no common point, :func:`relax_constraints`
 softens the lowest-priority relaxable constraint by the least amount
 (:math:`\min\|s\|^2` with :math:`G z - s \le h`), then the next one, until the
-rest is feasible.
+rest is feasible; a relaxed block's bounds are raised by its slack plus a
+margin of :data:`RELAXATION_MARGIN` times its largest slack, so the relaxed
+rows keep a common point of some width (the QPs that follow solve them to a
+tolerance on unit rows).
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ logger = logging.getLogger(__name__)
 FEASIBILITY_TOLERANCE = 1e-10  # [unit of h] accepted excess of G z over h
 QP_REGULARIZATION = 1e-12  # added to the Hessian diagonal of every QP
 RELAXATION_TOLERANCE = 1e-8  # slack below this is not reported as a relaxation
+RELAXATION_MARGIN = 1e-7  # [relative to a block's largest slack] added to its bounds
 
 
 def adaptive_damping(sigma_min: float, damping: float, threshold: float) -> float:
@@ -310,8 +314,13 @@ def relax_constraints(
             m = G[j].shape[0]
             s = slack[start : start + m]
             start += m
-            if np.max(s, initial=0.0) > RELAXATION_TOLERANCE:
-                new_h[j] = new_h[j] + s + 1e-9
+            largest = float(np.max(s, initial=0.0))
+            if largest > RELAXATION_TOLERANCE:
+                # a margin beyond the least slack: the relaxed rows then have
+                # a common point with room to spare (the least slack alone
+                # leaves a set ~1e-10 wide on unit rows, where the level QPs
+                # of the hierarchy find no common point to rounding)
+                new_h[j] = new_h[j] + s + (1e-9 + RELAXATION_MARGIN * largest)
                 name = constraints[j].name
                 relaxed[name] = max(relaxed.get(name, 0.0), float(np.max(s)))
         return Relaxation(new_h, relaxed)
