@@ -14,6 +14,7 @@ from conftest import arm_home, make_test_robot
 
 from wbc.constraints import JointPositionLimit, MotorTorqueLimit, MotorVelocityLimit
 from wbc.constraints._braking import _gravity_along_the_path, viable_speed
+from wbc.constraints.joint_position_limit import HOLD_FRACTION
 from wbc.controllers import (
     ClosedFormController,
     HierarchicalQPController,
@@ -43,9 +44,10 @@ def with_joint(robot, q, arm_index, value):
 
 def test_the_bound_is_k_d_near_the_limit_and_the_braking_parabola_away(robot):
     """Hand-built: a = 2 rad/s², k = 10 /s, dt = 10 ms, at rest."""
+    cap = 2.0 / HOLD_FRACTION  # the bound plans with HOLD_FRACTION of the cap
     a = 2.0
     limit = JointPositionLimit(
-        robot, gain=K, torque_aware=False, deceleration=a, margin=0.0
+        robot, gain=K, torque_aware=False, deceleration=cap, margin=0.0
     )
     lo, hi = robot.arm_position_limits
     j = SHOULDER

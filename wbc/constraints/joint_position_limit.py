@@ -59,7 +59,8 @@ class JointPositionLimit(Constraint):
         priority: 0 is the most important (default 1).
         deceleration: Braking deceleration the joints may use [rad/s² or
             m/s²], scalar or one per arm joint (``robot.arm_joint_names``
-            order), e.g. the motor acceleration limits; None: no cap.
+            order), e.g. the motor acceleration limits; None: no cap. The
+            bound plans with ``HOLD_FRACTION`` of it.
         torque_aware: Estimate each tick the deceleration the motor torque
             ratings (``robot.motor_torque_limit``) give against gravity and
             inertia (reduced dynamics, eq. 25). False with no
@@ -184,8 +185,11 @@ class JointPositionLimit(Constraint):
             brake_up = brake_down = np.full(q.shape, np.inf)
 
         if self.deceleration is not None:
-            brake_up = np.minimum(brake_up, self.deceleration)
-            brake_down = np.minimum(brake_down, self.deceleration)
+            # a share of the cap: the curve's junction with the line asks a
+            # little more than its a, and the cap is a hard limit elsewhere
+            cap = HOLD_FRACTION * self.deceleration
+            brake_up = np.minimum(brake_up, cap)
+            brake_down = np.minimum(brake_down, cap)
         upper = np.where(
             d_up > 0.0, viable_speed(np.maximum(d_up, 0.0), brake_up, k, dt), k * d_up
         )
