@@ -45,7 +45,10 @@ How a tick is solved (issues 6 and 7):
   if the point it returns exceeds a row by more than :data:`ROW_TOLERANCE`
   an exact active set replaces it (primal if s = 0 is feasible, else
   :func:`dual_active_set`), then the unwhitened backend; if none holds the
-  rows the controller relaxes them.
+  rows, the level is solved once more with every bound widened by
+  :data:`WIDENING` (rows that meet only to the controller's tolerance in
+  their own units, e.g. a relaxation's, can miss by 1e-7 on unit rows when
+  their norm is 1e-2); if that fails too the controller relaxes the rows.
 - Each QP level's solution is polished to the exact optimum of its own cost
   on its active rows (no bias from the regularisation), and every step is
   checked against all rows.
