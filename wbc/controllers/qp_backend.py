@@ -36,6 +36,14 @@ The controllers' hot path is :meth:`QPBackend.solve_bounds`, on two-sided rows
    kept), its active set then refined to the exact KKT point the same way;
    any other solver, or a proxqp failure, goes through :meth:`QPBackend.solve`
    above (with polish, retries and fallbacks).
+3. At a degenerate vertex (dependent active rows, e.g. a motor's velocity
+   and acceleration bounds reached together) the active set is cut to an
+   independent subset; if no KKT point is found, daqp solves the QP exactly
+   and its active set is kept for the next hot start. Only if that fails
+   is the solver's point polished. So every point returned (by
+   :meth:`QPBackend.solve` too) depends on the problem alone: proxqp's own
+   rounding varies with the heap layout (1e-17, but a closed loop amplifies
+   it), and would make a run differ between processes.
 """
 
 from __future__ import annotations
