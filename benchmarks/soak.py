@@ -289,9 +289,11 @@ def constraints_for(
     robot: MobileManipulator, level: str, obstacle: Obstacle | None, frame: str
 ) -> list[Constraint]:
     """Motor, joint and obstacle limits; relaxed last-first at equal priority."""
+    a_max = ACCELERATION_FACTOR * DAMPER_GAIN * robot.motor_velocity_limit
     constraints: list[Constraint] = [
         MotorVelocityLimit(robot),
-        JointPositionLimit(robot, gain=DAMPER_GAIN),
+        # the dampers brake within the arm motors' acceleration limits (below)
+        JointPositionLimit(robot, gain=DAMPER_GAIN, deceleration=a_max[: robot.n_arm]),
     ]
     if level == "torque":
         constraints.append(MotorTorqueLimit(robot))
@@ -305,7 +307,6 @@ def constraints_for(
                 influence_distance=0.3,
             )
         )
-    a_max = ACCELERATION_FACTOR * DAMPER_GAIN * robot.motor_velocity_limit
     constraints.append(MotorAccelerationLimit(robot, a_max))
     return constraints
 
