@@ -1,10 +1,12 @@
 """JointPositionLimit is viable at torque level: a joint always stops before its limit.
 
 The viable bound (Del Prete 2018) in a hand-built case, the damper unchanged
-without a braking deceleration, the gravity torque along the way against
-pinocchio, and closed loops (forward dynamics) in which the damper alone
-crosses the limit under gravity with tight torque ratings and the viable
-bound does not, for the QPs and the closed form.
+without a braking deceleration or without the state's dynamics (velocity
+level), the torque interval against the ratings, the gravity torque along
+the way against pinocchio, and closed loops (forward dynamics, torque
+level) in which the damper alone crosses the limit under gravity with tight
+torque ratings and the viable bound does not, for the QPs and the closed
+form.
 """
 
 import numpy as np
@@ -13,13 +15,18 @@ import pytest
 from conftest import arm_home, make_test_robot
 
 from wbc.constraints import JointPositionLimit, MotorTorqueLimit, MotorVelocityLimit
-from wbc.constraints._braking import _gravity_along_the_path, viable_speed
+from wbc.constraints._braking import (
+    BrakingEstimate,
+    acceleration_interval,
+    viable_speed,
+)
 from wbc.constraints.joint_position_limit import HOLD_FRACTION
 from wbc.controllers import (
     ClosedFormController,
     HierarchicalQPController,
     WeightedQPController,
 )
+from wbc.controllers.formulation import fast_reduced_dynamics
 from wbc.model import RobotState
 from wbc.model.dynamics import forward_dynamics, reduced_dynamics
 from wbc.tasks import PostureTask
@@ -104,19 +111,21 @@ def test_strong_motors_far_from_gravity_leave_the_damper_near_the_limits(robot):
     lo, hi = robot.arm_position_limits
     q = with_joint(robot, arm_home(robot), 2, hi[2] - 0.01)
     state = RobotState(robot, q)
+    fast_reduced_dynamics(state)  # torque level
     b, b0 = limit.compute_bounds(state, DT), plain.compute_bounds(state, DT)
     assert b.upper[2] == pytest.approx(b0.upper[2], rel=1e-12)
 
 
 def test_gravity_along_the_path_matches_pinocchio(robot, rng):
     """The sinusoid's extremes against computeGeneralizedGravity on a grid."""
-    data = robot.model.createData()
     arm = np.arange(robot.n_arm)
+    est = BrakingEstimate(robot, robot.idx_u_arm, robot.motor_torque_limit, arm)
     for _ in range(5):
         q = with_joint(robot, robot.neutral(), 1, rng.uniform(-1.5, 1.5))
         q = with_joint(robot, q, 2, rng.uniform(-2.0, 2.0))
         d_up, d_down = rng.uniform(0.1, 1.5, robot.n_arm), rng.uniform(0.1, 1.5, 3)
-        fall, rise = _gravity_along_the_path(robot, data, q, arm, d_up, d_down)
+        change = est.gravity_change(q, np.concatenate([d_up, d_down]))
+        fall, rise = change[: robot.n_arm], change[robot.n_arm :]
         g0 = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
         for k in arm:
             iv = robot.idx_v_arm[k]
@@ -146,6 +155,75 @@ def _tight_ratings(robot, factor):
     ratings = robot.motor_torque_limit.copy()
     ratings[SHOULDER] = factor * abs(dyn.n_bar[robot.idx_u_arm[SHOULDER]])
     return ratings
+
+
+def test_without_the_dynamics_the_bounds_are_the_plain_damper(robot, rng):
+    """Velocity level (no dynamics on the state): the damper, capped if asked."""
+    ratings = _tight_ratings(robot, 1.1)
+    aware = JointPositionLimit(robot, gain=K, torque_max=ratings)
+    plain = JointPositionLimit(robot, gain=K, torque_aware=False)
+    capped = JointPositionLimit(robot, gain=K, torque_max=ratings, deceleration=3.0)
+    only_cap = JointPositionLimit(robot, gain=K, torque_aware=False, deceleration=3.0)
+    lo, hi = robot.arm_position_limits
+    for _ in range(20):
+        q = with_joint(robot, arm_home(robot), SHOULDER, hi[SHOULDER] - 0.05)
+        u = rng.normal(size=robot.nu)
+        state = RobotState(robot, q, u)
+        assert state.computed_dynamics is None
+        b, b0 = aware.compute_bounds(state, DT), plain.compute_bounds(state, DT)
+        q_m = robot.arm_positions(q)
+        np.testing.assert_array_equal(b.upper, K * (hi - q_m))
+        np.testing.assert_array_equal(b.lower, K * (lo - q_m))
+        np.testing.assert_array_equal(b.upper, b0.upper)
+        c, c0 = capped.compute_bounds(state, DT), only_cap.compute_bounds(state, DT)
+        np.testing.assert_array_equal(c.upper, c0.upper)
+        np.testing.assert_array_equal(c.lower, c0.lower)
+        # at torque level the same constraint reads the estimate
+        fast_reduced_dynamics(state)
+        assert not np.array_equal(aware.compute_bounds(state, DT).upper, b.upper)
+
+
+def test_the_cached_dynamics_give_the_bounds_of_the_model_dynamics(robot, rng):
+    """fast_reduced_dynamics (stored on the state) vs reduced_dynamics of the model."""
+    ratings = _tight_ratings(robot, 1.2)
+    limit = JointPositionLimit(robot, gain=K, torque_max=ratings)
+    for _ in range(10):
+        q = with_joint(robot, arm_home(robot), SHOULDER, rng.uniform(0.2, 2.0))
+        state = RobotState(robot, q, rng.normal(size=robot.nu))
+        assert fast_reduced_dynamics(state) is fast_reduced_dynamics(state)
+        assert state.computed_dynamics is fast_reduced_dynamics(state)
+        b = limit.compute_bounds(state, DT)
+        other = RobotState(robot, q, state.u)
+        other._dynamics = reduced_dynamics(other)  # computed apart
+        b0 = limit.compute_bounds(other, DT)
+        np.testing.assert_allclose(b.upper, b0.upper, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(b.lower, b0.lower, rtol=1e-10, atol=1e-12)
+
+
+def test_the_interval_ends_put_a_motor_at_its_rating(robot, rng):
+    """Γ = M̄*(Ā e_j a + n̄) (eq. 25) within the ratings on [a_-, a_+], not past."""
+    ratings = _tight_ratings(robot, 1.3)
+    arm = np.arange(robot.n_arm)
+    columns = robot.idx_u_arm
+    checked = 0
+    for _ in range(5):
+        q = with_joint(robot, arm_home(robot), SHOULDER, rng.uniform(-1.0, 1.5))
+        state = RobotState(robot, q, rng.normal(size=robot.nu) * 0.3)
+        dyn = reduced_dynamics(state)
+        zero = np.zeros(2 * robot.n_arm)  # no gravity change along the way
+        a_minus, a_plus = acceleration_interval(state, dyn, columns, ratings, arm, zero)
+        M_inv = np.linalg.inv(dyn.M_bar)  # not over-actuated: M̄* = M̄^-1
+        for j, col in enumerate(columns):
+            if not a_minus[j] <= a_plus[j]:
+                continue
+            for a, outward in ((a_minus[j], -1.0), (a_plus[j], 1.0)):
+                torque = M_inv @ (dyn.A_bar[:, col] * a + dyn.n_bar)
+                assert np.all(np.abs(torque) <= ratings * (1 + 1e-9))
+                past = a + outward * 1e-6 * max(1.0, abs(a))
+                torque = M_inv @ (dyn.A_bar[:, col] * past + dyn.n_bar)
+                assert np.any(np.abs(torque) > ratings)
+                checked += 1
+    assert checked > 0
 
 
 def _drive_at_the_limit(robot, controller, ratings, q, ticks, **limit_options):

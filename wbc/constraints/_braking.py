@@ -1,9 +1,9 @@
 r"""Braking deceleration the motor torques can give a joint, and viable velocity bounds.
 
-Used by :class:`~wbc.constraints.JointPositionLimit` at every level: a joint
-must be stoppable before its limit with the deceleration the torques can
-actually deliver (Del Prete 2018, "Joint position and velocity bounds in
-discrete-time acceleration/torque control", IEEE RA-L).
+Used by :class:`~wbc.constraints.JointPositionLimit` at torque level: a
+joint must be stoppable before its limit with the deceleration the torques
+can actually deliver (Del Prete 2018, "Joint position and velocity bounds
+in discrete-time acceleration/torque control", IEEE RA-L).
 
 Torque needed for :math:`\dot u` (eq. 25, contact forces left out):
 :math:`\Gamma = \bar M^\star(\bar A\dot u + \bar n)`. With only joint j
@@ -12,40 +12,23 @@ accelerating, :math:`\dot u = a\,e_j`, it is :math:`\Gamma_0 + t_j a` with
 and :math:`|\Gamma| \le \Gamma_{max}` gives an interval :math:`[a_-, a_+]`
 of accelerations: a witness that the other joints can hold while joint j
 brakes.
+
+Speed: :math:`\bar A, \bar n, \bar M` are those the torque-level
+controllers computed for the tick (:attr:`RobotState.computed_dynamics`),
+so no second CRBA/RNEA; the gravity along the way takes one pinocchio call
+(the centre-of-mass Jacobian) and array operations over the joints.
 """
 
 from __future__ import annotations
 
-import weakref
-
 import numpy as np
 import pinocchio as pin
 
+from wbc.model.dynamics import ReducedDynamics
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 
-
-class _Actuation:
-    """The pinocchio Data and M̄* (while M̄ is constant) of one robot."""
-
-    def __init__(self, robot: MobileManipulator) -> None:
-        self.data = robot.model.createData()  # CRBA/RNEA only: state kinematics kept
-        nv = robot.model.nv
-        self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)
-        self.constant = robot.platform.n_steered == 0
-        self.M_star: np.ndarray | None = None
-
-
-_ACTUATION: weakref.WeakKeyDictionary[MobileManipulator, _Actuation] = (
-    weakref.WeakKeyDictionary()
-)
-
-
-def _actuation(robot: MobileManipulator) -> _Actuation:
-    terms = _ACTUATION.get(robot)
-    if terms is None:
-        terms = _ACTUATION[robot] = _Actuation(robot)
-    return terms
+_STEPS = np.linspace(0.0, 1.0, 9)[None, :]  # samples along the way
 
 
 def _torque_weighted_inverse(M_bar: np.ndarray, torque_max: np.ndarray) -> np.ndarray:
@@ -60,136 +43,167 @@ def _torque_weighted_inverse(M_bar: np.ndarray, torque_max: np.ndarray) -> np.nd
     return W_inv_MT @ np.linalg.inv(M_bar @ W_inv_MT)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (n, 3) arrays (np.cross is slow on small ones)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+class BrakingEstimate:
+    r"""The accelerations toward the limits the torques allow, for some arm joints.
 
+    Holds what does not change between ticks (index maps, the joint types,
+    :math:`\bar M^\star` while :math:`\bar M` is constant, a pinocchio Data
+    for the centre-of-mass Jacobian). The two sides of each joint are
+    stacked, [toward the upper limit; toward the lower one], the lower
+    side's accelerations with their sign flipped: ``toward`` is
+    :math:`[a_-; -a_+]` of :func:`acceleration_interval`.
 
-_STEPS = np.linspace(0.0, 1.0, 9)[None, :]  # samples along the way
-
-
-def _gravity_along_the_path(
-    robot: MobileManipulator,
-    data: pin.Data,
-    q: np.ndarray,
-    arm: np.ndarray,
-    d_up: np.ndarray,
-    d_down: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    r"""How much the gravity torque of each arm joint falls and rises on its way.
-
-    Turning joint j alone by δ turns the centre of mass c of its subtree
-    (mass m) about the joint axis ω through p, so the torque that holds it
-    against gravity, :math:`g_j = -\omega\cdot((c - p)\times m\,g)`, is a
-    sinusoid, :math:`g_j(\delta) = g_j\cos\delta + g_j'\sin\delta` with
-    :math:`g_j' = -\omega\cdot((\omega\times(c - p))\times m\,g)`
-    (constant for a prismatic joint), read off the WORLD Jacobian column
-    :math:`(v_0, \omega)`, :math:`v_0 = p\times\omega`. Returns the lowest
-    change of :math:`g_j` over :math:`\delta\in[0, d_{up}]` (<= 0) and the highest
-    over :math:`[-d_{down}, 0]` (>= 0), sampled.
+    Args:
+        robot: The robot.
+        columns: Indices in u of the joints, shape (n,).
+        torque_max: Motor torque ratings [N·m or N], shape (n_motors,).
+        arm: Arm indices of the joints (their motors are the first n_arm).
     """
-    model = robot.model
-    pin.computeJointJacobians(model, data, q)  # WORLD columns (v_0, ω), placements
-    pin.centerOfMass(model, data, pin.KinematicLevel.POSITION, True)  # subtrees
-    ids = np.asarray(robot.arm_joint_ids)[arm]
-    v_idx = robot.idx_v_arm[arm]
-    v0, omega = data.J[:3, v_idx].T, data.J[3:, v_idx].T  # (n, 3) each
-    # subtree centres of mass, stored in the joint frames
-    c = np.array([data.oMi[j].act(data.com[j]) for j in ids.tolist()])  # (n, 3)
-    F = np.array([data.mass[j] for j in ids.tolist()])[:, None] * model.gravity.linear
-    # hold torque -(v_0·F + ω·(c × F)); c moves at v_0 + ω × c as the joint turns
-    g = -((v0 * F).sum(axis=1) + (omega * _cross(c, F)).sum(axis=1))
-    dg = -(omega * _cross(v0 + _cross(omega, c), F)).sum(axis=1)
-    revolute = (omega * omega).sum(axis=1) > 0.5
-    steps = _STEPS
-    span_up = np.minimum(np.where(revolute, d_up, 0.0), np.pi)[:, None] * steps
-    span_down = np.minimum(np.where(revolute, d_down, 0.0), np.pi)[:, None] * steps
-    up = g[:, None] * np.cos(span_up) + dg[:, None] * np.sin(span_up)
-    down = g[:, None] * np.cos(span_down) - dg[:, None] * np.sin(span_down)
-    return up.min(axis=1) - g, down.max(axis=1) - g
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        columns: np.ndarray,
+        torque_max: np.ndarray,
+        arm: np.ndarray,
+    ) -> None:
+        model = robot.model
+        n = len(columns)
+        self.robot = robot
+        self.torque_max = np.asarray(torque_max, dtype=float)
+        self._room_up = self.torque_max[:, None]
+        self._room_down = -self.torque_max[:, None]
+        self._sign = np.concatenate([np.ones(n), -np.ones(n)])
+        select = np.zeros((robot.nu, 2 * n))  # u_dot of each side, per unit
+        select[columns, np.arange(n)] = 1.0
+        select[columns, n + np.arange(n)] = -1.0
+        self._select = select
+        own = np.zeros((robot.n_motors, 2 * n))  # each joint's own motor
+        own[arm, np.arange(n)] = own[arm, n + np.arange(n)] = 1.0
+        self._own = own
+        self._v_index = np.concatenate([robot.idx_v_arm[arm]] * 2)
+        self.data = model.createData()  # the CoM Jacobian only: state kinematics kept
+        q0 = pin.neutral(model)
+        pin.computeJointJacobians(model, self.data, q0)
+        omega = self.data.J[3:, self._v_index]
+        revolute = (omega * omega).sum(axis=0) > 0.5  # |ω| = 1; prismatic: 0
+        self._span_cap = np.where(revolute, np.pi, 0.0)  # [rad]; none if prismatic
+        self._mass = pin.computeTotalMass(model)
+        self._gravity: tuple[bytes, np.ndarray] | None = None
+        self._constant = robot.platform.n_steered == 0
+        self._M_star: np.ndarray | None = None
+
+    def _gravity_rows(self) -> np.ndarray:
+        """[g; [g]×], shape (4, 3): g·x and g × x of the model's gravity."""
+        gravity = self.robot.model.gravity.linear
+        key = gravity.tobytes()
+        cached = self._gravity
+        if cached is None or cached[0] != key:
+            gx, gy, gz = (float(x) for x in gravity)
+            rows = np.array(
+                [[gx, gy, gz], [0.0, -gz, gy], [gz, 0.0, -gx], [-gy, gx, 0.0]]
+            )
+            cached = self._gravity = (key, rows)
+        return cached[1]
+
+    def gravity_change(self, q: np.ndarray, distances: np.ndarray) -> np.ndarray:
+        r"""How much the gravity torque of each joint falls or rises on its way.
+
+        Turning joint j alone by δ turns the centre of mass c of its subtree
+        (mass m) about the joint axis ω through p, so the torque that holds
+        it against gravity, :math:`g_j = -\omega\cdot((c - p)\times m\,g)`,
+        is a sinusoid, :math:`g_j(\delta) = g_j\cos\delta + g_j'\sin\delta`
+        with :math:`g_j' = -\omega\cdot((\omega\times(c - p))\times m\,g)`
+        (constant for a prismatic joint). With the WORLD Jacobian column
+        :math:`(v_0, \omega)`, :math:`v_0 = p\times\omega`, both come from
+        the column of the centre-of-mass Jacobian, :math:`m_{tot}J_{com}e_j
+        = m(v_0 + \omega\times c)`: :math:`g_j = -g\cdot m_{tot}J_{com}e_j`
+        and :math:`g_j' = \omega\cdot(g\times m_{tot}J_{com}e_j)`.
+
+        Args:
+            q: Configuration, shape (nq,).
+            distances: :math:`[d_{up}; d_{down}]` >= 0 [rad or m], shape (2n,).
+
+        Returns:
+            [the lowest change of :math:`g_j` over :math:`\delta\in[0,
+            d_{up}]` (<= 0); the highest over :math:`[-d_{down}, 0]` (>= 0)]
+            [N·m or N], sampled, shape (2n,).
+        """
+        model, data = self.robot.model, self.data
+        J_com = pin.jacobianCenterOfMass(model, data, q, False)  # and WORLD data.J
+        omega = data.J[3:][:, self._v_index]  # (3, 2n)
+        moment = J_com[:, self._v_index] * self._mass  # m (v_0 + ω × c)
+        rows = self._gravity_rows().dot(moment)  # [g·moment; g × moment]
+        hold = -rows[0]  # g_j
+        slope = (omega * rows[1:]).sum(axis=0)  # g_j'
+        span = np.minimum(distances, self._span_cap)[:, None] * _STEPS
+        # the lower side with its sign flipped: g(δ) = g cos δ - g' sin δ
+        values = (self._sign * hold)[:, None] * np.cos(span) + slope[:, None] * np.sin(
+            span
+        )
+        return self._sign * values.min(axis=1) - hold
+
+    def toward(
+        self, state: RobotState, dynamics: ReducedDynamics, distances: np.ndarray
+    ) -> np.ndarray:
+        r""":math:`[a_-; -a_+]` [rad/s² or m/s²], shape (2n,).
+
+        :math:`|\Gamma_0 + t_j a| \le \Gamma_{max}` (module docstring), with
+        the gravity change on the way (:meth:`gravity_change`) on each
+        joint's own motor: :math:`a_-` holds on the way to the upper limit,
+        :math:`a_+` on the way to the lower one. An empty interval (the
+        torques cannot even hold the robot still) has :math:`a_- > a_+`.
+
+        Args:
+            state: The robot state (q, u).
+            dynamics: Its reduced dynamics (eq. 25), e.g.
+                :attr:`RobotState.computed_dynamics`.
+            distances: :math:`[d_{up}; d_{down}]` >= 0 [rad or m], shape (2n,).
+        """
+        M_star = self._M_star
+        if M_star is None:
+            M_star = _torque_weighted_inverse(dynamics.M_bar, self.torque_max)
+            if self._constant:
+                self._M_star = M_star
+        gamma0 = M_star.dot(dynamics.n_bar)  # (n_m,) torque at u_dot = 0
+        t = M_star.dot(dynamics.A_bar.dot(self._select))  # (n_m, 2n) per unit
+        change = self.gravity_change(state.q, distances)
+        gamma = gamma0[:, None] + self._own * change  # (n_m, 2n)
+        room_up = self._room_up - gamma  # t a <= room_up
+        room_down = self._room_down - gamma  # t a >= room_down
+        pos = t > 0.0
+        still = ~(pos | (t < 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lowest = np.where(pos, room_down, room_up) / t
+        if still.any():
+            lowest[still] = -np.inf
+            # a motor the joint does not move that is already past its rating
+            past = ((room_up < 0.0) | (room_down > 0.0)) & still
+            return np.where(past.any(axis=0), np.inf, lowest.max(axis=0))
+        return lowest.max(axis=0)
 
 
 def acceleration_interval(
     state: RobotState,
+    dynamics: ReducedDynamics,
     columns: np.ndarray,
     torque_max: np.ndarray,
-    arm: np.ndarray | None = None,
-    d_up: np.ndarray | None = None,
-    d_down: np.ndarray | None = None,
+    arm: np.ndarray,
+    distances: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     r"""Per column j of u, :math:`[a_-, a_+]` within the torque ratings.
 
-    :math:`|\Gamma_0 + t_j a| \le \Gamma_{max}` (module docstring).
-
-    Accelerations [rad/s² or m/s²] of joint j alone (the other entries of
-    :math:`\dot u` zero) that the motor torques can give at this state; see
-    the module docstring. An empty interval (the torques cannot even hold
-    the robot still) comes back as :math:`a_- > a_+`.
-
-    Args:
-        state: The robot state (q, u).
-        columns: Indices in u of the joints, shape (n,).
-        torque_max: Motor torque ratings [N·m or N], shape (n_motors,).
-        arm: Arm indices of the joints (their motors are the first n_arm).
-            Given with the distances, :math:`a_-` holds on the way to the
-            upper limit and :math:`a_+` on the way to the lower one, against
-            the gravity torque of the joint there
-            (:func:`_gravity_along_the_path`).
-        d_up: Distances to the upper limits [rad or m], shape (n,).
-        d_down: Distances to the lower limits [rad or m], shape (n,).
+    :meth:`BrakingEstimate.toward` unstacked (a new estimate each call: the
+    constraint keeps its own).
 
     Returns:
-        ``(a_minus, a_plus)``, each shape (n,).
+        ``(a_minus, a_plus)`` [rad/s² or m/s²], each shape (n,).
     """
-    robot = state.robot
-    terms = _actuation(robot)
-    model, data = robot.model, terms.data
-    A = pin.crba(model, data, state.q)
-    A = np.where(terms.strictly_lower, A.T, A)  # pinocchio fills the upper triangle
-    S = state.S
-    bias = pin.rnea(model, data, state.q, state.v, state.drift_joint_acceleration)
-    M_star = terms.M_star
-    if M_star is None:
-        M_star = _torque_weighted_inverse(state.motor_rate_map.T, torque_max)
-        if terms.constant:
-            terms.M_star = M_star
-    gamma0 = M_star @ (S.T @ bias)  # (n_m,) torque at u_dot = 0
-    t = M_star @ (S.T @ (A @ S[:, columns]))  # (n_m, n) torque per unit a
     n = len(columns)
-    gamma_up = np.repeat(gamma0[:, None], n, axis=1)  # (n_m, n) on the way up
-    gamma_down = gamma_up.copy()
-    if arm is not None and d_up is not None and d_down is not None:
-        fall, rise = _gravity_along_the_path(
-            robot, data, state.q, arm, np.maximum(d_up, 0.0), np.maximum(d_down, 0.0)
-        )
-        own = (arm, np.arange(n))
-        gamma_up[own] += fall
-        gamma_down[own] += rise
-    a_minus = _interval(gamma_up, t, torque_max)[0]
-    a_plus = _interval(gamma_down, t, torque_max)[1]
-    return a_minus, a_plus
-
-
-def _interval(
-    gamma0: np.ndarray, t: np.ndarray, torque_max: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    r"""Per column, the a with :math:`|\Gamma_0 + t a| \le \Gamma_{max}` (rows)."""
-    room_up = torque_max[:, None] - gamma0  # t a <= room_up
-    room_down = -torque_max[:, None] - gamma0  # t a >= room_down
-    with np.errstate(divide="ignore", invalid="ignore"):
-        pos, neg = t > 0.0, t < 0.0
-        hi = np.where(pos, room_up / t, np.where(neg, room_down / t, np.inf))
-        lo = np.where(pos, room_down / t, np.where(neg, room_up / t, -np.inf))
-    a_plus, a_minus = hi.min(axis=0), lo.max(axis=0)
-    # a motor the joint does not move that is already past its rating: no a
-    stuck = ((room_up < 0.0) | (room_down > 0.0)) & ~(pos | neg)
-    if stuck.any():
-        dead = stuck.any(axis=0)
-        a_plus = np.where(dead, -np.inf, a_plus)
-        a_minus = np.where(dead, np.inf, a_minus)
-    return a_minus, a_plus
+    toward = BrakingEstimate(state.robot, columns, torque_max, arm).toward(
+        state, dynamics, distances
+    )
+    return toward[:n], -toward[n:]
 
 
 def viable_speed(

@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from wbc._validation import as_positive
-from wbc.constraints._braking import acceleration_interval, viable_speed
+from wbc.constraints._braking import BrakingEstimate, viable_speed
 from wbc.constraints._limits import motor_limits
 from wbc.constraints.constraint import Bounds, Constraint, Inequality
 from wbc.exceptions import ConstraintDefinitionError, JointNotFound
@@ -154,6 +154,22 @@ class JointPositionLimit(Constraint):
             torque_max = motor_limits(torque_max, ratings, robot.n_motors, 1.0, name)
         self.torque_aware = bool(torque_aware)
         self._torque_max = torque_max
+        # the two sides stacked: [upper; lower] with the lower side's sign flipped
+        self._both = np.concatenate([self._index, self._index])
+        self._both_columns = np.concatenate([self._columns, self._columns])
+        self._signs = np.concatenate([np.ones(n), -np.ones(n)])
+        self._signed_limits = np.concatenate([self.upper, -self.lower])
+        self._cap = (
+            None
+            if self.deceleration is None
+            else np.tile(HOLD_FRACTION * self.deceleration, 2)
+        )
+        self._swap = np.concatenate([np.arange(n, 2 * n), np.arange(n)])
+        self._estimate = (
+            BrakingEstimate(robot, self._columns, torque_max, self._index)
+            if self.torque_aware
+            else None
+        )
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         """Rows on ``u`` for this tick (the same set as :meth:`compute_bounds`)."""
@@ -167,66 +183,55 @@ class JointPositionLimit(Constraint):
         each limit is :math:`B(d)` of
         :func:`~wbc.constraints._braking.viable_speed` (d the distance to
         the limit, :math:`-k|d|` past it), eased to what the torques reach
-        in this tick.
+        in this tick. The torque estimate needs the state's
+        :attr:`~wbc.model.RobotState.computed_dynamics` (torque level);
+        without them only ``deceleration`` caps the braking.
         """
         k = min(self.gain, 1.0 / dt) if dt > 0 else self.gain
-        q = state.arm_positions[self._index]
-        d_up, d_down = self.upper - q, q - self.lower
-        if not self.torque_aware and self.deceleration is None:
-            return Bounds(self._E, -k * d_down, k * d_up, "u")
-        if self.torque_aware:
-            a_minus, a_plus = acceleration_interval(
-                state, self._columns, self._torque_max, self._index, d_up, d_down
+        dynamics = state.computed_dynamics if self.torque_aware else None
+        if dynamics is None and self.deceleration is None:
+            q = state.arm_positions[self._index]
+            return Bounds(self._E, -k * (q - self.lower), k * (self.upper - q), "u")
+        # both sides at once: [toward the upper limit; toward the lower one],
+        # the lower side with its sign flipped (distances, speeds, accelerations)
+        d = self._signed_limits - self._signs * state.arm_positions[self._both]
+        n = len(self._index)
+        if dynamics is None:  # the cap alone
+            bound = np.where(
+                d > 0.0, viable_speed(np.maximum(d, 0.0), self._cap, k, dt), k * d
             )
-            brake_up = np.maximum(-a_minus, 0.0) * self.braking_fraction
-            brake_down = np.maximum(a_plus, 0.0) * self.braking_fraction
-        else:
-            a_minus = a_plus = None
-            brake_up = brake_down = np.full(q.shape, np.inf)
-
-        if self.deceleration is not None:
-            # a share of the cap: the curve's junction with the line asks a
-            # little more than its a, and the cap is a hard limit elsewhere
-            cap = HOLD_FRACTION * self.deceleration
-            brake_up = np.minimum(brake_up, cap)
-            brake_down = np.minimum(brake_down, cap)
-        upper = np.where(
-            d_up > 0.0, viable_speed(np.maximum(d_up, 0.0), brake_up, k, dt), k * d_up
-        )
-        lower = -np.where(
-            d_down > 0.0,
-            viable_speed(np.maximum(d_down, 0.0), brake_down, k, dt),
-            k * d_down,
-        )
-        # never ask for more than this tick can give: the torques (a fraction
-        # HOLD_FRACTION of their interval, toward holding) and the cap
-        lowest = np.full(q.shape, -np.inf)  # [rad/s²] acceleration toward lower
-        highest = np.full(q.shape, np.inf)
-        if a_minus is not None and a_plus is not None:
-            feasible = a_minus <= a_plus  # else no torque holds: nothing to ease
-            hold = np.minimum(np.maximum(a_minus, 0.0), a_plus)
-            with np.errstate(invalid="ignore"):  # inf where nothing couples
-                lowest = np.where(
-                    feasible,
-                    HOLD_FRACTION * a_minus + (1 - HOLD_FRACTION) * hold,
-                    lowest,
-                )
-                highest = np.where(
-                    feasible,
-                    HOLD_FRACTION * a_plus + (1 - HOLD_FRACTION) * hold,
-                    highest,
-                )
-        if self.deceleration is not None:
-            lowest = np.maximum(lowest, -HOLD_FRACTION * self.deceleration)
-            highest = np.minimum(highest, HOLD_FRACTION * self.deceleration)
-        # inside the limit only, and never past it after the tick; a joint
-        # past its limit keeps -k|d| (relaxed if need be, and so named)
-        v = state.u[self._columns]
-        reach_up = np.minimum(v + dt * lowest, d_up / dt)
-        reach_down = np.maximum(v + dt * highest, -d_down / dt)
-        upper = np.where(d_up >= 0.0, np.maximum(upper, reach_up), upper)
-        lower = np.where(d_down >= 0.0, np.minimum(lower, reach_down), lower)
-        return Bounds(self._E, lower, upper, "u")
+            reach = np.minimum(
+                self._signs * state.u[self._both_columns] - dt * self._cap, d / dt
+            )
+            bound = np.where(d >= 0.0, np.maximum(bound, reach), bound)
+            return Bounds(self._E, -bound[n:], bound[:n], "u")
+        assert self._estimate is not None
+        with np.errstate(invalid="ignore"):  # inf where nothing couples
+            distance = np.maximum(d, 0.0)
+            toward = self._estimate.toward(state, dynamics, distance)
+            brake = np.maximum(-toward, 0.0) * self.braking_fraction
+            if self._cap is not None:
+                # a share of the cap: the curve's junction with the line asks
+                # a little more than its a, and the cap is a hard limit elsewhere
+                brake = np.minimum(brake, self._cap)
+            bound = np.where(d > 0.0, viable_speed(distance, brake, k, dt), k * d)
+            # never ask for more than this tick can give: the torques (a
+            # fraction HOLD_FRACTION of their interval, toward holding), the cap
+            other = -toward[self._swap]  # the interval's other end
+            hold = np.minimum(np.maximum(toward, 0.0), other)
+            lowest = np.where(
+                toward <= other,  # else no torque holds: nothing to ease
+                HOLD_FRACTION * toward + (1 - HOLD_FRACTION) * hold,
+                -np.inf,
+            )
+            if self._cap is not None:
+                lowest = np.maximum(lowest, -self._cap)
+            # inside the limit only, and never past it after the tick; a joint
+            # past its limit keeps -k|d| (relaxed if need be, and so named)
+            v = self._signs * state.u[self._both_columns]
+            reach = np.minimum(v + dt * lowest, d / dt)
+        bound = np.where(d >= 0.0, np.maximum(bound, reach), bound)
+        return Bounds(self._E, -bound[n:], bound[:n], "u")
 
     def __repr__(self) -> str:
         return (

@@ -234,7 +234,14 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
 
     The same terms (CRBA and one RNEA with :math:`\ddot q = \dot S u`); the
     robot's shared Data, and so the state's kinematics, are left untouched.
+    Computed once per state: the terms (read-only) are stored as
+    :attr:`RobotState.computed_dynamics` and returned from there on later
+    calls, so a torque-level tick has one CRBA and one RNEA, shared with the
+    constraints that read them (:class:`~wbc.constraints.JointPositionLimit`).
     """
+    cached = getattr(state, "_dynamics", None)
+    if cached is not None:
+        return cached
     robot = state.robot
     terms = _robot_terms(robot)
     model, data, q = robot.model, terms.data, state.q
@@ -245,9 +252,12 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     A_bar = S.T.dot(A.dot(S))
     A_bar += A_bar.T  # numpy buffers the overlapping operand: A_bar + A_bar.T
     A_bar *= 0.5
-    return ReducedDynamics(
-        A=A, A_bar=A_bar, n_bar=S.T.dot(bias), M_bar=state.motor_rate_map.T
-    )
+    n_bar = S.T.dot(bias)
+    for term in (A, A_bar, n_bar):
+        term.setflags(write=False)
+    dyn = ReducedDynamics(A=A, A_bar=A_bar, n_bar=n_bar, M_bar=state.motor_rate_map.T)
+    state._dynamics = dyn
+    return dyn
 
 
 class Formulation:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -11,6 +11,9 @@ import pinocchio as pin
 
 from wbc.exceptions import ModelDefinitionError
 from wbc.model.robot import MobileManipulator
+
+if TYPE_CHECKING:
+    from wbc.model.dynamics import ReducedDynamics
 
 _T = TypeVar("_T")
 
@@ -86,6 +89,7 @@ class RobotState:
         self._frame_poses: dict[str | int, np.ndarray] = {}
         self._second_order = False
         self._complete = False
+        self._dynamics: ReducedDynamics | None = None
         self._compute_kinematics()
 
     # ------------------------------------------------------------ pinocchio data
@@ -128,6 +132,17 @@ class RobotState:
         return RobotState(self.robot, self.q, u)
 
     # ------------------------------------------------------------ model terms
+    @property
+    def computed_dynamics(self) -> ReducedDynamics | None:
+        r"""The reduced dynamics (eq. 25) if they were computed for this state.
+
+        :func:`wbc.controllers.formulation.fast_reduced_dynamics` stores
+        them here (the torque-level controllers call it before they read
+        the constraints), read-only; None until then (velocity level).
+        Never computes them.
+        """
+        return self._dynamics
+
     @cached_property
     def D(self) -> np.ndarray:
         """Rolling rows of eq. (7), shape (n_constraints, nv); D S = 0."""
