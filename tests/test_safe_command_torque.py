@@ -155,3 +155,29 @@ def test_closed_loop_from_over_the_rating_recovers_and_keeps_the_rates(preset):
     assert back <= 100
     assert np.all(np.diff(excess[: back + 1]) <= 1e-9)
     assert max(excess[back:]) <= 1e-7
+
+
+def test_a_joint_braking_towards_its_limit_stops_at_its_damper(robot):
+    """Strong torques: the brake holds an arm joint that heads for its limit
+    within the joint's damper bound on u (JointPositionLimit)."""
+    from wbc.constraints import JointPositionLimit
+
+    damper = JointPositionLimit(robot, gain=10.0)
+    lo, hi = robot.arm_position_limits
+    j = int(np.flatnonzero(np.isfinite(hi))[0])  # a limited arm joint
+    q = robot.neutral()
+    index = robot.model.joints[robot.arm_joint_ids[j]].idx_q
+    q[index] = hi[j] - 0.02
+    state = RobotState(robot, q)
+    u = np.zeros(robot.nu)
+    C, lower, upper, _ = damper.compute_bounds(state, DT)
+    row = int(np.flatnonzero(np.count_nonzero(C, axis=1) == 1)[j])
+    column = int(np.flatnonzero(C[row])[0])
+    u[column] = 0.5 * robot.motor_velocity_limit.min() + upper[row] / C[row, column]
+    state = state.with_u(u)
+    C, lower, upper, _ = damper.compute_bounds(state, DT)
+    assert C[row] @ u > upper[row] + 1e-3  # the case is the one we want
+    torque = MotorTorqueLimit(robot, scale=1e4)
+    command, _ = safe_command(robot, state, [damper, torque], "torque", DT, "x")
+    check_consistent(state, command, torque.torque_max)
+    assert C[row] @ command.u <= upper[row] + 1e-6

@@ -31,6 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from wbc.constraints.constraint import Constraint
+from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
 from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
@@ -263,9 +264,10 @@ def torque_brake(
     torque limits (so the largest rate excess is never above that of the
     clipped brake) and the target :math:`u_b = s\,(1 - \Delta t/T_b)\,u`, s
     fitting the rates into the MotorVelocityLimit bounds held to the end of
-    the tick, nearest in :math:`\|D(r - Mu_b)\|`, :math:`D =
-    \mathrm{diag}(1/c)`. Returns ``(torque, u_dot)``, shapes (n_motors,),
-    (nu,).
+    the tick, each joint rate clamped into its JointPositionLimit damper (a
+    joint that brakes towards its limit stops there), nearest in
+    :math:`\|D(r - Mu_b)\|`, :math:`D = \mathrm{diag}(1/c)`. Returns
+    ``(torque, u_dot)``, shapes (n_motors,), (nu,).
     """
     robot = state.robot
     u = state.u
@@ -282,6 +284,17 @@ def torque_brake(
         fit = np.where(r0 > 0, upper / r0, np.where(r0 < 0, lower / r0, np.inf))
     s = max(0.0, min(1.0, float(np.min(fit, initial=np.inf))))
     u_b = s * max(0.0, 1.0 - dt / BRAKING_TIME) * u
+    for constraint in constraints:  # joints towards a limit: into their dampers
+        if not isinstance(constraint, JointPositionLimit):
+            continue
+        C, lo, hi, variable = constraint.compute_bounds(state, dt)
+        if variable != "u":
+            continue
+        for i in np.flatnonzero(np.count_nonzero(C, axis=1) == 1):
+            j = int(np.flatnonzero(C[i])[0])
+            g = C[i, j]
+            low, high = sorted((lo[i] / g, hi[i] / g))
+            u_b[j] = min(max(u_b[j], low), max(high, low))
     D_M = dt * M / np.where(np.isfinite(c), c, 1.0)[:, None]
     return torques_within(
         state, dyn, dyn.n_bar, tau, (-c, c), dt, start, D_M.T @ D_M, (u_b - u) / dt
