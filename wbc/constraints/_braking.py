@@ -28,7 +28,7 @@ from wbc.model.dynamics import ReducedDynamics
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 
-_STEPS = np.linspace(0.0, 1.0, 9)[None, :]  # samples along the way
+_STEPS = np.linspace(0.0, 1.0, 9)[:, None]  # samples along the way
 
 
 def _torque_weighted_inverse(M_bar: np.ndarray, torque_max: np.ndarray) -> np.ndarray:
@@ -136,12 +136,10 @@ class BrakingEstimate:
         rows = self._gravity_rows().dot(moment)  # [g·moment; g × moment]
         hold = -rows[0]  # g_j
         slope = (omega * rows[1:]).sum(axis=0)  # g_j'
-        span = np.minimum(distances, self._span_cap)[:, None] * _STEPS
+        span = _STEPS * np.minimum(distances, self._span_cap)  # (9, 2n)
         # the lower side with its sign flipped: g(δ) = g cos δ - g' sin δ
-        values = (self._sign * hold)[:, None] * np.cos(span) + slope[:, None] * np.sin(
-            span
-        )
-        return self._sign * values.min(axis=1) - hold
+        values = (self._sign * hold) * np.cos(span) + slope * np.sin(span)
+        return self._sign * values.min(axis=0) - hold
 
     def toward(
         self, state: RobotState, dynamics: ReducedDynamics, distances: np.ndarray
@@ -159,6 +157,9 @@ class BrakingEstimate:
             dynamics: Its reduced dynamics (eq. 25), e.g.
                 :attr:`RobotState.computed_dynamics`.
             distances: :math:`[d_{up}; d_{down}]` >= 0 [rad or m], shape (2n,).
+
+        Divides by zero where a motor does not couple (call it under
+        ``np.errstate(divide="ignore", invalid="ignore")``).
         """
         M_star = self._M_star
         if M_star is None:
@@ -169,18 +170,18 @@ class BrakingEstimate:
         t = M_star.dot(dynamics.A_bar.dot(self._select))  # (n_m, 2n) per unit
         change = self.gravity_change(state.q, distances)
         gamma = gamma0[:, None] + self._own * change  # (n_m, 2n)
-        room_up = self._room_up - gamma  # t a <= room_up
-        room_down = self._room_down - gamma  # t a >= room_down
         pos = t > 0.0
+        # t a >= -Γmax - Γ where t > 0, t a <= Γmax - Γ where t < 0 (divide="ignore")
+        lowest = (np.where(pos, self._room_down, self._room_up) - gamma) / t
+        if t.all():
+            return lowest.max(axis=0)
         still = ~(pos | (t < 0.0))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lowest = np.where(pos, room_down, room_up) / t
-        if still.any():
-            lowest[still] = -np.inf
-            # a motor the joint does not move that is already past its rating
-            past = ((room_up < 0.0) | (room_down > 0.0)) & still
-            return np.where(past.any(axis=0), np.inf, lowest.max(axis=0))
-        return lowest.max(axis=0)
+        lowest[still] = -np.inf
+        toward = lowest.max(axis=0)
+        over = np.abs(gamma) > self._room_up  # a motor past its rating
+        if over.any():  # one the joint does not move: no a
+            toward[(over & still).any(axis=0)] = np.inf
+        return toward
 
 
 def acceleration_interval(
@@ -200,9 +201,9 @@ def acceleration_interval(
         ``(a_minus, a_plus)`` [rad/s² or m/s²], each shape (n,).
     """
     n = len(columns)
-    toward = BrakingEstimate(state.robot, columns, torque_max, arm).toward(
-        state, dynamics, distances
-    )
+    estimate = BrakingEstimate(state.robot, columns, torque_max, arm)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        toward = estimate.toward(state, dynamics, distances)
     return toward[:n], -toward[n:]
 
 
@@ -240,7 +241,7 @@ def viable_speed(
     line = k * distance
     a = np.minimum(deceleration, 1e12)  # inf: the damper alone
     d0 = a / (k * k)
-    c = a * (1.0 - k * dt) / (2.0 * k * k)
-    half = 0.5 * a * dt
-    curve = -half + np.sqrt(half * half + 2.0 * a * np.maximum(distance - c, 0.0))
+    c = a * ((1.0 - k * dt) / (2.0 * k * k))
+    half = a * (0.5 * dt)
+    curve = np.sqrt(half * half + 2.0 * a * np.maximum(distance - c, 0.0)) - half
     return np.where(distance <= d0, line, curve)

@@ -197,24 +197,25 @@ class JointPositionLimit(Constraint):
         d = self._signed_limits - self._signs * state.arm_positions[self._both]
         n = len(self._index)
         if dynamics is None:  # the cap alone
-            bound = np.where(
-                d > 0.0, viable_speed(np.maximum(d, 0.0), self._cap, k, dt), k * d
-            )
+            assert self._cap is not None
             reach = np.minimum(
                 self._signs * state.u[self._both_columns] - dt * self._cap, d / dt
             )
-            bound = np.where(d >= 0.0, np.maximum(bound, reach), bound)
+            bound = np.where(
+                d >= 0.0,
+                np.maximum(viable_speed(np.maximum(d, 0.0), self._cap, k, dt), reach),
+                k * d,
+            )
             return Bounds(self._E, -bound[n:], bound[:n], "u")
         assert self._estimate is not None
-        with np.errstate(invalid="ignore"):  # inf where nothing couples
+        with np.errstate(divide="ignore", invalid="ignore"):  # inf: nothing couples
             distance = np.maximum(d, 0.0)
             toward = self._estimate.toward(state, dynamics, distance)
-            brake = np.maximum(-toward, 0.0) * self.braking_fraction
+            brake = np.maximum(toward * -self.braking_fraction, 0.0)
             if self._cap is not None:
                 # a share of the cap: the curve's junction with the line asks
                 # a little more than its a, and the cap is a hard limit elsewhere
                 brake = np.minimum(brake, self._cap)
-            bound = np.where(d > 0.0, viable_speed(distance, brake, k, dt), k * d)
             # never ask for more than this tick can give: the torques (a
             # fraction HOLD_FRACTION of their interval, toward holding), the cap
             other = -toward[self._swap]  # the interval's other end
@@ -230,7 +231,11 @@ class JointPositionLimit(Constraint):
             # past its limit keeps -k|d| (relaxed if need be, and so named)
             v = self._signs * state.u[self._both_columns]
             reach = np.minimum(v + dt * lowest, d / dt)
-        bound = np.where(d >= 0.0, np.maximum(bound, reach), bound)
+        bound = np.where(
+            d >= 0.0,
+            np.maximum(viable_speed(distance, brake, k, dt), reach),
+            k * d,
+        )
         return Bounds(self._E, -bound[n:], bound[:n], "u")
 
     def __repr__(self) -> str:
