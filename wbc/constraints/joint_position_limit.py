@@ -26,6 +26,17 @@ relaxed for want of torque. A joint already past its limit keeps
 :math:`-k|d|`; where that cannot hold, the controllers relax it by the
 least amount (the joint comes back as fast as the other rows allow) and
 name it.
+
+Torque level only: the torque estimate needs :math:`\bar A, \bar n, \bar M`
+of the tick, and reads them from the state
+(:attr:`~wbc.model.RobotState.computed_dynamics`), where the torque-level
+controllers leave them (:func:`~wbc.controllers.formulation.fast_reduced_dynamics`,
+called before the constraints' rows: one CRBA and one RNEA per tick, shared).
+A state without them (velocity level: the controllers command no torques,
+and the plain damper held the velocity-level soaks without a crossing)
+gets the damper, capped by ``deceleration`` if given, at no extra cost. A
+torque-level controller of one's own calls ``fast_reduced_dynamics(state)``
+before :meth:`JointPositionLimit.compute_bounds`.
 """
 
 from __future__ import annotations
@@ -63,8 +74,10 @@ class JointPositionLimit(Constraint):
             bound plans with ``HOLD_FRACTION`` of it.
         torque_aware: Estimate each tick the deceleration the motor torque
             ratings (``robot.motor_torque_limit``) give against gravity and
-            inertia (reduced dynamics, eq. 25). False with no
-            ``deceleration``: the damper alone, as above.
+            inertia (reduced dynamics, eq. 25), when the state carries its
+            reduced dynamics (torque level, see the module docstring);
+            otherwise, or False, and with no ``deceleration``: the damper
+            alone, as above.
         torque_max: Motor torque ratings of the estimate [N·m or N], scalar
             or (n_motors,) (as given to a scaled
             :class:`~wbc.constraints.MotorTorqueLimit`); default
