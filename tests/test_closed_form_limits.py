@@ -6,7 +6,12 @@ import pinocchio as pin
 import pytest
 from conftest import arm_home
 
-from wbc.constraints import JointPositionLimit, MotorTorqueLimit, MotorVelocityLimit
+from wbc.constraints import (
+    JointPositionLimit,
+    MotorAccelerationLimit,
+    MotorTorqueLimit,
+    MotorVelocityLimit,
+)
 from wbc.controllers import ClosedFormController
 from wbc.controllers.formulation import weighted_inverse
 from wbc.model import RobotState
@@ -181,3 +186,41 @@ def test_saturated_torques_keep_the_ratings_when_they_can(robot, rng):
         np.testing.assert_allclose(
             forward_dynamics(state, command.torque), command.u_dot, atol=1e-8
         )
+
+
+def motor_acceleration(state, u_dot, h=1e-6):
+    """Central difference of the motor rates (S(q) u)[motors] along q_dot = S u."""
+    robot = state.robot
+
+    def rates(t):
+        q = pin.integrate(robot.model, state.q, t * (state.S @ state.u))
+        return RobotState(robot, q, state.u + t * u_dot).motor_rates
+
+    return (rates(h) - rates(-h)) / (2 * h)
+
+
+def test_torque_level_holds_the_motor_acceleration_limits(robot, rng):
+    """Eq. 26 asks for more than a_max; stage 2 keeps every motor within it.
+
+    From rest, so that u_dot = 0 keeps every row (with u != 0 the drift of the
+    steered wheels' rates may leave no point within a_max).
+    """
+    a_max = np.full(robot.n_motors, 0.5)  # [rad/s² or m/s²]
+    limit = MotorAccelerationLimit(robot, a_max)
+    loose = [MotorTorqueLimit(robot, scale=1e3)]
+    controller = ClosedFormController(level="torque")
+    broken = 0
+    for _ in range(10):
+        q = robot.random_configuration(rng)
+        state = RobotState(robot, q)
+        target = state.frame_placement("ee").translation + rng.normal(size=3)
+        tasks = [FrameTask(robot, "ee", target, axes="position", gain=20.0)]
+        free, _ = controller.compute_command(state, tasks, loose, DT)
+        command, _ = controller.compute_command(state, tasks, [*loose, limit], DT)
+        broken += np.any(np.abs(motor_acceleration(state, free.u_dot)) > a_max + 1e-3)
+        reached = np.abs(motor_acceleration(state, command.u_dot))
+        assert np.all(reached <= a_max + 1e-5)
+        np.testing.assert_allclose(
+            forward_dynamics(state, command.torque), command.u_dot, atol=1e-8
+        )
+    assert broken  # eq. 26 alone breaks the limit: the case is the one we want

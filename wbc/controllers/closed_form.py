@@ -69,7 +69,8 @@ Limits (``scale_task_term=True``, the default), in three stages:
    (a box, so the other joints keep the task going). Torque level: only on a
    tick where the stage-1 result :math:`\dot u_1` breaks a row (joint
    dampers, motor velocity rows relaxed to the start point, motor torque
-   rows; all on :math:`\dot u`, with :math:`u^+ = u + \Delta t\,\dot u` and
+   rows, motor acceleration rows; all on :math:`\dot u`, with
+   :math:`u^+ = u + \Delta t\,\dot u` and
    :math:`\Gamma = \bar M^\star(\bar A\dot u + \bar n + \bar B^T f_c)`),
    the nearest acceleration within them is taken, a small QP on nu
    variables (a safety filter, in the spirit of saturation in the null
@@ -82,10 +83,10 @@ Limits (``scale_task_term=True``, the default), in three stages:
        \min_d\|\bar BL^{-T}d\|^2 + \epsilon\|d\|^2
        \ \text{s.t. the rows}.
 
-   Without a solution the dampers, then the motor velocity rows, become
-   penalties (broken by the least amount). Γ then follows from eq. 25
-   through :math:`\bar M^\star`. With no row broken nothing changes: the
-   command is eq. 26 exactly.
+   Without a solution the acceleration limits, then the dampers, then the
+   motor velocity rows become penalties (broken by the least amount). Γ
+   then follows from eq. 25 through :math:`\bar M^\star`. With no row
+   broken nothing changes: the command is eq. 26 exactly.
 3. Saturation, as the motors would: Γ is clipped into every
    :class:`~wbc.constraints.MotorTorqueLimit` (the torque command is always
    within them; where eq. 26 asks for more, for example gravity alone above a
@@ -98,9 +99,10 @@ Limits (``scale_task_term=True``, the default), in three stages:
    velocity level stage 1 and 2 already keep every
    :class:`~wbc.constraints.MotorVelocityLimit`.
 
-The closed form cannot enforce the other constraints (obstacle dampers,
-acceleration limits), nor a damper that the torque limits cannot hold (a
-joint that arrives too fast for the torque left after gravity): it reports
+The closed form cannot enforce the other constraints (obstacle dampers;
+acceleration limits at velocity level), nor a damper that the torque
+limits cannot hold (a joint that arrives too fast for the torque left after
+gravity): it reports
 any it violates (``ok=False``, named in the message).
 ``scale_task_term=False`` gives the closed form as written.
 
@@ -125,6 +127,7 @@ from scipy.linalg import lapack
 from wbc._validation import as_positive
 from wbc.constraints.constraint import Bounds, Constraint
 from wbc.constraints.joint_position_limit import JointPositionLimit
+from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
 from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
 from wbc.controllers.command import Command, Level, Status
@@ -527,7 +530,7 @@ class _TorqueLevelRows:
     r"""The limits of the torque level as rows on :math:`\dot u`.
 
     Kinds: 0 motor torques, 1 motor velocities (relaxed to the start point
-    :math:`v_s`), 2 joint dampers.
+    :math:`v_s`), 2 joint dampers, 3 motor accelerations.
     """
 
     __slots__ = ("rows", "parts", "kinds", "owners", "v_s", "kind_of")
@@ -911,6 +914,8 @@ class ClosedFormController(Controller):
                 kind = 1
             elif isinstance(c, JointPositionLimit):
                 kind = 2
+            elif isinstance(c, MotorAccelerationLimit):
+                kind = 3
             else:
                 continue
             if kind == 0 and b.variable == "torque" and _is_identity(b.C):
@@ -925,7 +930,8 @@ class ClosedFormController(Controller):
             parts.append(r)
             kinds.append(kind)
             owners.append(c.name)
-        order = sorted(range(len(parts)), key=lambda k: kinds[k] == 2)  # motors first
+        # motor torque and velocity rows first (read by ``motor()``)
+        order = sorted(range(len(parts)), key=lambda k: kinds[k] >= 2)
         parts = [parts[k] for k in order]
         kinds = [kinds[k] for k in order]
         owners = [owners[k] for k in order]
@@ -1068,7 +1074,8 @@ class ClosedFormController(Controller):
 
         Only when the stage-1 result :math:`\dot u_1` breaks one of the rows
         (motor torques, motor velocities relaxed to the start point, joint
-        dampers; all on :math:`\dot u`): :math:`\dot u = \dot u_1 +
+        dampers, motor accelerations; all on :math:`\dot u`):
+        :math:`\dot u = \dot u_1 +
         L^{-T}d` with
 
         .. math::
@@ -1077,8 +1084,9 @@ class ClosedFormController(Controller):
             \quad\text{s.t. the rows,}
 
         a small QP (nu variables): the other joints take over the task where a
-        limit holds some back. If it has no solution the joint dampers are
-        left out, then the motor velocity rows; if it still has none,
+        limit holds some back. If it has no solution the acceleration rows,
+        then the joint dampers, then the motor velocity rows become
+        penalties; if it still has none,
         :math:`\dot u_1` is kept (and stage 3 clips the torques). Returns
         :math:`\dot u` and a message naming the motor torque limits that
         :math:`\dot u_1` broke ("" if none).
@@ -1119,7 +1127,8 @@ class ClosedFormController(Controller):
         epsilon = PROJECTION_REGULARIZATION * max(1.0, float(np.trace(P)) / nu)
         P.flat[:: nu + 1] += epsilon
         rho = SLACK_WEIGHT * max(1.0, float(np.trace(P)) / nu)
-        for soft in ((), (2,), (1, 2)):  # dampers, then velocities, made soft
+        # acceleration limits, then dampers, then velocities, made soft
+        for soft in ((), (3,), (2, 3), (1, 2, 3)):
             d = self._least_violation(
                 P, rho, G_w, room_up, room_down, rows, kind_of, soft
             )
