@@ -183,6 +183,24 @@ def test_without_the_dynamics_the_bounds_are_the_plain_damper(robot, rng):
         assert not np.array_equal(aware.compute_bounds(state, DT).upper, b.upper)
 
 
+def test_the_bounds_are_never_looser_than_the_damper(robot, rng):
+    """Eased or not, -k (q - q_min) <= lower <= upper <= k (q_max - q) inside."""
+    lo, hi = robot.arm_position_limits
+    for ratings in (_tight_ratings(robot, 1.05), _tight_ratings(robot, 3.0)):
+        for cap in (None, 2.0):
+            limit = JointPositionLimit(
+                robot, gain=K, torque_max=ratings, deceleration=cap
+            )
+            for _ in range(20):
+                q = robot.random_configuration(rng)
+                state = RobotState(robot, q, 3.0 * rng.normal(size=robot.nu))
+                fast_reduced_dynamics(state)  # torque level
+                b = limit.compute_bounds(state, DT)
+                q_m = robot.arm_positions(q)
+                assert np.all(b.upper <= K * (hi - q_m) + 1e-12)
+                assert np.all(b.lower >= K * (lo - q_m) - 1e-12)
+
+
 def test_the_cached_dynamics_give_the_bounds_of_the_model_dynamics(robot, rng):
     """fast_reduced_dynamics (stored on the state) vs reduced_dynamics of the model."""
     ratings = _tight_ratings(robot, 1.2)

@@ -21,11 +21,14 @@ discrete braking parabola farther away; Del Prete 2018), so the joint can
 always stop in time. A bound the torques cannot reach in this tick (the
 estimate changed) is eased to the velocity that braking at
 ``HOLD_FRACTION`` of the torque-limited deceleration gives, as long as the
-joint stays inside after the tick: the row stays feasible, so it is not
-relaxed for want of torque. A joint already past its limit keeps
-:math:`-k|d|`; where that cannot hold, the controllers relax it by the
-least amount (the joint comes back as fast as the other rows allow) and
-name it.
+joint stays inside after the tick and never beyond the damper k d: the
+easing only undoes the curve's extra tightening, never the damper itself
+(a version that eased past k d let a TIAGo elbow run at 4.5 rad/s into its
+limit in the soak, where the single-joint estimate, with the other joints
+held, promised less braking than the QP found with all of them). A joint
+already past its limit keeps :math:`-k|d|`; where that cannot hold, the
+controllers relax it by the least amount (the joint comes back as fast as
+the other rows allow) and name it.
 
 Torque level only: the torque estimate needs :math:`\bar A, \bar n, \bar M`
 of the tick, and reads them from the state
@@ -214,11 +217,10 @@ class JointPositionLimit(Constraint):
             reach = np.minimum(
                 self._signs * state.u[self._both_columns] - dt * self._cap, d / dt
             )
-            bound = np.where(
-                d >= 0.0,
-                np.maximum(viable_speed(np.maximum(d, 0.0), self._cap, k, dt), reach),
-                k * d,
+            eased = np.maximum(
+                viable_speed(np.maximum(d, 0.0), self._cap, k, dt), reach
             )
+            bound = np.minimum(eased, k * d)  # never looser than the damper
             return Bounds(self._E, -bound[n:], bound[:n], "u")
         assert self._estimate is not None
         with np.errstate(divide="ignore", invalid="ignore"):  # inf: nothing couples
@@ -244,10 +246,9 @@ class JointPositionLimit(Constraint):
             # past its limit keeps -k|d| (relaxed if need be, and so named)
             v = self._signs * state.u[self._both_columns]
             reach = np.minimum(v + dt * lowest, d / dt)
-        bound = np.where(
-            d >= 0.0,
-            np.maximum(viable_speed(distance, brake, k, dt), reach),
-            k * d,
+        # eased, but never looser than the damper k d (past the limit: k d)
+        bound = np.minimum(
+            np.maximum(viable_speed(distance, brake, k, dt), reach), k * d
         )
         return Bounds(self._E, -bound[n:], bound[:n], "u")
 
