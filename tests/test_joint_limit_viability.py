@@ -106,7 +106,7 @@ def test_without_a_deceleration_the_bounds_are_the_damper(robot, rng):
 
 def test_strong_motors_far_from_gravity_leave_the_damper_near_the_limits(robot):
     """Torque aware, at rest, close to a limit: the bound is k d (the line)."""
-    limit = JointPositionLimit(robot, gain=K)
+    limit = JointPositionLimit(robot, gain=K, torque_aware=True)
     plain = JointPositionLimit(robot, gain=K, torque_aware=False)
     lo, hi = robot.arm_position_limits
     q = with_joint(robot, arm_home(robot), 2, hi[2] - 0.01)
@@ -160,9 +160,11 @@ def _tight_ratings(robot, factor):
 def test_without_the_dynamics_the_bounds_are_the_plain_damper(robot, rng):
     """Velocity level (no dynamics on the state): the damper, capped if asked."""
     ratings = _tight_ratings(robot, 1.1)
-    aware = JointPositionLimit(robot, gain=K, torque_max=ratings)
+    aware = JointPositionLimit(robot, gain=K, torque_aware=True, torque_max=ratings)
     plain = JointPositionLimit(robot, gain=K, torque_aware=False)
-    capped = JointPositionLimit(robot, gain=K, torque_max=ratings, deceleration=3.0)
+    capped = JointPositionLimit(
+        robot, gain=K, torque_aware=True, torque_max=ratings, deceleration=3.0
+    )
     only_cap = JointPositionLimit(robot, gain=K, torque_aware=False, deceleration=3.0)
     lo, hi = robot.arm_position_limits
     for _ in range(20):
@@ -189,7 +191,7 @@ def test_the_bounds_are_never_looser_than_the_damper(robot, rng):
     for ratings in (_tight_ratings(robot, 1.05), _tight_ratings(robot, 3.0)):
         for cap in (None, 2.0):
             limit = JointPositionLimit(
-                robot, gain=K, torque_max=ratings, deceleration=cap
+                robot, gain=K, torque_aware=True, torque_max=ratings, deceleration=cap
             )
             for _ in range(20):
                 q = robot.random_configuration(rng)
@@ -204,7 +206,7 @@ def test_the_bounds_are_never_looser_than_the_damper(robot, rng):
 def test_the_cached_dynamics_give_the_bounds_of_the_model_dynamics(robot, rng):
     """fast_reduced_dynamics (stored on the state) vs reduced_dynamics of the model."""
     ratings = _tight_ratings(robot, 1.2)
-    limit = JointPositionLimit(robot, gain=K, torque_max=ratings)
+    limit = JointPositionLimit(robot, gain=K, torque_aware=True, torque_max=ratings)
     for _ in range(10):
         q = with_joint(robot, arm_home(robot), SHOULDER, rng.uniform(0.2, 2.0))
         state = RobotState(robot, q, rng.normal(size=robot.nu))
@@ -253,7 +255,12 @@ def _drive_at_the_limit(robot, controller, ratings, q, ticks, **limit_options):
     constraints = [
         MotorVelocityLimit(robot),
         MotorTorqueLimit(robot, torque_max=ratings),
-        JointPositionLimit(robot, gain=K, torque_max=ratings, **limit_options),
+        JointPositionLimit(
+            robot,
+            gain=K,
+            torque_max=ratings,
+            **({"torque_aware": True} | limit_options),
+        ),
     ]
     u = np.zeros(robot.nu)
     for _ in range(ticks):
@@ -310,7 +317,7 @@ def test_a_joint_past_its_limit_is_named_and_pulled_back(robot, controller_type)
     constraints = [
         MotorVelocityLimit(robot),
         MotorTorqueLimit(robot, torque_max=ratings),
-        JointPositionLimit(robot, gain=K, torque_max=ratings),
+        JointPositionLimit(robot, gain=K, torque_aware=True, torque_max=ratings),
     ]
     controller = controller_type(level="torque")
     u = np.zeros(robot.nu)

@@ -10,25 +10,25 @@ so after the tick :math:`q^+ = q + u_m\Delta t` stays in
 :math:`[q_{min} + m, q_{max} - m]` whenever q is (:math:`k\Delta t \le 1`);
 a joint already outside is brought back at rate k.
 
-Viability (``torque_aware``, ``deceleration``): the damper alone may ask for
-more deceleration than the motor torques give (a joint that arrives fast,
-or brakes against gravity), and then breaks. With a braking deceleration a
-per joint and side (the torque estimate of :mod:`wbc.constraints._braking`
-times ``braking_fraction``, capped by ``deceleration``), the velocity after
-the tick toward a limit at distance d is bounded by the viable curve B(d)
-of :func:`~wbc.constraints._braking.viable_speed` (k d near the limit, the
+Viability (``torque_aware``, off by default, and ``deceleration``): the
+damper alone may ask for more deceleration than the motor torques give (a
+joint that arrives fast, or brakes against gravity), and then breaks. With a
+braking deceleration a per joint and side (the torque estimate of
+:mod:`wbc.constraints._braking` times ``braking_fraction``, capped by
+``deceleration``), the velocity after the tick toward a limit at distance d
+is bounded by the viable curve B(d) of
+:func:`~wbc.constraints._braking.viable_speed` (k d near the limit, the
 discrete braking parabola farther away; Del Prete 2018), so the joint can
 always stop in time. A bound the torques cannot reach in this tick (the
-estimate changed) is eased to the velocity that braking at
-``HOLD_FRACTION`` of the torque-limited deceleration gives, as long as the
-joint stays inside after the tick and never beyond the damper k d: the
-easing only undoes the curve's extra tightening, never the damper itself
-(a version that eased past k d let a TIAGo elbow run at 4.5 rad/s into its
-limit in the soak, where the single-joint estimate, with the other joints
-held, promised less braking than the QP found with all of them). A joint
-already past its limit keeps :math:`-k|d|`; where that cannot hold, the
-controllers relax it by the least amount (the joint comes back as fast as
-the other rows allow) and name it.
+estimate changed) is eased to the velocity that braking at ``HOLD_FRACTION``
+of the torque-limited deceleration gives, as long as the joint stays inside
+after the tick and never beyond the damper k d: the easing only undoes the
+curve's extra tightening, never the damper itself (a version that eased past
+k d let a TIAGo elbow run at 4.5 rad/s into its limit in the soak, where the
+single-joint estimate, with the other joints held, promised less braking
+than the QP found with all of them). A joint already past its limit keeps
+:math:`-k|d|`; where that cannot hold, the controllers relax it by the least
+amount (the joint comes back as fast as the other rows allow) and name it.
 
 Torque level only: the torque estimate needs :math:`\bar A, \bar n, \bar M`
 of the tick, and reads them from the state
@@ -80,7 +80,13 @@ class JointPositionLimit(Constraint):
             inertia (reduced dynamics, eq. 25), when the state carries its
             reduced dynamics (torque level, see the module docstring);
             otherwise, or False, and with no ``deceleration``: the damper
-            alone, as above.
+            alone, as above. Off by default: the estimate (one joint
+            braking, the others held) moves with the configuration and the
+            velocities, and in the soak its bound fell faster than a fast
+            TIAGo joint could brake (64 crossings in 8000 torque-level
+            hierarchy ticks, against 0 with the damper). It helps where the
+            damper fails, an arm braking against gravity with torques
+            barely above holding (tests/test_joint_limit_viability.py).
         torque_max: Motor torque ratings of the estimate [N·m or N], scalar
             or (n_motors,) (as given to a scaled
             :class:`~wbc.constraints.MotorTorqueLimit`); default
@@ -103,7 +109,7 @@ class JointPositionLimit(Constraint):
         name: str = "joint_position_limit",
         priority: int = 1,
         deceleration: npt.ArrayLike | None = None,
-        torque_aware: bool = True,
+        torque_aware: bool = False,
         torque_max: npt.ArrayLike | None = None,
         braking_fraction: float = 0.5,
     ) -> None:
