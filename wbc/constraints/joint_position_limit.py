@@ -172,10 +172,12 @@ class JointPositionLimit(Constraint):
         ratings = np.asarray(robot.motor_torque_limit, dtype=float)
         if torque_max is None and not (np.isfinite(ratings).all() and ratings.all()):
             torque_aware = False  # no finite ratings to estimate from
-        if torque_aware:
-            torque_max = motor_limits(torque_max, ratings, robot.n_motors, 1.0, name)
         self.torque_aware = bool(torque_aware)
-        self._torque_max = torque_max
+        self._torque_max: np.ndarray | None = (
+            motor_limits(torque_max, ratings, robot.n_motors, 1.0, name)
+            if self.torque_aware
+            else None
+        )
         # the two sides stacked: [upper; lower] with the lower side's sign flipped
         self._both = np.concatenate([self._index, self._index])
         self._both_columns = np.concatenate([self._columns, self._columns])
@@ -188,8 +190,8 @@ class JointPositionLimit(Constraint):
         )
         self._swap = np.concatenate([np.arange(n, 2 * n), np.arange(n)])
         self._estimate = (
-            BrakingEstimate(robot, self._columns, torque_max, self._index)
-            if self.torque_aware
+            BrakingEstimate(robot, self._columns, self._torque_max, self._index)
+            if self._torque_max is not None
             else None
         )
 
