@@ -130,6 +130,7 @@ from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
 from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
+from wbc.controllers._joint_box import OneJointRows, one_joint_rows, single_joint_box
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import fast_reduced_dynamics, weighted_inverse
@@ -448,74 +449,6 @@ def _on_v(
     return _Rows(C @ torque[0], C @ torque[1], lower, upper)
 
 
-class _OneJointRows:
-    r"""The rows of a matrix with one nonzero entry: row indices, columns, entries."""
-
-    __slots__ = ("C", "rows", "columns", "entries", "simple", "unit", "every_row")
-
-    def __init__(self, C: np.ndarray) -> None:
-        self.C = C  # kept: the cache is keyed by its id
-        single = np.flatnonzero(np.count_nonzero(C, axis=1) == 1)
-        self.rows = single
-        self.columns = np.argmax(C[single] != 0.0, axis=1)
-        self.entries = C[single, self.columns]
-        # positive entries on distinct columns: the box is a plain assignment
-        self.simple = bool(
-            np.all(self.entries > 0.0)
-            and np.unique(self.columns).size == self.columns.size
-        )
-        self.unit = bool(np.all(self.entries == 1.0))
-        self.every_row = single.size == C.shape[0]
-
-
-def _one_joint_rows(C: np.ndarray, cache: dict[int, _OneJointRows]) -> _OneJointRows:
-    """:class:`_OneJointRows` of C, cached while C is the same read-only array."""
-    if not C.flags.writeable:
-        found = cache.get(id(C))
-        if found is not None and found.C is C:
-            return found
-    found = _OneJointRows(C)
-    if not C.flags.writeable:
-        if len(cache) > 64:
-            cache.clear()
-        cache[id(C)] = found
-    return found
-
-
-def _single_joint_box(
-    blocks: list[tuple[Constraint, Bounds]],
-    kind: type,
-    nu: int,
-    cache: dict[int, _OneJointRows],
-) -> tuple[np.ndarray, np.ndarray] | None:
-    r"""Bounds on u from the one-coordinate rows of the constraints of ``kind``.
-
-    Returns ``(lower, upper)``, shape (nu,) each (infinite where no row), or
-    None when there is no such row.
-    """
-    lower = upper = None
-    for constraint, bounds in blocks:
-        if not isinstance(constraint, kind) or bounds.variable != "u":
-            continue
-        one = _one_joint_rows(bounds.C, cache)
-        if not one.rows.size:
-            continue
-        g, j = one.entries, one.columns
-        lo, hi = bounds.lower[one.rows] / g, bounds.upper[one.rows] / g
-        if lower is None or upper is None:
-            lower, upper = np.full(nu, -np.inf), np.full(nu, np.inf)
-        if one.simple:
-            lower[j] = np.maximum(lower[j], lo)
-            upper[j] = np.minimum(upper[j], hi)
-            continue
-        lo, hi = np.where(g > 0, lo, hi), np.where(g > 0, hi, lo)
-        np.maximum.at(lower, j, lo)
-        np.minimum.at(upper, j, hi)
-    if lower is None or upper is None:
-        return None
-    return lower, np.maximum(upper, lower)
-
-
 def _is_identity(C: np.ndarray) -> bool:
     """True for a square identity matrix (the motor torque rows)."""
     n = C.shape[0]
@@ -641,7 +574,7 @@ class ClosedFormController(Controller):
         else:  # its size is checked against the robot's nu in the loop
             _metric(metric, int(np.shape(metric)[0]) if np.ndim(metric) else 0)
         self._fixed_metric: tuple[int, _Metric] | None = None  # (nu, factor)
-        self._structure: dict[int, _OneJointRows] = {}  # one-joint rows by matrix
+        self._structure: dict[int, OneJointRows] = {}  # one-joint rows by matrix
         self._qp: QPBackend | None = None  # stage 2 at torque level
 
     # ------------------------------------------------------------ pieces
@@ -1033,11 +966,11 @@ class ClosedFormController(Controller):
         if len(joint_boxes) <= 1 and len(motor_boxes) <= 1:
             u = np.array(u)
             for kind, bounds in boxes:
-                one = _one_joint_rows(bounds.C, self._structure)
+                one = one_joint_rows(bounds.C, self._structure)
                 if not one.rows.size:
                     continue
                 if not one.simple:
-                    box = _single_joint_box(
+                    box = single_joint_box(
                         [(c, b) for c, b in blocks if b is bounds],
                         kind,
                         nu,
@@ -1055,8 +988,8 @@ class ClosedFormController(Controller):
                 j = one.columns  # an inverted box gives its lower bound:
                 u[j] = np.maximum(np.minimum(u[j], hi), lo)
             return u
-        joints = _single_joint_box(blocks, JointPositionLimit, nu, self._structure)
-        motors = _single_joint_box(blocks, MotorVelocityLimit, nu, self._structure)
+        joints = single_joint_box(blocks, JointPositionLimit, nu, self._structure)
+        motors = single_joint_box(blocks, MotorVelocityLimit, nu, self._structure)
         if joints is not None:
             u = np.minimum(np.maximum(u, joints[0]), joints[1])
         if motors is not None:

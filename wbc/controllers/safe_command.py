@@ -35,6 +35,7 @@ from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
 from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
+from wbc.controllers._joint_box import single_joint_box
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.formulation import (
     fast_reduced_dynamics,
@@ -178,11 +179,10 @@ def torques_within(
     nu, n_m = robot.nu, robot.n_motors
     A_bar, M_bar = dyn.A_bar, dyn.M_bar
     finite_tau = np.isfinite(tau)
-    weight = np.where(finite_tau, 1.0 / np.where(finite_tau, tau, 1.0) ** 2, 1e-12)
     if M_bar.shape[0] == M_bar.shape[1]:
         M_star, N = np.linalg.inv(M_bar), np.zeros((n_m, 0))
     else:
-        M_star, N = weighted_inverse(M_bar, weight), null_space(M_bar)
+        M_star, N = weighted_inverse(M_bar, _torque_weight(tau)), null_space(M_bar)
     n_null = N.shape[1]
     nz = nu + n_null
     offset = M_star @ n_bar  # Γ at u_dot = 0, gamma = 0
@@ -284,21 +284,24 @@ def torque_brake(
         fit = np.where(r0 > 0, upper / r0, np.where(r0 < 0, lower / r0, np.inf))
     s = max(0.0, min(1.0, float(np.min(fit, initial=np.inf))))
     u_b = s * max(0.0, 1.0 - dt / BRAKING_TIME) * u
-    for constraint in constraints:  # joints towards a limit: into their dampers
-        if not isinstance(constraint, JointPositionLimit):
-            continue
-        C, lo, hi, variable = constraint.compute_bounds(state, dt)
-        if variable != "u":
-            continue
-        for i in np.flatnonzero(np.count_nonzero(C, axis=1) == 1):
-            j = int(np.flatnonzero(C[i])[0])
-            g = C[i, j]
-            low, high = sorted((lo[i] / g, hi[i] / g))
-            u_b[j] = min(max(u_b[j], low), max(high, low))
+    dampers = [
+        (c, c.compute_bounds(state, dt))
+        for c in constraints
+        if isinstance(c, JointPositionLimit)
+    ]
+    box = single_joint_box(dampers, JointPositionLimit, robot.nu, {})
+    if box is not None:  # joints towards a limit: into their dampers
+        u_b = np.clip(u_b, *box)
     D_M = dt * M / np.where(np.isfinite(c), c, 1.0)[:, None]
     return torques_within(
         state, dyn, dyn.n_bar, tau, (-c, c), dt, start, D_M.T @ D_M, (u_b - u) / dt
     )
+
+
+def _torque_weight(tau: np.ndarray) -> np.ndarray:
+    """W = 1/Γ_max² of the torque distribution, a small weight where Γ_max = inf."""
+    finite = np.isfinite(tau)
+    return np.where(finite, 1.0 / np.where(finite, tau, 1.0) ** 2, 1e-12)
 
 
 def _clipped(
@@ -308,9 +311,7 @@ def _clipped(
 
     Returns the torques and the :math:`\dot u` they give.
     """
-    finite = np.isfinite(tau)
-    weight = np.where(finite, 1.0 / np.where(finite, tau, 1.0) ** 2, 1e-12)
-    M_star = weighted_inverse(dyn.M_bar, weight)
+    M_star = weighted_inverse(dyn.M_bar, _torque_weight(tau))
     torque = np.clip(M_star @ (dyn.A_bar @ u_dot + n_bar), -tau, tau)
     return torque, np.linalg.solve(dyn.A_bar, dyn.M_bar @ torque - n_bar)
 
