@@ -266,6 +266,21 @@ _IDENTITY = _Metric()
 
 
 # ---------------------------------------------------------------- pseudo-inverse
+_SCALED_IDENTITIES: dict[tuple[int, float], np.ndarray] = {}
+
+
+def _scaled_identity(n: int, value: float) -> np.ndarray:
+    """``value * I`` (n, n), read-only, made once per size and value."""
+    found = _SCALED_IDENTITIES.get((n, value))
+    if found is None:
+        if len(_SCALED_IDENTITIES) > 64:
+            _SCALED_IDENTITIES.clear()
+        found = value * np.eye(n)
+        found.setflags(write=False)
+        _SCALED_IDENTITIES[(n, value)] = found
+    return found
+
+
 class _DampedInverse:
     r"""The damped pseudo-inverse :math:`C^\star` of C (k, n), applied, never built.
 
@@ -287,11 +302,10 @@ class _DampedInverse:
         self.factor: np.ndarray | None = None
         self.svd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.lam2 = 0.0
-        gram = C @ C.T if self.wide else C.T @ C  # (m, m), m = min(k, n)
+        gram = C.dot(C.T) if self.wide else C.T.dot(C)  # (m, m), m = min(k, n)
         m = gram.shape[0]
         probe = threshold if threshold > 0.0 else 1e-6
-        shifted = gram.copy()
-        shifted.flat[:: m + 1] -= probe * probe
+        shifted = gram - _scaled_identity(m, probe * probe)
         if lapack.dpotrf(shifted, lower=1, overwrite_a=1)[1] == 0:
             factor, info = lapack.dpotrf(gram, lower=1)  # sigma_min >= sigma_0
             if info == 0:
@@ -325,8 +339,8 @@ class _DampedInverse:
             U, inv, Vt = self.svd
             return Vt.T @ (inv * (U.T @ y))
         if self.wide:
-            return self.C.T @ self._gram_solve(y)
-        return self._gram_solve(self.C.T @ y)
+            return self.C.T.dot(self._gram_solve(y))
+        return self._gram_solve(self.C.T.dot(y))
 
     def apply_transpose(self, x: np.ndarray) -> np.ndarray:
         r""":math:`C^{\star T}x`, x shape (n,)."""
@@ -497,6 +511,28 @@ class _TorqueLevelRows:
         return _Rows(r.a[:n], r.G[:n], r.lower[:n], r.upper[:n])
 
 
+_OTHER, _TORQUE, _MOTOR_VELOCITY, _JOINT, _ACCELERATION = range(5)
+_KINDS: dict[type, int] = {}
+
+
+def _kind(constraint: Constraint) -> int:
+    """The kind of a constraint the closed form knows (isinstance, cached by type)."""
+    kind = _KINDS.get(type(constraint))
+    if kind is None:
+        kind = _OTHER
+        for cls, value in (
+            (MotorTorqueLimit, _TORQUE),
+            (MotorVelocityLimit, _MOTOR_VELOCITY),
+            (JointPositionLimit, _JOINT),
+            (MotorAccelerationLimit, _ACCELERATION),
+        ):
+            if isinstance(constraint, cls):
+                kind = value
+                break
+        _KINDS[type(constraint)] = kind
+    return kind
+
+
 def _joints_past_their_limits(
     blocks: list[tuple[Constraint, Bounds]], dt: float, worst: dict[str, float]
 ) -> list[str]:
@@ -509,18 +545,35 @@ def _joints_past_their_limits(
     """
     out = []
     for c, b in blocks:
-        if not isinstance(c, JointPositionLimit) or b.variable != "u":
+        if _kind(c) != _JOINT or b.variable != "u":
             continue
+        assert isinstance(c, JointPositionLimit)
         if worst.get(c.name, -np.inf) > VIOLATION_TOLERANCE:
             continue
         k = min(c.gain, 1.0 / dt) if dt > 0 else c.gain
-        past = max(float((-b.upper).max()), float(b.lower.max())) / k - c.margin
+        past = max(-float(b.upper.min()), float(b.lower.max())) / k - c.margin
         if past > VIOLATION_TOLERANCE:
             out.append(
                 f"closed form violates {c.name!r}: a joint is past its limit by "
                 f"{past:.3g} (pulled back)"
             )
     return out
+
+
+def _residuals(
+    rows: list[tuple[str, np.ndarray, np.ndarray]], x: np.ndarray
+) -> dict[str, float]:
+    r"""Task name -> :math:`\|J x - b\|` (a repeated name gets ``#2``, ``#3``...)."""
+    residuals: dict[str, float] = {}
+    for name, J, b in rows:
+        if name in residuals:
+            k = 2
+            while f"{name}#{k}" in residuals:
+                k += 1
+            name = f"{name}#{k}"
+        r = J @ x - b
+        residuals[name] = math.sqrt(float(r @ r))
+    return residuals
 
 
 class ClosedFormController(Controller):
@@ -575,9 +628,37 @@ class ClosedFormController(Controller):
             _metric(metric, int(np.shape(metric)[0]) if np.ndim(metric) else 0)
         self._fixed_metric: tuple[int, _Metric] | None = None  # (nu, factor)
         self._structure: dict[int, OneJointRows] = {}  # one-joint rows by matrix
+        self._box_indices: dict[
+            int, tuple[OneJointRows, slice | np.ndarray, slice | np.ndarray]
+        ] = {}  # their rows and columns, as slices where they are ranges
         self._qp: QPBackend | None = None  # stage 2 at torque level
+        # (ids of the task weights, the weights, sqrt stacked, as column, all 1)
+        self._weight_cache: (
+            tuple[tuple[int, ...], tuple[np.ndarray, ...], np.ndarray, np.ndarray, bool]
+            | None
+        ) = None
 
     # ------------------------------------------------------------ pieces
+    def _sqrt_weights(
+        self, weights: list[np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Stacked square roots of the task weights (k,), as a column (k, 1), all 1?
+
+        Reused while the tasks keep their weight arrays (read-only, see
+        :attr:`wbc.tasks.Task.weight`: the same arrays mean the same values);
+        a writeable weight (a task not derived from Task) is never reused.
+        """
+        key = tuple(map(id, weights))
+        cached = self._weight_cache
+        if cached is not None and cached[0] == key:
+            return cached[2], cached[3], cached[4]
+        root = np.sqrt(np.concatenate(weights)) if weights else np.zeros(0)
+        column = root[:, None]
+        unit = bool((root == 1.0).all())
+        if not any(w.flags.writeable for w in weights):
+            self._weight_cache = (key, tuple(weights), root, column, unit)
+        return root, column, unit
+
     def _metric_factor(self, nu: int, dyn: ReducedDynamics | None) -> _Metric:
         """L with W = L L^T (identity, diagonal, constant or the inertia)."""
         spec = self._metric_spec
@@ -627,15 +708,21 @@ class ClosedFormController(Controller):
             if isinstance(task, Potential):
                 potentials.append(task)
                 continue
-            J = np.asarray(task.compute_jacobian(state), dtype=float)
+            J = task.compute_jacobian(state)
+            if type(J) is not np.ndarray or J.dtype != np.float64:
+                J = np.asarray(J, dtype=float)
             if torque_level:
                 b = task.compute_desired_acceleration(state) - task.compute_drift(state)
             else:
                 b = task.compute_desired_velocity(state)
-            b = np.asarray(b, dtype=float)
+            if type(b) is not np.ndarray or b.dtype != np.float64:
+                b = np.asarray(b, dtype=float)
             jacobians.append(J)
             targets.append(b)
-            weights.append(np.sqrt(task.weight))
+            w = task.weight
+            if type(w) is not np.ndarray:
+                w = np.asarray(w, dtype=float)  # writeable: never cached
+            weights.append(w)
             named.append((task, J, b))
 
         # dynamics (torque level): Γ = Γ_0 + T u_dot, eq. 25 through M*
@@ -661,16 +748,15 @@ class ClosedFormController(Controller):
         # eq. 18 / 26: c_op = B* z, c_red = (I - B* B) c_0
         metric = self._metric_factor(nu, dyn)
         inverse: _DampedInverse | None = None
-        if jacobians and sum(J.shape[0] for J in jacobians):
+        root, column, unit = self._sqrt_weights(weights)
+        if root.shape[0]:
             if len(jacobians) == 1:
-                s, J = weights[0], jacobians[0]
-                B = J if s.size == 1 and s[0] == 1.0 else s[:, None] * J
-                z = s * targets[0]
+                B, z = jacobians[0], targets[0]
             else:
-                pairs = zip(weights, jacobians, strict=True)
-                B = np.vstack([s[:, None] * J for s, J in pairs])
-                pairs_b = zip(weights, targets, strict=True)
-                z = np.concatenate([s * b for s, b in pairs_b])
+                B, z = np.concatenate(jacobians), np.concatenate(targets)
+            if not unit:  # rows scaled by the square roots of the weights
+                B = B * column
+                z = z * root
             inverse = _DampedInverse(
                 metric.columns(B), self.damping, self.singular_threshold
             )
@@ -716,16 +802,21 @@ class ClosedFormController(Controller):
             blocks.append((constraint, bounds))
 
         # §IV.B α_s on the motor rates (velocity) or torques (torque level)
-        limit_kind = MotorTorqueLimit if torque_level else MotorVelocityLimit
-        attribute = "torque_max" if torque_level else "rate_max"
         found: np.ndarray | None = None
-        for c in constraints:
-            if isinstance(c, limit_kind):
-                value = getattr(c, attribute)
-                found = value if found is None else np.minimum(found, value)
-        if not torque_level:  # the rates' bounds as given (held to the tick's end)
+        if torque_level:
+            for c in constraints:
+                if _kind(c) == _TORQUE:
+                    assert isinstance(c, MotorTorqueLimit)
+                    value = c.torque_max
+                    found = value if found is None else np.minimum(found, value)
+        else:  # the rating, and the rates' bounds as given (held to the tick's end)
+            for c in constraints:
+                if _kind(c) == _MOTOR_VELOCITY:
+                    assert isinstance(c, MotorVelocityLimit)
+                    value = c.rate_max
+                    found = value if found is None else np.minimum(found, value)
             for c, b in blocks:
-                if isinstance(c, MotorVelocityLimit):
+                if _kind(c) == _MOTOR_VELOCITY:
                     value = np.minimum(-b.lower, b.upper)
                     found = value if found is None else np.minimum(found, value)
         c_limit = np.full(robot.n_motors, np.inf) if found is None else found
@@ -783,7 +874,7 @@ class ClosedFormController(Controller):
         for constraint, bounds in blocks:
             C, lower, upper, var = bounds
             if var == "u":
-                value = C @ u_new
+                value = C.dot(u_new)
             elif var == "u_dot":
                 value = C @ (u_dot if torque_level else (u_new - state.u) / dt)
             else:
@@ -798,31 +889,21 @@ class ClosedFormController(Controller):
             if excess > VIOLATION_TOLERANCE:
                 broken.append(f"closed form violates {name!r} by {excess:.3g}")
         broken += _joints_past_their_limits(blocks, dt, worst)
-        residuals: dict[str, float] = {}
         x_u = u_dot if torque_level else u_new
-        rows = [(t, J, b) for t, J, b in named]
+        rows = [(t.name, J, b) for t, J, b in named]
         for p in potentials:
             b = (
                 p.compute_desired_acceleration(state) - p.compute_drift(state)
                 if torque_level
                 else p.compute_desired_velocity(state)
             )
-            rows.append((p, p.compute_jacobian(state), b))
-        for task, J, b in rows:
-            name = task.name
-            if name in residuals:
-                k = 2
-                while f"{name}#{k}" in residuals:
-                    k += 1
-                name = f"{name}#{k}"
-            r = J @ x_u - b
-            residuals[name] = math.sqrt(float(r @ r))
+            rows.append((p.name, p.compute_jacobian(state), b))
         status = Status(
             ok=not broken,
             message="; ".join(broken),
             alpha_s=alpha,
             active_constraints=tuple(active),
-            task_residuals=residuals,
+            task_residuals=lambda: _residuals(rows, x_u),  # computed when read
         )
         return command, status
 
@@ -938,8 +1019,11 @@ class ClosedFormController(Controller):
             u = c_op if c_red is None else c_op + alpha * c_red
         else:
             M = state.motor_rate_map
-            M_c_op = M @ c_op
-            fit = float((c_max / np.maximum(np.abs(M_c_op), 1e-300)).min())
+            M_c_op = M.dot(c_op)
+            ratio = np.abs(M_c_op)
+            np.maximum(ratio, 1e-300, out=ratio)
+            np.divide(c_max, ratio, out=ratio)
+            fit = float(ratio.min())
             if fit < 1.0:  # eq. 27 fails: the task term slows down, no redundancy
                 u, alpha = fit * c_op, 0.0
             elif c_red is None:
@@ -948,6 +1032,26 @@ class ClosedFormController(Controller):
                 alpha = redundancy_scaling(M_c_op, M @ c_red, c_max, alpha)
                 u = c_op + alpha * c_red
         return self._clamp_arm(blocks, c_op.shape[0], u), alpha
+
+    def _box_index(
+        self, one: OneJointRows
+    ) -> tuple[slice | np.ndarray, slice | np.ndarray]:
+        """Rows and columns of one-joint rows, as slices where they are ranges."""
+        found = self._box_indices.get(id(one))
+        if found is not None and found[0] is one:
+            return found[1], found[2]
+
+        def index(values: np.ndarray) -> slice | np.ndarray:
+            n = values.shape[0]
+            if n and bool((values == np.arange(values[0], values[0] + n)).all()):
+                return slice(int(values[0]), int(values[0]) + n)
+            return values
+
+        rows, columns = index(one.rows), index(one.columns)
+        if len(self._box_indices) > 64:
+            self._box_indices.clear()
+        self._box_indices[id(one)] = (one, rows, columns)
+        return rows, columns
 
     def _clamp_arm(
         self, blocks: list[tuple[Constraint, Bounds]], nu: int, u: np.ndarray
@@ -958,9 +1062,10 @@ class ClosedFormController(Controller):
         for c, b in blocks:
             if b.variable != "u":
                 continue
-            if isinstance(c, JointPositionLimit):
+            k = _kind(c)
+            if k == _JOINT:
                 joint_boxes.append((JointPositionLimit, b))
-            elif isinstance(c, MotorVelocityLimit):
+            elif k == _MOTOR_VELOCITY:
                 motor_boxes.append((MotorVelocityLimit, b))
         boxes = joint_boxes + motor_boxes  # motors win
         if len(joint_boxes) <= 1 and len(motor_boxes) <= 1:
@@ -979,14 +1084,19 @@ class ClosedFormController(Controller):
                     assert box is not None
                     u = np.minimum(np.maximum(u, box[0]), box[1])
                     continue
+                rows, j = self._box_index(one)
                 if one.every_row:
                     lo, hi = bounds.lower, bounds.upper
                 else:
-                    lo, hi = bounds.lower[one.rows], bounds.upper[one.rows]
+                    lo, hi = bounds.lower[rows], bounds.upper[rows]
                 if not one.unit:
                     lo, hi = lo / one.entries, hi / one.entries
-                j = one.columns  # an inverted box gives its lower bound:
-                u[j] = np.maximum(np.minimum(u[j], hi), lo)
+                if isinstance(j, slice):  # a view: clamped in place
+                    view = u[j]
+                    np.minimum(view, hi, out=view)
+                    np.maximum(view, lo, out=view)
+                else:  # an inverted box gives its lower bound:
+                    u[j] = np.maximum(np.minimum(u[j], hi), lo)
             return u
         joints = single_joint_box(blocks, JointPositionLimit, nu, self._structure)
         motors = single_joint_box(blocks, MotorVelocityLimit, nu, self._structure)
