@@ -133,7 +133,11 @@ from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
 from wbc.controllers._joint_box import OneJointRows, one_joint_rows, single_joint_box
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
-from wbc.controllers.formulation import fast_reduced_dynamics, weighted_inverse
+from wbc.controllers.formulation import (
+    fast_reduced_dynamics,
+    scaled_identity,
+    weighted_inverse,
+)
 from wbc.controllers.least_squares import adaptive_damping
 from wbc.controllers.qp_backend import QPBackend, available_solvers
 from wbc.controllers.safe_command import BRAKING_TIME, torques_within
@@ -266,21 +270,6 @@ _IDENTITY = _Metric()
 
 
 # ---------------------------------------------------------------- pseudo-inverse
-_SCALED_IDENTITIES: dict[tuple[int, float], np.ndarray] = {}
-
-
-def _scaled_identity(n: int, value: float) -> np.ndarray:
-    """``value * I`` (n, n), read-only, made once per size and value."""
-    found = _SCALED_IDENTITIES.get((n, value))
-    if found is None:
-        if len(_SCALED_IDENTITIES) > 64:
-            _SCALED_IDENTITIES.clear()
-        found = value * np.eye(n)
-        found.setflags(write=False)
-        _SCALED_IDENTITIES[(n, value)] = found
-    return found
-
-
 class _DampedInverse:
     r"""The damped pseudo-inverse :math:`C^\star` of C (k, n), applied, never built.
 
@@ -305,7 +294,7 @@ class _DampedInverse:
         gram = C.dot(C.T) if self.wide else C.T.dot(C)  # (m, m), m = min(k, n)
         m = gram.shape[0]
         probe = threshold if threshold > 0.0 else 1e-6
-        shifted = gram - _scaled_identity(m, probe * probe)
+        shifted = gram - scaled_identity(m, probe * probe)
         if lapack.dpotrf(shifted, lower=1, overwrite_a=1)[1] == 0:
             factor, info = lapack.dpotrf(gram, lower=1)  # sigma_min >= sigma_0
             if info == 0:

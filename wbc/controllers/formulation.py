@@ -176,6 +176,21 @@ class ConstraintRows:
         return out
 
 
+_SCALED_IDENTITIES: dict[tuple[int, float], np.ndarray] = {}
+
+
+def scaled_identity(n: int, value: float) -> np.ndarray:
+    """``value * I``, shape (n, n), read-only, made once per size and value."""
+    found = _SCALED_IDENTITIES.get((n, value))
+    if found is None:
+        if len(_SCALED_IDENTITIES) > 64:
+            _SCALED_IDENTITIES.clear()
+        found = value * np.eye(n)
+        found.setflags(write=False)
+        _SCALED_IDENTITIES[(n, value)] = found
+    return found
+
+
 def weighted_inverse(M: np.ndarray, weight: np.ndarray) -> np.ndarray:
     r""":math:`W^{-1}M^T(MW^{-1}M^T)^{-1}` for a full-row-rank M, diagonal W."""
     W_inv_MT = M.T / weight[:, None]  # (n, m)
@@ -193,8 +208,10 @@ def null_space(M: np.ndarray, tolerance: float = 1e-10) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- per-robot caches
-# (ids of the task weight arrays, the arrays, stacked, square roots)
-_WeightCache = tuple[tuple[int, ...], tuple[np.ndarray, ...], np.ndarray, np.ndarray]
+# (ids of the task weight arrays, the arrays, stacked, square roots, as a column)
+_WeightCache = tuple[
+    tuple[int, ...], tuple[np.ndarray, ...], np.ndarray, np.ndarray, np.ndarray
+]
 
 
 class _RobotTerms:
@@ -294,7 +311,7 @@ class Formulation:
         self.wrenches: tuple[ExternalWrench, ...] = ()
         self.n_null = 0  # columns of N (torque distribution)
         self._Z: np.ndarray | None = None
-        self._weights: tuple[np.ndarray, np.ndarray] | None = None
+        self._weights: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._stacked: tuple[np.ndarray, np.ndarray, np.ndarray, list[int]] | None = (
             None
         )
@@ -364,7 +381,12 @@ class Formulation:
         """Square roots of the stacked task weights, shape (k,) (read-only)."""
         return self._stacked_weights()[1]
 
-    def _stacked_weights(self) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def sqrt_weight_column(self) -> np.ndarray:
+        """:attr:`sqrt_weights` as a column, shape (k, 1) (read-only)."""
+        return self._stacked_weights()[2]
+
+    def _stacked_weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stacked weights and their square roots, reused while the tasks keep theirs.
 
         Task weights are read-only arrays (:attr:`wbc.tasks.Task.weight`), so
@@ -378,16 +400,17 @@ class Formulation:
         terms = self._robot_terms
         cached = terms.weights
         if cached is not None and cached[0] == key:
-            self._weights = (cached[2], cached[3])
+            self._weights = (cached[2], cached[3], cached[4])
             return self._weights
         w = np.concatenate(weights) if weights else np.zeros(0)
         root = np.sqrt(w)
         w.setflags(write=False)
         root.setflags(write=False)
+        column = root[:, None]
         if not any(weight.flags.writeable for weight in weights):
-            terms.weights = (key, weights, w, root)
-        self._weights = (w, root)
-        return w, root
+            terms.weights = (key, weights, w, root, column)
+        self._weights = (w, root, column)
+        return w, root, column
 
     @property
     def contact_force(self) -> np.ndarray:

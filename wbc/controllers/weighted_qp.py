@@ -33,7 +33,7 @@ import math
 import numpy as np
 from scipy.linalg import lapack
 
-from wbc.controllers.formulation import Formulation
+from wbc.controllers.formulation import Formulation, scaled_identity
 from wbc.controllers.least_squares import (
     QP_REGULARIZATION,
     adaptive_damping,
@@ -74,8 +74,7 @@ class WeightedQPController(QPController):
     def _task_matrix(self, f: Formulation) -> tuple[np.ndarray, np.ndarray]:
         r"""Stacked rows :math:`W^{1/2}\bar J` (k, nu) and :math:`W^{1/2}b` (k,)."""
         J, b, _, _ = f.stacked_tasks
-        s = f.sqrt_weights
-        return J * s[:, None], b * s
+        return J * f.sqrt_weight_column, b * f.sqrt_weights
 
     def _damping(self, A: np.ndarray, nz: int, gram: np.ndarray) -> tuple[float, float]:
         r""":math:`\lambda^2` and a lower bound on :math:`\lambda_{min}(A^TA)`.
@@ -95,8 +94,7 @@ class WeightedQPController(QPController):
         if m != nu:
             gram = A.dot(A.T)  # (m, m): the same nonzero eigenvalues
         probe = threshold if damped else _PROBE_THRESHOLD
-        shifted = gram.copy()
-        shifted.flat[:: m + 1] -= probe * probe
+        shifted = gram - scaled_identity(m, probe * probe)
         if lapack.dpotrf(shifted, lower=1, overwrite_a=1)[1] == 0:
             return 0.0, (probe * probe if m == nu == nz else 0.0)  # sigma >= probe
         if not damped:
@@ -109,7 +107,7 @@ class WeightedQPController(QPController):
     def _prepare(self, f: Formulation) -> _WeightedProblem:
         nu, nz = f.nu, f.nz
         A, r = self._task_matrix(f)  # on u; z = (u or u_dot, gamma)
-        gram = A.T.dot(A)
+        gram = A.T.dot(A)  # a new array: P below is filled in it
         lam2, lowest = self._damping(A, nz, gram)
         d = lam2 + self.regularization
         weight = d + QP_REGULARIZATION
@@ -126,9 +124,11 @@ class WeightedQPController(QPController):
             T = f.torque_map  # (n_m, nz)
             P += T.T.dot(scale2[:, None] * T)
             q += T.T.dot(scale2 * f.torque_offset)
-        diagonal = P.flat[:: nz + 1]
+        if not P.flags.c_contiguous:
+            P = np.ascontiguousarray(P)
+        diagonal = P.ravel()[:: nz + 1]  # a view (P is contiguous)
         bound = (float(diagonal.sum()) + nz * weight) / (lowest + weight)
-        P.flat[:: nz + 1] = diagonal + weight  # P = A^T A (+ torque rows) + weight I
+        diagonal += weight  # P = A^T A (+ torque rows) + weight I
         factor = cholesky(P) if bound <= CONDITION_LIMIT else None
         if factor is not None:
             z_free = lapack.dpotrs(factor, q, lower=1)[0]
