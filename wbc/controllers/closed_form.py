@@ -125,7 +125,7 @@ import numpy.typing as npt
 from scipy.linalg import lapack
 
 from wbc._validation import as_positive
-from wbc.constraints.constraint import Bounds, Constraint
+from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
@@ -396,14 +396,14 @@ class _Rows:
             return rows[0]
         return cls(
             np.concatenate([r.a for r in rows]),
-            np.vstack([r.G for r in rows]),
+            np.concatenate([r.G for r in rows]),
             np.concatenate([r.lower for r in rows]),
             np.concatenate([r.upper for r in rows]),
         )
 
     def relaxed_at(self, v: np.ndarray) -> _Rows:
         """The same rows, with the bounds a row breaks at v moved to its value."""
-        value = self.a + self.G @ v
+        value = self.a + self.G.dot(v)
         return _Rows(
             self.a,
             self.G,
@@ -415,15 +415,14 @@ class _Rows:
         r"""Largest :math:`t\in[0,1]` keeping the rows from start to end."""
         if self.G.shape[0] == 0:
             return 1.0
-        value = self.a + self.G @ start
-        rate = self.G @ (end - start)
-        t = 1.0
-        up, down = rate > 1e-15, rate < -1e-15
-        if up.any():
-            t = min(t, float(((self.upper[up] - value[up]) / rate[up]).min()))
-        if down.any():
-            t = min(t, float(((self.lower[down] - value[down]) / rate[down]).min()))
-        return max(t, 0.0)
+        value = self.a + self.G.dot(start)
+        rate = self.G.dot(end - start)
+        moving = np.abs(rate) > 1e-15
+        if not moving.any():
+            return 1.0
+        bound = np.where(rate > 0.0, self.upper, self.lower)  # the side it moves to
+        t = float(((bound - value)[moving] / rate[moving]).min())
+        return max(min(1.0, t), 0.0)
 
 
 def _on_v(
@@ -469,7 +468,7 @@ class _TorqueLevelRows:
     :math:`v_s`), 2 joint dampers, 3 motor accelerations.
     """
 
-    __slots__ = ("rows", "parts", "kinds", "owners", "v_s", "kind_of")
+    __slots__ = ("rows", "parts", "kinds", "owners", "v_s", "_kind_of")
 
     def __init__(
         self,
@@ -481,26 +480,41 @@ class _TorqueLevelRows:
     ) -> None:
         self.rows, self.parts, self.kinds = rows, parts, kinds
         self.owners, self.v_s = owners, v_s
-        self.kind_of = (
-            np.concatenate(
-                [np.full(p.a.shape[0], k) for p, k in zip(parts, kinds, strict=True)]
+        self._kind_of: np.ndarray | None = None
+
+    @property
+    def kind_of(self) -> np.ndarray:
+        """The kind of each row, shape (m,) (made when first read)."""
+        if self._kind_of is None:
+            parts, kinds = self.parts, self.kinds
+            self._kind_of = (
+                np.concatenate(
+                    [
+                        np.full(p.a.shape[0], k)
+                        for p, k in zip(parts, kinds, strict=True)
+                    ]
+                )
+                if parts
+                else np.zeros(0, dtype=int)
             )
-            if parts
-            else np.zeros(0, dtype=int)
-        )
+        return self._kind_of
 
     def motor(self) -> _Rows | None:
         """The motor rows (torque and velocity; the first rows), or None."""
-        n = sum(
-            p.a.shape[0] for p, k in zip(self.parts, self.kinds, strict=True) if k < 2
-        )
+        n = 0
+        for p, k in zip(self.parts, self.kinds, strict=True):
+            if k < 2:
+                n += p.a.shape[0]
         if not n:
             return None
         r = self.rows
+        if n == r.a.shape[0]:
+            return r
         return _Rows(r.a[:n], r.G[:n], r.lower[:n], r.upper[:n])
 
 
 _OTHER, _TORQUE, _MOTOR_VELOCITY, _JOINT, _ACCELERATION = range(5)
+_ROW_KIND = (-1, 0, 1, 2, 3)  # kind of the torque level's rows (-1: none)
 _KINDS: dict[type, int] = {}
 
 
@@ -911,17 +925,14 @@ class ClosedFormController(Controller):
         owners: list[str] = []
         v_s = self._into_velocity_limits(state, dt, blocks)
         for c, b in blocks:
-            if isinstance(c, MotorTorqueLimit):
-                kind = 0
-            elif isinstance(c, MotorVelocityLimit):
-                kind = 1
-            elif isinstance(c, JointPositionLimit):
-                kind = 2
-            elif isinstance(c, MotorAccelerationLimit):
-                kind = 3
-            else:
+            kind = _ROW_KIND[_kind(c)]
+            if kind < 0:
                 continue
-            if kind == 0 and b.variable == "torque" and _is_identity(b.C):
+            if (
+                kind == 0
+                and b.variable == "torque"
+                and (is_identity_rows(b.C) or _is_identity(b.C))
+            ):
                 r = _Rows(torque_map[0], torque_map[1], b.lower, b.upper)
             else:
                 found = _on_v(b, "torque", state, dt, torque_map)
@@ -934,10 +945,11 @@ class ClosedFormController(Controller):
             kinds.append(kind)
             owners.append(c.name)
         # motor torque and velocity rows first (read by ``motor()``)
-        order = sorted(range(len(parts)), key=lambda k: kinds[k] >= 2)
-        parts = [parts[k] for k in order]
-        kinds = [kinds[k] for k in order]
-        owners = [owners[k] for k in order]
+        if any(a >= 2 and b < 2 for a, b in zip(kinds, kinds[1:], strict=False)):
+            order = sorted(range(len(parts)), key=lambda k: kinds[k] >= 2)
+            parts = [parts[k] for k in order]
+            kinds = [kinds[k] for k in order]
+            owners = [owners[k] for k in order]
         return _TorqueLevelRows(_Rows.stack(parts, nu), parts, kinds, owners, v_s)
 
     def _scaled(
@@ -976,12 +988,12 @@ class ClosedFormController(Controller):
         task term, scaled from there, never finds a motor row already tight.
         """
         u = state.u
-        if not u.any():
+        if not u.dot(u) > 0.0 and not u.any():  # at rest (the dot skips any())
             return np.zeros_like(u)
         fit = 1.0
         for c, b in blocks:
-            if isinstance(c, MotorVelocityLimit):
-                rates = np.abs(b.C @ u)
+            if _kind(c) == _MOTOR_VELOCITY:
+                rates = np.abs(b.C.dot(u))
                 c_max = np.minimum(-b.lower, b.upper)
                 over = rates > c_max
                 if over.any():
@@ -1127,7 +1139,7 @@ class ClosedFormController(Controller):
         rows, parts, owners = limits.rows, limits.parts, limits.owners
         if not parts:
             return v, ""
-        value = rows.a + rows.G @ v
+        value = rows.a + rows.G.dot(v)
         scale = 1.0 + np.minimum(np.abs(rows.upper), np.abs(rows.lower))
         scale[~np.isfinite(scale)] = 1.0
         broken = (value > rows.upper + HOLD_TOLERANCE * scale) | (
@@ -1242,11 +1254,12 @@ class ClosedFormController(Controller):
         """
         names, excess = [], 0.0
         clipped = torque
-        tau = np.full(torque.shape, np.inf)
+        tau: np.ndarray | None = None
         for c in constraints:
-            if not isinstance(c, MotorTorqueLimit):
+            if _kind(c) != _TORQUE:
                 continue
-            tau = np.minimum(tau, c.torque_max)
+            assert isinstance(c, MotorTorqueLimit)
+            tau = c.torque_max if tau is None else np.minimum(tau, c.torque_max)
             over = float((np.abs(clipped) - c.torque_max).max())
             if over > HOLD_TOLERANCE:
                 names.append(c.name)
@@ -1259,13 +1272,16 @@ class ClosedFormController(Controller):
             u_dot = u_dot + lapack.dpotrs(factor, change, lower=1)[0]
         rating = None  # the tightest MotorVelocityLimit's rates [rad/s, m/s]
         for c in constraints:
-            if isinstance(c, MotorVelocityLimit):
+            if _kind(c) == _MOTOR_VELOCITY:
+                assert isinstance(c, MotorVelocityLimit)
                 rating = (
                     c.rate_max if rating is None else np.minimum(rating, c.rate_max)
                 )
         if rating is not None and dt > 0.0:
-            rates = state.motor_rate_map @ (state.u + dt * u_dot)
-            if np.any(np.abs(rates) > rating + HOLD_TOLERANCE):
+            rates = state.motor_rate_map.dot(state.u + dt * u_dot)
+            if (np.abs(rates) > rating + HOLD_TOLERANCE).any():
+                if tau is None:
+                    tau = np.full(torque.shape, np.inf)
                 lower, upper = -rating, rating
                 try:
                     found, found_u_dot = torques_within(
