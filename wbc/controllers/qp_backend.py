@@ -170,10 +170,23 @@ def kkt_point(
 
 def _signs_hold(mu: np.ndarray, upper_side: np.ndarray) -> bool:
     """Every multiplier of the right sign (>= 0 at an upper bound), to tolerance."""
+    if mu.shape[0] <= _SMALL:  # Python floats: cheaper than numpy calls
+        values = mu.tolist()
+        signed = [
+            m if up else -m for m, up in zip(values, upper_side.tolist(), strict=True)
+        ]
+        lowest = min(signed)
+        return not (
+            lowest < 0.0
+            and lowest < -MULTIPLIER_TOLERANCE * (1.0 + max(map(abs, values)))
+        )
     lowest = np.where(upper_side, mu, -mu).min()
     return not (
         lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max())
     )
+
+
+_SMALL = 16  # up to this many multipliers, the checks run on Python floats
 
 
 def _kkt_feasible(
@@ -227,8 +240,8 @@ def kkt_point_factored(
         G_factor, info = lapack.dpotrf(Y.T.dot(Y), lower=1, overwrite_a=1)
         if info != 0:
             return None  # dependent active rows
-        diagonal = np.abs(G_factor.diagonal())
-        if diagonal.min() < _FACTOR_RATIO * diagonal.max():
+        diagonal = [abs(value) for value in G_factor.diagonal().tolist()]
+        if min(diagonal) < _FACTOR_RATIO * max(diagonal):
             return None  # near-dependent active rows
         mu = lapack.dpotrs(G_factor, residual, lower=1)[0]
         if not _signs_hold(mu, upper_side):
