@@ -220,6 +220,7 @@ class _RobotTerms:
     def __init__(self, robot: MobileManipulator) -> None:
         self.data = robot.model.createData()  # for CRBA/RNEA only
         self.default_weight = 1.0 / robot.motor_torque_limit**2
+        self.default_weight.setflags(write=False)  # shared: reused as it is
         nv = robot.model.nv
         self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale
         self.actuation: tuple[bytes, np.ndarray, np.ndarray] | None = None

@@ -104,6 +104,26 @@ class WeightedQPController(QPController):
         lam2 = adaptive_damping(math.sqrt(lowest), damping, threshold)
         return lam2, (lowest if m == nu == nz else 0.0)
 
+    def _torque_scale(self, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r""":math:`\epsilon_\Gamma W` (n_m,) and as a column, reused while W is kept.
+
+        Recomputed when W is another array, or a writeable one, or when
+        :math:`\epsilon_\Gamma` changed.
+        """
+        eps = self.torque_regularization
+        cached = self.__dict__.get("_torque_scale_cache")
+        if (
+            cached is not None
+            and cached[0] is weight
+            and cached[1] == eps
+            and not weight.flags.writeable
+        ):
+            return cached[2], cached[3]
+        scale2 = eps * weight
+        column = scale2[:, None]
+        self.__dict__["_torque_scale_cache"] = (weight, eps, scale2, column)
+        return scale2, column
+
     def _prepare(self, f: Formulation) -> _WeightedProblem:
         nu, nz = f.nu, f.nz
         A, r = self._task_matrix(f)  # on u; z = (u or u_dot, gamma)
@@ -120,9 +140,9 @@ class WeightedQPController(QPController):
             q = np.concatenate([q, np.zeros(nz - nu)])
         torque_rows = f.level == "torque" and self.torque_regularization > 0
         if torque_rows:  # + eps ||W^1/2 Gamma||^2, Gamma = offset + torque_map z
-            scale2 = self.torque_regularization * f.torque_weight  # (n_m,)
+            scale2, column = self._torque_scale(f.torque_weight)  # (n_m,), (n_m, 1)
             T = f.torque_map  # (n_m, nz)
-            P += T.T.dot(scale2[:, None] * T)
+            P += T.T.dot(column * T)
             q += T.T.dot(scale2 * f.torque_offset)
         if not P.flags.c_contiguous:
             P = np.ascontiguousarray(P)
