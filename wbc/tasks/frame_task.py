@@ -25,6 +25,7 @@ coordinates ``x, y, z, rx, ry, rz``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -329,7 +330,9 @@ class FrameTask(Task):
         e_p = self._world_position_error(state)
         J = state.frame_jacobian_u(self.frame_index)
         e_dot = J[:3].dot(state.u) - self.target_velocity[:3]
-        return self.target_acceleration[:3] - self.kp * e_p - self.kd * e_dot
+        kp = self.kp
+        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
+        return self.target_acceleration[:3] - kp * e_p - kd * e_dot
 
     def compute_jacobian(self, state: RobotState) -> np.ndarray:
         r""":math:`\dot e = J_e \bar J u` on the selected rows, shape (k, nu)."""

@@ -6,6 +6,7 @@ The Jacobian is a selection of rows of the identity on :math:`u_m`
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -74,6 +75,15 @@ class PostureTask(Task):
         self._jacobian = np.zeros((len(self._index), robot.nu))
         self._u_columns = robot.idx_u_arm[self._index]  # the entries of u it reads
         self._jacobian[np.arange(len(self._index)), self._u_columns] = 1.0
+        first = int(self._u_columns[0])
+        consecutive = self._u_columns.tolist() == list(
+            range(first, first + len(self._u_columns))
+        )  # then u is read through a slice (a view, no fancy-index copy)
+        self._u_slice: slice | np.ndarray = (
+            slice(first, first + len(self._u_columns))
+            if consecutive
+            else self._u_columns
+        )
         self._jacobian.setflags(write=False)
         # every arm joint in order: read q_m without a fancy-index copy
         self._all_joints = self._index.tolist() == list(range(robot.n_arm))
@@ -149,7 +159,9 @@ class PostureTask(Task):
         ):
             return super().compute_desired_acceleration(state)
         e = self.compute_error(state)
-        return -self.kp * e - self.kd * state.u[self._u_columns]
+        kp = self.kp
+        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
+        return -kp * e - kd * state.u[self._u_slice]
 
     def __repr__(self) -> str:
         return f"PostureTask(joints={list(self.joints)}, gain={self.gain})"
