@@ -134,6 +134,7 @@ from wbc.controllers._joint_box import OneJointRows, one_joint_rows, single_join
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import (
+    _robot_terms,
     fast_reduced_dynamics,
     scaled_identity,
     weighted_inverse,
@@ -307,7 +308,7 @@ class _DampedInverse:
             )
             if self.lam2 > 1e-12 * max(1.0, float(gram.diagonal().max())):
                 damped = gram.copy()
-                damped.flat[:: m + 1] += self.lam2
+                damped.ravel()[:: m + 1] += self.lam2  # a view: damped is a copy
                 factor, info = lapack.dpotrf(damped, lower=1)
                 if info == 0:  # C*(C C^T + lambda^2)^-1, or its tall twin
                     self.factor = factor
@@ -380,12 +381,13 @@ def _actuation_inverse(
 class _Rows:
     r"""Two-sided rows on the controller's variable v: :math:`l \le a + Gv \le h`."""
 
-    __slots__ = ("a", "G", "lower", "upper")
+    __slots__ = ("a", "G", "lower", "upper", "at")
 
     def __init__(
         self, a: np.ndarray, G: np.ndarray, lower: np.ndarray, upper: np.ndarray
     ) -> None:
         self.a, self.G, self.lower, self.upper = a, G, lower, upper
+        self.at: tuple[np.ndarray, np.ndarray] | None = None  # (v, a + G v) known
 
     @classmethod
     def stack(cls, rows: list[_Rows], n: int) -> _Rows:
@@ -404,18 +406,23 @@ class _Rows:
     def relaxed_at(self, v: np.ndarray) -> _Rows:
         """The same rows, with the bounds a row breaks at v moved to its value."""
         value = self.a + self.G.dot(v)
-        return _Rows(
+        rows = _Rows(
             self.a,
             self.G,
             np.minimum(self.lower, value),
             np.maximum(self.upper, value),
         )
+        rows.at = (v, value)
+        return rows
 
     def fraction(self, start: np.ndarray, end: np.ndarray) -> float:
         r"""Largest :math:`t\in[0,1]` keeping the rows from start to end."""
         if self.G.shape[0] == 0:
             return 1.0
-        value = self.a + self.G.dot(start)
+        at = self.at
+        value = (
+            at[1] if at is not None and at[0] is start else self.a + self.G.dot(start)
+        )
         rate = self.G.dot(end - start)
         moving = np.abs(rate) > 1e-15
         if not moving.any():
@@ -743,7 +750,7 @@ class ClosedFormController(Controller):
             weight = (
                 self.torque_weight
                 if self.torque_weight is not None
-                else 1.0 / robot.motor_torque_limit**2
+                else _robot_terms(robot).default_weight  # 1 / torque_max^2
             )
             M_star = _actuation_inverse(robot, dyn.M_bar, weight)
             torque_map = (M_star @ n_bar_c, M_star @ dyn.A_bar)
