@@ -31,6 +31,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import collections  # noqa: E402
+import functools  # noqa: E402
 import hashlib  # noqa: E402
 import logging  # noqa: E402
 import math  # noqa: E402
@@ -51,6 +52,7 @@ from wbc.constraints import (  # noqa: E402
     MotorTorqueLimit,
     MotorVelocityLimit,
     ObstacleAvoidance,
+    torque_braking_deceleration,
 )
 from wbc.controllers import (  # noqa: E402
     ClosedFormController,
@@ -83,6 +85,10 @@ DAMPER_GAIN = 10.0  # [1/s] joint position damper K
 # [1/s] a_max = factor * K * c_max: a damper never asks for more deceleration
 # than K * c_max, so the acceleration limit never fights the position limit
 ACCELERATION_FACTOR = 1.5
+# share of the torques' worst-case braking (torque_braking_deceleration) the
+# dampers plan with at torque level: the rest covers joints braking together
+# and the velocity terms of a fast arm
+BRAKING_FRACTION = 0.5
 OBSTACLE_PROBABILITY = 0.5  # of an obstacle in a new mode
 OBSTACLE_RADIUS = (0.05, 0.2)  # [m]
 HAND_RADIUS = 0.06  # [m] sphere around the end-effector frame
@@ -285,15 +291,25 @@ class RandomMission:
             self.obstacle = Obstacle.sphere(radius, centre, name="sphere")
 
 
+@functools.cache
+def _torque_deceleration(robot: MobileManipulator) -> np.ndarray:
+    """Half the torques' worst-case braking per arm joint (computed once)."""
+    return BRAKING_FRACTION * torque_braking_deceleration(robot)
+
+
 def constraints_for(
     robot: MobileManipulator, level: str, obstacle: Obstacle | None, frame: str
 ) -> list[Constraint]:
     """Motor, joint and obstacle limits; relaxed last-first at equal priority."""
     a_max = ACCELERATION_FACTOR * DAMPER_GAIN * robot.motor_velocity_limit
+    # the dampers brake within the arm motors' acceleration limits (below) and,
+    # at torque level, within what the torque ratings give in the worst case
+    deceleration = a_max[: robot.n_arm]
+    if level == "torque":
+        deceleration = np.minimum(deceleration, _torque_deceleration(robot))
     constraints: list[Constraint] = [
         MotorVelocityLimit(robot),
-        # the dampers brake within the arm motors' acceleration limits (below)
-        JointPositionLimit(robot, gain=DAMPER_GAIN, deceleration=a_max[: robot.n_arm]),
+        JointPositionLimit(robot, gain=DAMPER_GAIN, deceleration=deceleration),
     ]
     if level == "torque":
         constraints.append(MotorTorqueLimit(robot))

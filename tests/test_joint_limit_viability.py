@@ -14,7 +14,12 @@ import pinocchio as pin
 import pytest
 from conftest import arm_home, make_test_robot
 
-from wbc.constraints import JointPositionLimit, MotorTorqueLimit, MotorVelocityLimit
+from wbc.constraints import (
+    JointPositionLimit,
+    MotorTorqueLimit,
+    MotorVelocityLimit,
+    torque_braking_deceleration,
+)
 from wbc.constraints._braking import (
     BrakingEstimate,
     acceleration_interval,
@@ -27,6 +32,7 @@ from wbc.controllers import (
     WeightedQPController,
 )
 from wbc.controllers.formulation import fast_reduced_dynamics
+from wbc.exceptions import ConstraintDefinitionError
 from wbc.model import RobotState
 from wbc.model.dynamics import forward_dynamics, reduced_dynamics
 from wbc.tasks import PostureTask
@@ -328,6 +334,9 @@ def test_a_joint_past_its_limit_is_named_and_pulled_back(robot, controller_type)
         command, status = controller.compute_command(state, tasks, constraints, DT)
         assert np.all(np.abs(command.torque) <= ratings + 1e-7)
         past.append(state.arm_positions[SHOULDER] - hi[SHOULDER])
+        if past[-1] > 1e-6:  # named on every tick until it is back
+            assert not status.ok
+            assert robot.arm_joint_names[SHOULDER] in status.message
         if "joint_position_limit" in status.relaxed:
             assert not status.ok  # never silent while it cannot hold
         u = u + DT * forward_dynamics(state, command.torque)
@@ -342,3 +351,84 @@ def test_a_joint_past_its_limit_is_named_and_pulled_back(robot, controller_type)
     i = robot.idx_u_arm[SHOULDER]
     a = (ratings[SHOULDER] + dyn.n_bar[i]) / dyn.A_bar[i, i]  # own-motor braking
     assert past[peak] <= 0.05 + v0**2 / (2 * a * 0.5) + 1e-3
+
+
+# ------------------------------------------- deceleration="torques" (constant)
+def test_the_torque_deceleration_is_what_rnea_needs_at_every_sample(robot):
+    """Braking at the figure needs torques within the ratings (full-model RNEA).
+
+    The samples are ``robot.random_configuration(rng, 0.0)`` of
+    ``default_rng(seed)``, at rest: Γ = M̄⁻¹ Sᵀ τ with τ = RNEA(q, 0, S u̇)
+    (eq. 25, M̄ square here). At the sample that sets a joint's figure,
+    braking 0.1 % harder breaks a rating.
+    """
+    ratings = _tight_ratings(robot, 1.6)
+    figure = torque_braking_deceleration(robot, ratings, samples=40, seed=3)
+    assert np.all(figure > 0.0) and np.all(np.isfinite(figure))
+    rng = np.random.default_rng(3)
+    data = robot.model.createData()
+    worst = np.full(robot.n_arm, np.inf)  # least margin ratio per joint
+    for _ in range(40):
+        q = robot.random_configuration(rng, 0.0)
+        state = RobotState(robot, q)
+        M_bar = reduced_dynamics(state).M_bar
+        for j, col in enumerate(robot.idx_u_arm):
+            for sign in (-1.0, 1.0):
+                for scale in (1.0, 1.001):
+                    u_dot = np.zeros(robot.nu)
+                    u_dot[col] = sign * scale * figure[j]
+                    tau = pin.rnea(
+                        robot.model, data, q, np.zeros(robot.model.nv), state.S @ u_dot
+                    )
+                    torque = np.linalg.solve(M_bar, state.S.T @ tau)
+                    ratio = float(np.max(np.abs(torque) / ratings))
+                    if scale == 1.0:
+                        assert ratio <= 1.0 + 1e-9
+                    else:
+                        worst[j] = min(worst[j], -ratio)
+    assert np.all(-worst > 1.0)  # somewhere 0.1 % more breaks a rating
+
+
+def test_deceleration_torques_is_the_share_of_the_figure(robot):
+    ratings = _tight_ratings(robot, 1.6)
+    limit = JointPositionLimit(
+        robot, deceleration="torques", torque_max=ratings, braking_fraction=0.4
+    )
+    figure = torque_braking_deceleration(robot, ratings)
+    np.testing.assert_allclose(limit.deceleration, 0.4 * figure[limit._index])
+
+
+def test_deceleration_torques_names_what_is_wrong(robot):
+    with pytest.raises(ConstraintDefinitionError, match="'torque'"):
+        JointPositionLimit(robot, deceleration="torque")
+    weak = _tight_ratings(robot, 0.5)  # the shoulder cannot hold itself level
+    with pytest.raises(ConstraintDefinitionError, match=robot.arm_joint_names[1]):
+        JointPositionLimit(robot, deceleration="torques", torque_max=weak)
+    no_ratings = np.full(robot.n_motors, np.inf)
+    with pytest.raises(ConstraintDefinitionError, match="finite"):
+        JointPositionLimit(robot, deceleration="torques", torque_max=no_ratings)
+
+
+@pytest.mark.parametrize("controller_type", CONTROLLERS)
+@pytest.mark.parametrize("factor", [1.1, 1.3])
+def test_the_constant_torque_deceleration_never_crosses(robot, controller_type, factor):
+    """The loop of the torque-aware test with the constant figure instead."""
+    lo, hi = robot.arm_position_limits
+    ratings = _tight_ratings(robot, factor)
+    q0 = with_joint(robot, robot.neutral(), SHOULDER, 0.3)
+    closest = np.inf
+    for state, command, status in _drive_at_the_limit(
+        robot,
+        controller_type(level="torque"),
+        ratings,
+        q0,
+        250,
+        torque_aware=False,
+        deceleration="torques",
+    ):
+        q_m = state.arm_positions
+        assert np.all(q_m <= hi + 1e-9) and np.all(q_m >= lo - 1e-9)
+        assert np.all(np.abs(command.torque) <= ratings + 1e-7)
+        assert "joint_position_limit" not in status.relaxed
+        closest = min(closest, hi[SHOULDER] - q_m[SHOULDER])
+    assert closest < 0.05  # it came near the limit

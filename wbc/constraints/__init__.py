@@ -1,5 +1,6 @@
 """Constraints: hard linear inequalities on u, u_dot or the motor torques."""
 
+from wbc.constraints._braking import torque_braking_deceleration
 from wbc.constraints.constraint import VARIABLES, Bounds, Constraint, Inequality
 from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
@@ -17,4 +18,5 @@ __all__ = [
     "MotorTorqueLimit",
     "MotorVelocityLimit",
     "ObstacleAvoidance",
+    "torque_braking_deceleration",
 ]

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from wbc.model.dynamics import ReducedDynamics
+from wbc.model.dynamics import ReducedDynamics, reduced_dynamics
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 
@@ -245,3 +245,56 @@ def viable_speed(
     half = a * (0.5 * dt)
     curve = np.sqrt(half * half + 2.0 * a * np.maximum(distance - c, 0.0)) - half
     return np.where(distance <= d0, line, curve)
+
+
+def torque_braking_deceleration(
+    robot: MobileManipulator,
+    torque_max: np.ndarray | None = None,
+    samples: int = 256,
+    seed: int = 0,
+) -> np.ndarray:
+    r"""Deceleration the motor torques give each arm joint everywhere, at rest.
+
+    For ``samples`` random configurations (arm joints uniform within their
+    limits, steering at random) and :math:`u = 0`, the interval
+    :math:`[a_-, a_+]` of one joint accelerating alone with the others held
+    (:func:`acceleration_interval`, eq. 25 with :math:`\Gamma_0 = \bar
+    M^\star\bar n` the torque that holds the robot against gravity); the
+    braking deceleration is the smaller of :math:`-a_-` (toward the upper
+    limit) and :math:`a_+` (toward the lower one), and the function returns
+    its least value over the samples. The sampling covers the gravity along
+    any way to a limit; it does not cover several joints braking together
+    or the velocity terms of :math:`\bar n` (a fast arm): plan with a
+    fraction of it, e.g. half, as :class:`~wbc.constraints.JointPositionLimit`
+    does with ``deceleration="torques"``.
+
+    Args:
+        robot: The robot.
+        torque_max: Motor torque ratings [N·m or N], shape (n_motors,);
+            default ``robot.motor_torque_limit``.
+        samples: Random configurations (>= 1).
+        seed: Seed of their generator (the result depends on it only).
+
+    Returns:
+        [rad/s² or m/s²], shape (n_arm,), ``robot.arm_joint_names`` order:
+        ``inf`` for a joint no motor rating limits, 0 or less where the
+        torques cannot even hold the joint still in some sampled configuration.
+    """
+    rng = np.random.default_rng(seed)
+    ratings = np.asarray(
+        robot.motor_torque_limit if torque_max is None else torque_max, dtype=float
+    )
+    columns = np.asarray(robot.idx_u_arm, dtype=int)
+    arm = np.arange(robot.n_arm)
+    estimate = BrakingEstimate(robot, columns, ratings, arm)
+    zeros = np.zeros(2 * robot.n_arm)
+    u = np.zeros(robot.nu)
+    worst = np.full(2 * robot.n_arm, np.inf)
+    for _ in range(max(int(samples), 1)):
+        state = RobotState(robot, robot.random_configuration(rng, 0.0), u)
+        dynamics = reduced_dynamics(state)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            toward = estimate.toward(state, dynamics, zeros)  # [a_-; -a_+]
+        np.minimum(worst, -toward, out=worst)
+    n = robot.n_arm
+    return np.minimum(worst[:n], worst[n:])

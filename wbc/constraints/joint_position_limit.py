@@ -50,7 +50,11 @@ import numpy as np
 import numpy.typing as npt
 
 from wbc._validation import as_positive
-from wbc.constraints._braking import BrakingEstimate, viable_speed
+from wbc.constraints._braking import (
+    BrakingEstimate,
+    torque_braking_deceleration,
+    viable_speed,
+)
 from wbc.constraints._limits import motor_limits
 from wbc.constraints.constraint import Bounds, Constraint, Inequality
 from wbc.exceptions import ConstraintDefinitionError, JointNotFound
@@ -58,6 +62,7 @@ from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 
 HOLD_FRACTION = 0.9  # of the torque-limited deceleration a bound may ask for
+PAST_TOLERANCE = 1e-7  # [rad or m] a joint this far beyond its limit is past it
 
 
 class JointPositionLimit(Constraint):
@@ -73,8 +78,16 @@ class JointPositionLimit(Constraint):
         priority: 0 is the most important (default 1).
         deceleration: Braking deceleration the joints may use [rad/s² or
             m/s²], scalar or one per arm joint (``robot.arm_joint_names``
-            order), e.g. the motor acceleration limits; None: no cap. The
-            bound plans with ``HOLD_FRACTION`` of it.
+            order), e.g. the motor acceleration limits; None: no cap;
+            ``"torques"``: ``braking_fraction`` times what the motor torque
+            ratings (``torque_max``) give each joint in its worst sampled
+            configuration, at rest, against gravity
+            (:func:`~wbc.constraints.torque_braking_deceleration`: 256
+            configurations, seed 0, computed once here). The bound plans
+            with ``HOLD_FRACTION`` of it. At torque level a cap the torques
+            cannot give breaks the damper (a joint that arrives too fast),
+            so take the smaller of the acceleration limits and the
+            torques' figure.
         torque_aware: Estimate each tick the deceleration the motor torque
             ratings (``robot.motor_torque_limit``) give against gravity and
             inertia (reduced dynamics, eq. 25), when the state carries its
@@ -152,7 +165,18 @@ class JointPositionLimit(Constraint):
         self._E = E
         self._E.setflags(write=False)
         self._columns = robot.idx_u_arm[self._index]
+        self.braking_fraction = as_positive(
+            braking_fraction, "braking_fraction", ConstraintDefinitionError
+        )
+        if self.braking_fraction > 1.0:
+            raise ConstraintDefinitionError(
+                f"braking_fraction must be in (0, 1], got {braking_fraction!r}"
+            )
         self.deceleration: np.ndarray | None = None
+        if isinstance(deceleration, str):
+            deceleration = self._from_torques(
+                robot, deceleration, torque_max, index[finite]
+            )
         if deceleration is not None:
             cap = np.broadcast_to(
                 np.asarray(deceleration, dtype=float), (len(arm),)
@@ -162,13 +186,6 @@ class JointPositionLimit(Constraint):
                     f"deceleration must be > 0 [rad/s² or m/s²], got {deceleration!r}"
                 )
             self.deceleration = cap[self._index]
-        self.braking_fraction = as_positive(
-            braking_fraction, "braking_fraction", ConstraintDefinitionError
-        )
-        if self.braking_fraction > 1.0:
-            raise ConstraintDefinitionError(
-                f"braking_fraction must be in (0, 1], got {braking_fraction!r}"
-            )
         ratings = np.asarray(robot.motor_torque_limit, dtype=float)
         if torque_max is None and not (np.isfinite(ratings).all() and ratings.all()):
             torque_aware = False  # no finite ratings to estimate from
@@ -194,6 +211,37 @@ class JointPositionLimit(Constraint):
             if self._torque_max is not None
             else None
         )
+
+    def _from_torques(
+        self,
+        robot: MobileManipulator,
+        option: str,
+        torque_max: npt.ArrayLike | None,
+        chosen: np.ndarray,
+    ) -> np.ndarray:
+        """``deceleration="torques"``: braking_fraction x the torques' worst case."""
+        if option != "torques":
+            raise ConstraintDefinitionError(
+                f"deceleration must be a number, one per arm joint, None or "
+                f"'torques', got {option!r}"
+            )
+        ratings = motor_limits(
+            torque_max, robot.motor_torque_limit, robot.n_motors, 1.0, self.name
+        )
+        if not np.isfinite(ratings).all():
+            raise ConstraintDefinitionError(
+                "deceleration='torques' needs finite motor torque ratings "
+                f"(robot.motor_torque_limit or torque_max), got {ratings}"
+            )
+        worst = torque_braking_deceleration(robot, ratings)
+        weak = [robot.arm_joint_names[i] for i in chosen if not worst[i] > 0.0]
+        if weak:
+            raise ConstraintDefinitionError(
+                f"deceleration='torques': the motor torque ratings cannot hold "
+                f"{weak} still everywhere in their range (against gravity); "
+                "give a deceleration [rad/s²] or higher torque ratings"
+            )
+        return self.braking_fraction * np.minimum(worst, 1e12)
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         """Rows on ``u`` for this tick (the same set as :meth:`compute_bounds`)."""
@@ -259,6 +307,15 @@ class JointPositionLimit(Constraint):
             np.maximum(viable_speed(distance, brake, k, dt), reach), k * d
         )
         return Bounds(self._E, -bound[n:], bound[:n], "u")
+
+    def past_limits(self, state: RobotState) -> dict[str, float]:
+        """Joints beyond their limits (minus the margin) -> by how much [rad or m]."""
+        q = state.arm_positions[self._index]
+        past = np.maximum(self.lower - q, q - self.upper)
+        return {
+            self.joints[i]: float(past[i])
+            for i in np.flatnonzero(past > PAST_TOLERANCE)
+        }
 
     def __repr__(self) -> str:
         return (

@@ -25,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from wbc.constraints.constraint import Constraint
+from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import Formulation
@@ -52,6 +53,26 @@ def _non_negative(value: float, name: str) -> float:
             f"{name} must be finite and >= 0, got {value!r}"
         )
     return number
+
+
+def _joints_past_their_limits(f: Formulation) -> list[str]:
+    """Messages for the joint dampers whose joints start the tick past a limit.
+
+    A damper row then asks for a velocity back into the range (its bound on
+    u has the wrong sign): the state breaks the limit even when the rows
+    hold, so the status says so on every tick until the joint is back.
+    """
+    out = []
+    for constraint, bounds in f._blocks:
+        if not isinstance(constraint, JointPositionLimit):
+            continue
+        if bounds.upper.min() >= 0.0 and bounds.lower.max() <= 0.0:
+            continue  # the common case: every joint inside (cheap test)
+        past = constraint.past_limits(f.state)
+        if past:
+            shown = ", ".join(f"{name!r} by {d:.3g}" for name, d in past.items())
+            out.append(f"{constraint.name!r}: joints past their limits: {shown}")
+    return out
 
 
 class QPController(Controller):
@@ -171,6 +192,7 @@ class QPController(Controller):
             shown = ", ".join(f"{n!r} by {v:.3g}" for n, v in broken.items())
             raise QPBackendError(f"{self.solver} returned a point violating {shown}")
         active = tuple(n for n, v in violations.items() if v > -ACTIVE_TOLERANCE)
+        messages += _joints_past_their_limits(f)
         u, u_dot, torque = f.split(x)
         command = Command(u=u, level=self.level, u_dot=u_dot, torque=torque)
         status = Status(

@@ -359,7 +359,23 @@ def safe_command(
         command = Command(
             u=u_prev + dt * u_dot, level="torque", u_dot=u_dot, torque=torque
         )
+    if finite_q and state is not None:
+        message += _joints_past_their_limits(state, constraints)
     return command, Status(ok=False, message=message, alpha_s=0.0)
+
+
+def _joints_past_their_limits(
+    state: RobotState, constraints: Sequence[Constraint]
+) -> str:
+    """The joints past their limits, per damper, to append to a message ("" if none)."""
+    out = ""
+    for c in constraints:
+        if isinstance(c, JointPositionLimit):
+            past = c.past_limits(state)
+            if past:
+                shown = ", ".join(f"{name!r} by {d:.3g}" for name, d in past.items())
+                out += f"; {c.name!r}: joints past their limits: {shown}"
+    return out
 
 
 def _clipped_brake(
