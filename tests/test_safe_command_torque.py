@@ -23,10 +23,9 @@ def stretched(robot):
 
 
 def rate_excess(state, u):
-    """Largest excess of the motor rates M(q) u over the robot's ratings."""
-    return float(
-        np.max(np.abs(state.motor_rate_map @ u) - state.robot.motor_velocity_limit)
-    )
+    """Largest excess of the motor rates M(q) u over the ratings, as a share of each."""
+    c = state.robot.motor_velocity_limit
+    return float(np.max((np.abs(state.motor_rate_map @ u) - c) / c))
 
 
 def clipped_brake_rates(state, torque_max):

@@ -162,12 +162,14 @@ def torques_within(
     (``bounds``):
 
     1. :math:`t^* = \min t` s.t. :math:`|\Gamma| \le \Gamma_{max}`,
-       :math:`l - t \le r \le h + t`, :math:`t \ge 0`: the least largest
-       excess of the rates [rad/s, m/s] the torques allow (0 when the bounds
-       can be kept).
+       :math:`l - tc \le r \le h + tc`, :math:`t \ge 0`: the least largest
+       excess of the rates, as a fraction of each motor's rating c (the
+       half-width of its bounds; a torso rated 0.07 m/s and a wheel rated
+       10 rad/s compare by share, not by value), that the torques allow (0
+       when the bounds can be kept).
     2. :math:`\min (\dot u - \dot u_t)^TP_u(\dot u - \dot u_t) +
        \|\gamma\|^2/\bar\Gamma^2` s.t. :math:`|\Gamma| \le \Gamma_{max}`,
-       :math:`l - t^* \le r \le h + t^*`.
+       :math:`l - t^*c \le r \le h + t^*c`.
 
     Both start from a feasible point and never end worse (:func:`_solve_from`):
     phase 1 from ``start`` (torques within the limits, so the excess is
@@ -197,8 +199,18 @@ def torques_within(
     M = state.motor_rate_map  # (n_m, nu)
     r0 = M @ state.u
     keep = np.isfinite(lower) | np.isfinite(upper)
-    R = np.hstack([dt * M, np.zeros((n_m, n_null))])[keep]  # rates: r0 + R z
-    r, lo, hi = r0[keep], lower[keep], upper[keep]
+    # rates r0 + R z, each as a fraction of its rating (the half-width of its
+    # bounds): the excess is compared across motors in m/s and rad/s alike
+    lo, hi = lower[keep], upper[keep]
+    with np.errstate(invalid="ignore"):
+        half = np.where(np.isfinite(hi - lo), 0.5 * (hi - lo), 0.0)
+    rating = np.maximum(
+        np.maximum(half, np.where(np.isfinite(hi), np.abs(hi), 0.0)),
+        np.where(np.isfinite(lo), np.abs(lo), 0.0),
+    )
+    rating = np.where(rating > 1e-9, rating, 1.0)
+    R = np.hstack([dt * M, np.zeros((n_m, n_null))])[keep] / rating[:, None]
+    r, lo, hi = r0[keep] / rating, lo / rating, hi / rating
 
     def excess(z: np.ndarray) -> float:
         value = r + R @ z
