@@ -8,9 +8,15 @@ A physical limit: not relaxable by default (``relaxable=False``). When the
 constraints of a tick cannot all hold, the controllers relax the others
 (joint dampers, obstacle dampers, acceleration limits) or brake, but never
 command a motor beyond its rating.
+
+With ``pivot_rows=True`` the bounds also hold the pivot of every driven
+castor to :math:`r c_{max}` (see :meth:`MotorVelocityLimit.compute_bounds`):
+one row per castor after the n_motors motor rows.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import numpy.typing as npt
@@ -33,6 +39,10 @@ class MotorVelocityLimit(Constraint):
         priority: 0 is the most important.
         relaxable: Let a controller exceed the rating when the constraints
             of a tick contradict each other (False: relax the others or brake).
+        pivot_rows: Add a row per driven castor that holds its pivot speed
+            to what its spin motor can follow once the castor has turned
+            (rows n_motors onwards; readers of the motor rows take the first
+            n_motors).
 
     Raises:
         ConstraintDefinitionError: for bad limits or scale.
@@ -46,12 +56,35 @@ class MotorVelocityLimit(Constraint):
         name: str = "motor_velocity_limit",
         priority: int = 0,
         relaxable: bool = False,
+        pivot_rows: bool = False,
     ) -> None:
         super().__init__(name, priority, relaxable=relaxable)
         self.rate_max = motor_limits(  # (n_motors,) [rad/s]
             rate_max, robot.motor_velocity_limit, robot.n_motors, scale, name
         )
         self._lower = -self.rate_max
+        self.pivot_rows = bool(pivot_rows)
+        # driven castors: (spin motor row, pivot position p_x, p_y [m] in the
+        # platform frame, J2 = r cos(gamma) [m]) of each off-centred wheel
+        # whose spin has a motor
+        platform = robot.platform
+        motor_row = {int(v): k for k, v in enumerate(robot.motor_v_index)}
+        castors = []
+        for i in platform.off_centered_index.tolist():
+            row = motor_row.get(int(robot.idx_v_spin[i]))
+            wheel = platform.wheels[i]
+            if row is not None and self.pivot_rows:
+                castors.append(
+                    (
+                        row,
+                        wheel.ell * math.cos(wheel.alpha),
+                        wheel.ell * math.sin(wheel.alpha),
+                        wheel.radius * math.cos(wheel.gamma),
+                    )
+                )
+        self._castors = tuple(castors)
+        self._castor_rates = [float(self.rate_max[row]) for row, *_ in castors]
+        self._v_platform = robot.idx_v_platform
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         r""":math:`[M; -M] u \le [c_{max}; c_{max}]` (see :meth:`compute_bounds`)."""
@@ -71,6 +104,25 @@ class MotorVelocityLimit(Constraint):
         both now and after the tick (a torque-level controller could not
         bring a motor that drifted past its rating back in one tick).
 
+        Pivot rows (``pivot_rows=True``, driven castors: off-centred wheels
+        with a spin motor): a castor swivels by itself (eq. 11) until it
+        rolls along the velocity :math:`v_P` of its pivot, and its spin rate
+        then is :math:`|v_P|/r` (eq. 1 with :math:`\gamma = 0`; in general
+        :math:`|v_P|^2 = (r\dot\varphi)^2 + d^2(\dot\beta + \omega)^2`, d the
+        castor offset, ω the yaw rate).
+        A bound on the spin row alone cannot see this coming: in the soak
+        (trike_panda, torque level) castors swivelled at 40 rad/s with
+        :math:`|v_P| = 1.8\,r c_{max}`, their spin rates rose by up to
+        0.4 :math:`c_{max}` per tick as they turned, and the torques could not
+        take that back. So a row per castor holds
+        :math:`|e^T v_P(u)|/r \le c_{max}`, :math:`e` the direction of
+        :math:`v_P` at the current u: a command held (the centred wheels'
+        steering too) from a state within these rows never spins a castor
+        past its rating, however it swivels. Decision: one tangent row, not
+        a polygon around :math:`|v_P| \le r c_{max}`: at torque level
+        :math:`u^+` stays near u, and the spin row itself catches the last
+        bit once the castor is aligned.
+
         Decision (torque level): when a rate is past its bound by more than
         the torques can take back in one tick, these rows and the torque
         limits have no common point. The bound is not moved (a physical
@@ -86,12 +138,53 @@ class MotorVelocityLimit(Constraint):
         state past a rating after the tick.
         """
         M = state.motor_rate_map
-        if state.robot.platform.n_steered == 0 or not dt > 0.0:  # M constant
-            return Bounds(M, self._lower, self.rate_max, "u")
-        drift = dt * state.drift_joint_acceleration[state.robot.motor_v_index]
-        lower = self._lower - np.minimum(drift, 0.0)
-        upper = self.rate_max - np.maximum(drift, 0.0)
-        return Bounds(M, np.minimum(lower, 0.0), np.maximum(upper, 0.0), "u")
+        steered = state.robot.platform.n_steered > 0 and dt > 0.0
+        if steered:
+            drift = dt * state.drift_joint_acceleration[state.robot.motor_v_index]
+            lower = np.minimum(self._lower - np.minimum(drift, 0.0), 0.0)
+            upper = np.maximum(self.rate_max - np.maximum(drift, 0.0), 0.0)
+        else:  # M constant, or no tick
+            lower, upper = self._lower, self.rate_max
+        if not self._castors:
+            return Bounds(M, lower, upper, "u")
+        P, p_lower, p_upper = self._pivot_rows(state, dt if steered else 0.0)
+        return Bounds(
+            np.vstack([M, P]),
+            np.concatenate([lower, p_lower]),
+            np.concatenate([upper, p_upper]),
+            "u",
+        )
+
+    def _pivot_rows(
+        self, state: RobotState, dt: float
+    ) -> tuple[np.ndarray, list[float], list[float]]:
+        r"""Rows :math:`|e^T v_P(u)|/r \le c_{max}` of the driven castors.
+
+        :math:`v_P = E_P v_p` (platform frame, eq. 5–6), :math:`e` the
+        direction of :math:`v_P` at the current u (the x axis at rest),
+        tightened by the drift :math:`\Delta t\,e^TE_P\dot S_p u/r` like
+        the motor rows. Shape (n_castors, nu), and the bounds (lists).
+        """
+        index = self._v_platform
+        vx, vy, omega = state.v[index].tolist()  # v_p, platform frame
+        wx, wy, w_omega = (
+            (dt * state.drift_joint_acceleration[index]).tolist()
+            if dt > 0.0
+            else (0.0, 0.0, 0.0)
+        )  # drift of v_p over the tick
+        E, lower, upper = [], [], []  # rows of e^T E_P / r on v_p, bounds
+        for (_, px, py, radius), c in zip(
+            self._castors, self._castor_rates, strict=True
+        ):
+            ex, ey = vx - omega * py, vy + omega * px  # v_P [m/s]
+            speed = math.hypot(ex, ey)
+            ex, ey = (ex / speed, ey / speed) if speed > 1e-12 else (1.0, 0.0)
+            row = (ex / radius, ey / radius, (ey * px - ex * py) / radius)
+            E.append(row)
+            delta = row[0] * wx + row[1] * wy + row[2] * w_omega
+            lower.append(min(-c - min(delta, 0.0), 0.0))
+            upper.append(max(c - max(delta, 0.0), 0.0))
+        return np.array(E).dot(state.S[index]), lower, upper
 
     def __repr__(self) -> str:
         return f"MotorVelocityLimit(rate_max={np.round(self.rate_max, 3)})"
