@@ -34,13 +34,22 @@ from wbc.model import RobotState  # noqa: E402
 from wbc.model.dynamics import reduced_dynamics  # noqa: E402
 from wbc.robots.presets import home_configuration  # noqa: E402
 
+# "wall": time.perf_counter_ns (the default); "cpu": the thread's CPU time,
+# time.thread_time_ns, steadier on a shared machine (it leaves out the time
+# the thread waits for a core, not the cache misses other processes cause)
+CLOCKS: dict[str, Callable[[], int]] = {
+    "wall": time.perf_counter_ns,
+    "cpu": time.thread_time_ns,
+}
+CLOCK = "wall"
+
 
 def measure(fn: Callable[[int], object], ticks: int, warmup: int = 200) -> dict:
     """Median and p95 of fn(k) in µs over ``ticks`` calls after ``warmup``."""
     for k in range(warmup):
         fn(k)
     samples = np.empty(ticks)
-    clock = time.perf_counter_ns
+    clock = CLOCKS[CLOCK]
     for k in range(ticks):
         t0 = clock()
         fn(k)
@@ -220,7 +229,7 @@ def controller_row(
     )
     q, u = q0.copy(), np.zeros(robot.nu)
     samples, oks = [], 0
-    clock = time.perf_counter_ns
+    clock = CLOCKS[CLOCK]
     for k in range(ticks + 200):
         p, v = circle_target(center, k * dt)
         frame.set_target(p, velocity=v)
@@ -291,7 +300,7 @@ def raw_proxsuite_floor(ticks: int, dt: float = 1e-3) -> dict:
     )
     bounds = [(np.maximum(lo, -1e20), np.minimum(up, 1e20)) for *_, lo, up in sequence]
     samples = np.empty(len(sequence))
-    clock = time.perf_counter_ns
+    clock = CLOCKS[CLOCK]
     for k, ((P, q, C, _, _), (lo, up)) in enumerate(zip(sequence, bounds, strict=True)):
         t0 = clock()
         qp.update(P, q, None, None, C, lo, up)
@@ -357,7 +366,7 @@ def pink_rows(ticks: int, dt: float = 1e-3) -> list[dict]:
         posture.set_target(q0)
         samples = []
         failure = ""
-        clock = time.perf_counter_ns
+        clock = CLOCKS[CLOCK]
         for k in range(ticks + 200):
             p, _ = circle_target(center, k * dt)
             frame.set_target(pin.SE3(np.eye(3), p))
@@ -402,8 +411,17 @@ def main() -> None:
     parser.add_argument("--ticks", type=int, default=3000)
     parser.add_argument("--robots", default="tiago,tiago_pro,pr2")
     parser.add_argument("--out", default="results/bench.json")
+    parser.add_argument(
+        "--clock",
+        choices=sorted(CLOCKS),
+        default="wall",
+        help="wall time (default) or the thread's CPU time (a shared machine)",
+    )
     args = parser.parse_args()
+    global CLOCK
+    CLOCK = args.clock
     info = machine()
+    info["clock"] = args.clock
     names = args.robots.split(",")
     rows = model_rows(names, args.ticks)
     for name in names:
@@ -426,7 +444,7 @@ def main() -> None:
     rows.extend(pink_rows(args.ticks))
     print(
         f"machine: {info['cpu']}, {info['cores']} cores, python {info['python']}, "
-        f"{info['versions']}, {info['date']}\n"
+        f"{info['versions']}, {info['date']}, clock {info['clock']}\n"
     )
     print("| robot | what | median [µs] | p95 [µs] | ticks ok |\n|---|---|---|---|---|")
     for row in rows:
