@@ -825,9 +825,10 @@ class ClosedFormController(Controller):
                     assert isinstance(c, MotorVelocityLimit)
                     value = c.rate_max
                     found = value if found is None else np.minimum(found, value)
+            n = robot.n_motors  # the motor rows (pivot rows may follow them)
             for c, b in blocks:
                 if _kind(c) == _MOTOR_VELOCITY:
-                    value = np.minimum(-b.lower, b.upper)
+                    value = np.minimum(-b.lower[:n], b.upper[:n])
                     found = value if found is None else np.minimum(found, value)
         c_limit = np.full(robot.n_motors, np.inf) if found is None else found
 
