@@ -278,7 +278,11 @@ def test_random_wheel_sets_are_feasible_with_DS_zero_or_explained(specs, seed):
     rng = np.random.default_rng(seed)
     for _ in range(3):
         state = RobotState(robot, robot.random_configuration(rng))
-        assert np.abs(state.D @ state.S).max() < 1e-12
+        D, S = state.D, state.S
+        # relative to the products' size: near-degenerate random wheel sets
+        # give S entries of 1e3 and more (a wrong S gives |D S| ~ |D| |S|)
+        scale = max(1.0, np.abs(D).max() * np.abs(S).max() * D.shape[1])
+        assert np.abs(D @ S).max() < 1e-12 * scale
 
 
 def test_wheel_visuals_follow_their_wheel_joints():
