@@ -52,6 +52,7 @@ from wbc.constraints import (  # noqa: E402
     MotorTorqueLimit,
     MotorVelocityLimit,
     ObstacleAvoidance,
+    PlatformVelocityLimit,
     torque_braking_deceleration,
 )
 from wbc.controllers import (  # noqa: E402
@@ -89,6 +90,10 @@ ACCELERATION_FACTOR = 1.5
 # dampers plan with at torque level: the rest covers joints braking together
 # and the velocity terms of a fast arm
 BRAKING_FRACTION = 0.5
+# |u_mobp| bound of a (1,2) base (two steered wheels) [units of u_mobp]: near
+# its steering singularity u_mobp grows without bound and the torques cannot
+# hold it (about a wheel's r c_max over sin 0.2)
+STEERED_SPEED_LIMIT = 6.0
 OBSTACLE_PROBABILITY = 0.5  # of an obstacle in a new mode
 OBSTACLE_RADIUS = (0.05, 0.2)  # [m]
 HAND_RADIUS = 0.06  # [m] sphere around the end-effector frame
@@ -308,11 +313,15 @@ def constraints_for(
     if level == "torque":
         deceleration = np.minimum(deceleration, _torque_deceleration(robot))
     constraints: list[Constraint] = [
-        MotorVelocityLimit(robot),
+        # at torque level the castors' pivots too: a castor that turns into a
+        # fast pivot velocity spins past its rating faster than torques brake
+        MotorVelocityLimit(robot, pivot_rows=level == "torque"),
         JointPositionLimit(robot, gain=DAMPER_GAIN, deceleration=deceleration),
     ]
     if level == "torque":
         constraints.append(MotorTorqueLimit(robot))
+    if robot.platform.type == (1, 2):  # away from the steering singularity
+        constraints.append(PlatformVelocityLimit(robot, STEERED_SPEED_LIMIT))
     if obstacle is not None:
         constraints.append(
             ObstacleAvoidance(

@@ -7,6 +7,7 @@ from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
 from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
 from wbc.constraints.obstacle_avoidance import ObstacleAvoidance
+from wbc.constraints.platform_velocity_limit import PlatformVelocityLimit
 
 __all__ = [
     "VARIABLES",
@@ -18,5 +19,6 @@ __all__ = [
     "MotorTorqueLimit",
     "MotorVelocityLimit",
     "ObstacleAvoidance",
+    "PlatformVelocityLimit",
     "torque_braking_deceleration",
 ]

@@ -136,8 +136,10 @@ def _rate_bounds(
     for c in constraints:
         if isinstance(c, MotorVelocityLimit):
             b = c.compute_bounds(state, dt)
-            lower = b.lower if not found else np.maximum(lower, b.lower)
-            upper = b.upper if not found else np.minimum(upper, b.upper)
+            n = state.robot.n_motors  # the motor rows (then any castor pivot rows)
+            b_lower, b_upper = b.lower[:n], b.upper[:n]
+            lower = b_lower if not found else np.maximum(lower, b_lower)
+            upper = b_upper if not found else np.minimum(upper, b_upper)
             found = True
     return lower, np.maximum(upper, lower)
 
