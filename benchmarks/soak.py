@@ -9,11 +9,19 @@ the time, a sphere obstacle near the hand. The simulation is cheap on purpose:
 a kinematic step of q̇ = S(q) u at velocity level, one semi-implicit Euler
 step of :func:`wbc.model.dynamics.forward_dynamics` at torque level.
 
+The constraints are a user's (``constraints_for``): motor velocity limits
+(at torque level at 90 % of the ratings, with castor pivot rows), joint
+dampers braking within the acceleration limits and, at torque level, within
+half of what the torque ratings give (``torque_braking_deceleration``),
+torque limits, a mobility bound on (1,2) bases, the obstacle damper and the
+acceleration limits.
+
 Counted per run: ticks whose command exceeds a motor velocity or torque
-limit by more than 1e-7, ticks that end with an arm joint beyond its limit
-(by more than 1e-7), NaN or inf in any output, exceptions (controller or
-simulator), ticks with ``ok=False`` and their causes. One table is printed;
-the exit code is 1 if any excess, crossing, NaN or exception was seen.
+limit (the robot's full ratings) by more than 1e-7, ticks that end with an
+arm joint beyond its limit (by more than 1e-7), NaN or inf in any output,
+exceptions (controller or simulator), ticks with ``ok=False`` and their
+causes. One table is printed; the exit code is 1 if any excess, crossing,
+NaN or exception was seen.
 
 Usage: ``python benchmarks/soak.py --ticks 100000 [--presets tiago,pr2]
 [--controllers closed_form/velocity,hierarchical_qp/torque] [--seed 42]
@@ -94,6 +102,12 @@ BRAKING_FRACTION = 0.5
 # its steering singularity u_mobp grows without bound and the torques cannot
 # hold it (about a wheel's r c_max over sin 0.2)
 STEERED_SPEED_LIMIT = 6.0
+# share of the motor velocity ratings the rows keep at torque level: a motor
+# at its rating cannot always be held there by its torque (TIAGo, hierarchy:
+# arm and base at their rated speeds, a wheel needing 7.1 N m of its 6 to
+# hold its speed against the arm's reaction; 13 ticks over a rating at 100 %,
+# none at 90 %); the soak counts excess against the full ratings
+TORQUE_LEVEL_RATE_SHARE = 0.9
 OBSTACLE_PROBABILITY = 0.5  # of an obstacle in a new mode
 OBSTACLE_RADIUS = (0.05, 0.2)  # [m]
 HAND_RADIUS = 0.06  # [m] sphere around the end-effector frame
@@ -315,7 +329,11 @@ def constraints_for(
     constraints: list[Constraint] = [
         # at torque level the castors' pivots too: a castor that turns into a
         # fast pivot velocity spins past its rating faster than torques brake
-        MotorVelocityLimit(robot, pivot_rows=level == "torque"),
+        MotorVelocityLimit(
+            robot,
+            pivot_rows=level == "torque",
+            scale=TORQUE_LEVEL_RATE_SHARE if level == "torque" else 1.0,
+        ),
         JointPositionLimit(robot, gain=DAMPER_GAIN, deceleration=deceleration),
     ]
     if level == "torque":
