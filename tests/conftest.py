@@ -21,8 +21,10 @@ from wbc.model import (
     MobileManipulator,
     OffCenteredWheel,
     Platform,
+    RobotState,
     SwedishWheel,
 )
+from wbc.model.dynamics import forward_dynamics
 
 CAMPION_TYPES = [(3, 0), (2, 0), (2, 1), (1, 1), (1, 2)]  # (delta_mob, delta_st)
 
@@ -209,3 +211,17 @@ def rng() -> np.random.Generator:
 def robot(request: pytest.FixtureRequest) -> MobileManipulator:
     """Each of the five synthetic test robots in turn."""
     return make_test_robot(*request.param)
+
+
+def torque_loop(robot, controller, tasks, constraints, q, ticks, dt, u=None):
+    """Closed loop at torque level: semi-implicit Euler on the reduced dynamics.
+
+    Yields ``(state, command, status)`` each tick, from q and u (default rest).
+    """
+    u = np.zeros(robot.nu) if u is None else np.array(u, dtype=float)
+    for _ in range(ticks):
+        state = RobotState(robot, q, u)
+        command, status = controller.compute_command(state, tasks, constraints, dt)
+        yield state, command, status
+        u = u + dt * forward_dynamics(state, command.torque)
+        q = pin.integrate(robot.model, q, state.S @ u * dt)

@@ -4,7 +4,7 @@ level, and no change when no limit is active."""
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import arm_home
+from conftest import arm_home, torque_loop
 
 from wbc.constraints import (
     JointPositionLimit,
@@ -102,14 +102,8 @@ def test_no_active_limit_leaves_eq26_unchanged(robot, rng):
 
 
 def simulate(robot, controller, tasks, constraints, q, ticks):
-    """Semi-implicit Euler on the reduced dynamics; yields (state, command, status)."""
-    u = np.zeros(robot.nu)
-    for _ in range(ticks):
-        state = RobotState(robot, q, u)
-        command, status = controller.compute_command(state, tasks, constraints, DT)
-        yield state, command, status
-        u = u + DT * forward_dynamics(state, command.torque)
-        q = pin.integrate(robot.model, q, state.S @ u * DT)
+    """:func:`conftest.torque_loop` at this file's tick, from rest."""
+    return torque_loop(robot, controller, tasks, constraints, q, ticks, DT)
 
 
 def test_a_joint_driven_at_its_limit_never_crosses_it_at_torque_level(robot):

@@ -12,7 +12,7 @@ form.
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import arm_home, make_test_robot
+from conftest import arm_home, make_test_robot, torque_loop
 
 from wbc.constraints import (
     JointPositionLimit,
@@ -34,7 +34,7 @@ from wbc.controllers import (
 from wbc.controllers.formulation import fast_reduced_dynamics
 from wbc.exceptions import ConstraintDefinitionError
 from wbc.model import RobotState
-from wbc.model.dynamics import forward_dynamics, reduced_dynamics
+from wbc.model.dynamics import reduced_dynamics
 from wbc.tasks import PostureTask
 
 DT = 0.01  # [s]
@@ -252,7 +252,7 @@ def test_the_interval_ends_put_a_motor_at_its_rating(robot, rng):
     assert checked > 0
 
 
-def _drive_at_the_limit(robot, controller, ratings, q, ticks, **limit_options):
+def _drive_at_the_limit(robot, controller, ratings, q, ticks, u=None, **limit_options):
     """A posture target 1 rad past the shoulder's upper limit, forward dynamics."""
     lo, hi = robot.arm_position_limits
     target = robot.arm_positions(q).copy()
@@ -268,13 +268,7 @@ def _drive_at_the_limit(robot, controller, ratings, q, ticks, **limit_options):
             **({"torque_aware": True} | limit_options),
         ),
     ]
-    u = np.zeros(robot.nu)
-    for _ in range(ticks):
-        state = RobotState(robot, q, u)
-        command, status = controller.compute_command(state, tasks, constraints, DT)
-        yield state, command, status
-        u = u + DT * forward_dynamics(state, command.torque)
-        q = pin.integrate(robot.model, q, state.S @ u * DT)
+    return torque_loop(robot, controller, tasks, constraints, q, ticks, DT, u)
 
 
 @pytest.mark.parametrize("controller_type", CONTROLLERS)
@@ -316,22 +310,14 @@ def test_a_joint_past_its_limit_is_named_and_pulled_back(robot, controller_type)
     """Start 0.05 rad past the limit, moving out at 1 rad/s, tight torques."""
     lo, hi = robot.arm_position_limits
     ratings = _tight_ratings(robot, 1.1)
-    q = with_joint(robot, robot.neutral(), SHOULDER, hi[SHOULDER] + 0.05)
-    target = robot.arm_positions(q).copy()
-    target[SHOULDER] = hi[SHOULDER] + 1.0
-    tasks = [PostureTask(robot, target=target, gain=8.0)]
-    constraints = [
-        MotorVelocityLimit(robot),
-        MotorTorqueLimit(robot, torque_max=ratings),
-        JointPositionLimit(robot, gain=K, torque_aware=True, torque_max=ratings),
-    ]
+    q0 = with_joint(robot, robot.neutral(), SHOULDER, hi[SHOULDER] + 0.05)
+    u0 = np.zeros(robot.nu)
+    u0[robot.idx_u_arm[SHOULDER]] = 1.0
     controller = controller_type(level="torque")
-    u = np.zeros(robot.nu)
-    u[robot.idx_u_arm[SHOULDER]] = 1.0
     past = []
-    for _ in range(200):
-        state = RobotState(robot, q, u)
-        command, status = controller.compute_command(state, tasks, constraints, DT)
+    for state, command, status in _drive_at_the_limit(
+        robot, controller, ratings, q0, 200, u=u0
+    ):
         assert np.all(np.abs(command.torque) <= ratings + 1e-7)
         past.append(state.arm_positions[SHOULDER] - hi[SHOULDER])
         if past[-1] > 1e-6:  # named on every tick until it is back
@@ -339,8 +325,7 @@ def test_a_joint_past_its_limit_is_named_and_pulled_back(robot, controller_type)
             assert robot.arm_joint_names[SHOULDER] in status.message
         if "joint_position_limit" in status.relaxed:
             assert not status.ok  # never silent while it cannot hold
-        u = u + DT * forward_dynamics(state, command.torque)
-        q = pin.integrate(robot.model, q, state.S @ u * DT)
+        q = state.q
     past = np.array(past)
     assert past[-1] <= 1e-4  # back (the damper returns at rate k)
     peak = int(np.argmax(past))

@@ -308,14 +308,19 @@ class JointPositionLimit(Constraint):
         )
         return Bounds(self._E, -bound[n:], bound[:n], "u")
 
-    def past_limits(self, state: RobotState) -> dict[str, float]:
-        """Joints beyond their limits (minus the margin) -> by how much [rad or m]."""
+    def past_limits(self, state: RobotState) -> str:
+        """The joints beyond their limits (minus the margin), for a status.
+
+        ``"'joint_position_limit': joints past their limits: 'j2' by 0.003"``
+        [rad or m], or ``""`` when every joint is inside.
+        """
         q = state.arm_positions[self._index]
         past = np.maximum(self.lower - q, q - self.upper)
-        return {
-            self.joints[i]: float(past[i])
-            for i in np.flatnonzero(past > PAST_TOLERANCE)
-        }
+        beyond = np.flatnonzero(past > PAST_TOLERANCE)
+        if not len(beyond):
+            return ""
+        shown = ", ".join(f"{self.joints[i]!r} by {past[i]:.3g}" for i in beyond)
+        return f"{self.name!r}: joints past their limits: {shown}"
 
     def __repr__(self) -> str:
         return (

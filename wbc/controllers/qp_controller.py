@@ -70,8 +70,7 @@ def _joints_past_their_limits(f: Formulation) -> list[str]:
             continue  # the common case: every joint inside (cheap test)
         past = constraint.past_limits(f.state)
         if past:
-            shown = ", ".join(f"{name!r} by {d:.3g}" for name, d in past.items())
-            out.append(f"{constraint.name!r}: joints past their limits: {shown}")
+            out.append(past)
     return out
 
 

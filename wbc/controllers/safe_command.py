@@ -382,14 +382,11 @@ def _joints_past_their_limits(
     state: RobotState, constraints: Sequence[Constraint]
 ) -> str:
     """The joints past their limits, per damper, to append to a message ("" if none)."""
-    out = ""
-    for c in constraints:
-        if isinstance(c, JointPositionLimit):
-            past = c.past_limits(state)
-            if past:
-                shown = ", ".join(f"{name!r} by {d:.3g}" for name, d in past.items())
-                out += f"; {c.name!r}: joints past their limits: {shown}"
-    return out
+    return "".join(
+        f"; {past}"
+        for c in constraints
+        if isinstance(c, JointPositionLimit) and (past := c.past_limits(state))
+    )
 
 
 def _clipped_brake(
