@@ -1,0 +1,663 @@
+"""Reference: HierarchicalQPController as of d86c5fd, before the speed work of session 5.
+
+A frozen copy of wbc/controllers/hierarchical_qp.py at d86c5fd (the SVD-based
+algorithm); tests/test_hierarchy_reference.py checks the present controller
+against it. Not used by the package.
+"""
+
+# ruff: noqa
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from wbc.controllers.formulation import Formulation
+from wbc.controllers.least_squares import (
+    QP_REGULARIZATION,
+    adaptive_damping,
+    holds,
+)
+from wbc.controllers.qp_controller import QPController
+from wbc.exceptions import QPBackendError
+
+RANK_TOLERANCE = 1e-9  # singular values of a level below this leave its null space
+LEVEL_REGULARIZATION = 0.0  # [relative to sigma_max^2] pull of a level's QP to c
+NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a level
+FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
+ROW_TOLERANCE = 1e-8  # [unit of the row] accepted excess of a level's step ...
+ROW_ROUNDING = 1e-15  # ... plus this fraction of |bound| (the final check is absolute)
+ACTIVE_SET_TOLERANCE = 1e-11  # [unit-norm row] accepted excess in the active set
+MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
+# [unit of the row] the first level's bounds are widened by this when its rows
+# have no common point to the solvers' tolerance (a third of the controller's
+# SOLUTION_TOLERANCE: the final check still holds)
+WIDENING = 3e-8
+
+
+class _Level:
+    """One level of the hierarchy: its rows on z and their SVD in the level basis."""
+
+    __slots__ = (
+        "name",
+        "A_z",
+        "b",
+        "basis",
+        "A",
+        "lam2",
+        "step_map",
+        "V",
+        "sigma2",
+        "null",
+    )
+
+    def __init__(
+        self,
+        name: str,
+        A_z: np.ndarray,
+        b: np.ndarray,
+        basis: np.ndarray | None,
+        A: np.ndarray,
+        lam2: float,
+        step_map: np.ndarray,
+        V: np.ndarray,
+        sigma2: np.ndarray,
+        null: np.ndarray,
+    ) -> None:
+        self.name = name
+        self.A_z = A_z  # (m, nz0) rows on z, scaled by sqrt(weight)
+        self.b = b  # (m,) right-hand side minus A x0
+        self.basis = basis  # (nz0, n_k) Z_{k-1} in z coordinates; None: identity
+        self.A = A  # (m, n_k) = A_z @ basis
+        self.lam2 = lam2
+        self.step_map = step_map  # (n_k, m): damped minimum-norm inverse of A
+        self.V = V  # (n_k, n_k) right singular vectors of A
+        self.sigma2 = sigma2  # (n_k,) squared singular values, zero-padded
+        self.null = null  # (n_k, n_k - rank) orthonormal basis of ker A
+
+
+class _Hierarchy:
+    __slots__ = ("levels", "nz")
+
+    def __init__(self, levels: list[_Level], nz: int) -> None:
+        self.levels = levels
+        self.nz = nz
+
+
+def _free_rows(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, row_norms: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows fixed by the higher levels (C Z_k ~ 0) dropped: zero, unbounded.
+
+    Such a row keeps the value the higher levels gave it whatever the level
+    does (it holds at z = 0 below the first level); left in, its rounding
+    noise would be scaled to a unit row by the backend and constrain at
+    random. Sizes are kept so the backend's hot start still applies.
+    """
+    norms = np.sqrt(np.einsum("ij,ij->i", C, C))
+    fixed = norms <= FIXED_ROW_TOLERANCE * row_norms
+    if not fixed.any():
+        return C, lower, upper
+    C = C.copy()
+    C[fixed] = 0.0
+    lower = np.where(fixed, -np.inf, lower)
+    upper = np.where(fixed, np.inf, upper)
+    return C, lower, upper
+
+
+def _within_rows(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, step: np.ndarray, index: int
+) -> np.ndarray:
+    r"""The step, brought within :math:`l \le Cs \le u` if a solver overshot.
+
+    Below the first level s = 0 is feasible: the step is shortened to the
+    largest fraction that keeps every row (to :data:`ROW_TOLERANCE`). The
+    first level is checked in :meth:`HierarchicalQPController._level_qp`.
+    """
+    if C.shape[0] == 0 or index == 0:
+        return step
+    tol_u = ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper)
+    tol_l = ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower)
+    value = C @ step
+    over = value > upper + tol_u
+    under = value < lower - tol_l
+    if not (over.any() or under.any()):
+        return step
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_over = np.where(over, (upper + tol_u) / value, 1.0)
+        t_under = np.where(under, (lower - tol_l) / value, 1.0)
+    t = float(np.clip(min(t_over.min(), t_under.min()), 0.0, 1.0))
+    return t * step
+
+
+def _holds_tightly(
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    y: np.ndarray,
+    factor: float = 1.0,
+) -> bool:
+    """l <= C y <= u to factor (ROW_TOLERANCE + ROW_ROUNDING |bound|)."""
+    value = C @ y
+    tol_u = factor * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper))
+    tol_l = factor * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower))
+    return bool((value <= upper + tol_u).all() and (value >= lower - tol_l).all())
+
+
+def dual_active_set(q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    r""":math:`\min \tfrac12\|y\|^2 + q^Ty` s.t. :math:`Gy \le h` (Goldfarb–Idnani).
+
+    The dual active-set method for an identity Hessian: from the unconstrained
+    optimum :math:`-q`, the most violated row enters the active set; a
+    partial step drops the active row whose multiplier reaches zero first
+    (Goldfarb and Idnani 1983). Needs no feasible start, and is exact.
+
+    Args:
+        q: Linear term, shape (n,).
+        G: Rows, shape (m, n).
+        h: Bounds, shape (m,).
+
+    Returns:
+        The optimum, or None if the rows have no common point (or the
+        iteration cap is reached).
+    """
+    n = q.shape[0]
+    norms = np.sqrt(np.einsum("ij,ij->i", G, G))
+    keep = norms > 1e-12
+    G, h, norms = G[keep], h[keep], norms[keep]
+    # a tenth of what the caller accepts, in the units of the row
+    tol = 0.1 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(h)) / norms
+    G, h = G / norms[:, None], h / norms
+    y = -np.asarray(q, dtype=float)
+    active: list[int] = []
+    mu = np.zeros(0)  # multipliers of the active rows (>= 0)
+    for _ in range(4 * (n + G.shape[0]) + 10):
+        violation = G @ y - h - tol
+        if active:
+            violation[active] = -np.inf
+        p = int(np.argmax(violation)) if violation.shape[0] else -1
+        if p < 0 or violation[p] <= 0.0:
+            for _ in range(2):  # refine: the active rows exactly at their bounds
+                if not active:
+                    break
+                G_a = G[active]
+                y = y + np.linalg.lstsq(G_a, h[active] - G_a @ y, rcond=None)[0]
+            return y
+        mu_p = 0.0
+        for _ in range(n + 2):  # partial steps until row p is active
+            normal = G[p]
+            if active:
+                Q, R = np.linalg.qr(G[active].T)
+                direction = normal - Q @ (Q.T @ normal)  # primal, (n,)
+                dual = np.linalg.lstsq(R, Q.T @ normal, rcond=None)[0]  # (k,)
+            else:
+                direction, dual = normal, np.zeros(0)
+            t1, drop = np.inf, -1
+            positive = np.flatnonzero(dual > 1e-14)
+            if positive.shape[0]:
+                ratios = mu[positive] / dual[positive]
+                best = int(np.argmin(ratios))
+                t1, drop = float(ratios[best]), int(positive[best])
+            curvature = float(direction @ normal)
+            t2 = np.inf
+            if curvature > 1e-14:
+                t2 = float(G[p] @ y - h[p]) / curvature
+            t = min(t1, t2)
+            if not np.isfinite(t):
+                return None  # no common point
+            y = y - t * direction
+            mu = mu - t * dual
+            mu_p += t
+            if t2 <= t1:
+                active.append(p)
+                mu = np.append(mu, mu_p)
+                break
+            active.pop(drop)
+            mu = np.delete(mu, drop)
+        else:
+            return None
+    return None
+
+
+def projection_active_set(
+    q: np.ndarray,
+    G: np.ndarray,
+    h: np.ndarray,
+    y0: np.ndarray,
+    guess: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    r""":math:`\min \tfrac12\|y\|^2 + q^Ty` s.t. :math:`Gy \le h`, from a feasible y0.
+
+    The projection of :math:`-q` on the polyhedron, by a primal active-set
+    method (Nocedal–Wright, alg. 16.3) for an identity Hessian: on a working
+    set W the step is :math:`p = -(I - Q Q^T)(y + q)` with :math:`Q R = G_W^T`
+    and the multipliers :math:`\mu = -R^{-1}Q^T(y + p + q)`. Every iterate
+    stays feasible. ``guess`` (the working set of the previous tick) is tried
+    first: its equality-constrained optimum is the answer if it is feasible
+    with :math:`\mu \ge 0` (the KKT conditions: exact).
+
+    Args:
+        q: Linear term, shape (n,).
+        G: Rows, shape (m, n).
+        h: Bounds, shape (m,); y0 satisfies G y0 <= h (to rounding).
+        y0: Feasible start, shape (n,).
+        guess: Row indices of a working set to try first.
+
+    Returns:
+        The optimum (or, after the iteration cap, a feasible point no worse
+        than y0) and its working set.
+    """
+    n = q.shape[0]
+    norms = np.sqrt(np.einsum("ij,ij->i", G, G))
+    keep = norms > 1e-12
+    if not keep.all():  # a zero row holds at y0: it never restricts
+        G, h = G.copy(), h.copy()
+        G[~keep], h[~keep] = 0.0, np.inf
+    norms[~keep] = 1.0
+    G, h = G / norms[:, None], h / norms
+    tol = ACTIVE_SET_TOLERANCE * (1.0 + np.abs(h))
+    if guess is not None and 0 < guess.shape[0] <= n and keep[guess].all():
+        G_w = G[guess]
+        try:
+            mu = np.linalg.solve(G_w @ G_w.T, -(G_w @ q) - h[guess])
+        except np.linalg.LinAlgError:
+            mu = None
+        if mu is not None and mu.min() >= -MULTIPLIER_TOLERANCE * (
+            1.0 + np.abs(mu).max()
+        ):
+            y = -q - G_w.T @ mu
+            if (G @ y <= h + tol).all():
+                return y, guess
+    y = np.array(y0, dtype=float)
+    working: list[int] = []
+    for _ in range(3 * n + 3 * len(h) // 2 + 10):
+        g = y + q  # gradient
+        if working:
+            Q, R = np.linalg.qr(G[working].T)
+            p = -(g - Q @ (Q.T @ g))
+        else:
+            p = -g
+        if np.sqrt(p @ p) <= 1e-12 * (1.0 + np.sqrt(g @ g)):
+            if not working:
+                return y, np.zeros(0, dtype=int)
+            mu = -np.linalg.lstsq(R, Q.T @ (y + q), rcond=None)[0]
+            if mu.min() >= -MULTIPLIER_TOLERANCE * (1.0 + np.abs(mu).max()):
+                return y, np.array(working)
+            working.pop(int(np.argmin(mu)))
+            continue
+        rate = G @ p
+        slack = np.maximum(h - G @ y, 0.0)
+        moving = rate > 1e-12 * np.sqrt(p @ p)
+        moving[working] = False
+        alpha, blocking = 1.0, -1
+        if moving.any():
+            candidates = np.flatnonzero(moving)
+            steps = slack[candidates] / rate[candidates]
+            best = int(np.argmin(steps))
+            if steps[best] < 1.0:
+                alpha, blocking = float(steps[best]), int(candidates[best])
+        y = y + alpha * p
+        if blocking >= 0:
+            working.append(blocking)
+    return y, np.array(working, dtype=int)
+
+
+class ReferenceHierarchicalQPController(QPController):
+    """Strict task hierarchy by priority, hard inequalities at every level.
+
+    See :class:`~wbc.controllers.qp_controller.QPController` for the arguments.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # per level: the z-frame of its last QP (aligns the next one to it)
+        self._frames: dict[tuple[int, int, int], np.ndarray] = {}
+        # per level: the working set of its last active-set solve
+        self._working: dict[tuple[int, int, int], np.ndarray] = {}
+
+    def _level_rows(self, f: Formulation) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """(name, A on z, b - A x0) per level, rows already scaled by sqrt(weight)."""
+        nu, nz = f.nu, f.nz
+        levels = []
+        for priority in sorted({t.task.priority for t in f.tasks}):
+            group = [t for t in f.tasks if t.task.priority == priority]
+            if len(group) == 1:
+                J, b, w = group[0].jacobian, group[0].b, group[0].weight
+            else:
+                J = np.concatenate([t.jacobian for t in group])
+                b = np.concatenate([t.b for t in group])
+                w = np.concatenate([t.weight for t in group])
+            s = np.sqrt(w)
+            A = J * s[:, None]
+            if nz != nu:
+                A = np.hstack([A, np.zeros((A.shape[0], nz - nu))])
+            levels.append((f"priority {priority}", A, b * s))
+        if f.level == "torque":
+            scale = np.sqrt(f.torque_weight)
+            levels.append(
+                (
+                    "torque distribution",
+                    scale[:, None] * f.torque_map,
+                    -scale * f.torque_offset,
+                )
+            )
+        A = np.zeros((nu, nz))
+        A.flat[:: nz + 1] = 1.0  # [I, 0]
+        levels.append(("minimum norm", A, np.zeros(nu)))
+        return levels
+
+    def _prepare(self, f: Formulation) -> _Hierarchy:
+        nz0 = f.nz
+        basis: np.ndarray | None = None  # identity
+        levels: list[_Level] = []
+        for name, A_z, b in self._level_rows(f):
+            n_k = nz0 if basis is None else basis.shape[1]
+            if n_k == 0:
+                break
+            A = A_z if basis is None else A_z @ basis
+            U, sigma, Vt = np.linalg.svd(A, full_matrices=True)
+            k = min(A.shape)
+            sigma_min = float(sigma[k - 1]) if k else 1.0
+            lam2 = adaptive_damping(sigma_min, self.damping, self.singular_threshold)
+            lam2 += self.regularization if name == "minimum norm" else 0.0
+            # damped minimum-norm inverse (as damped_solve): V diag(inv) U^T
+            tol = max(A.shape) * np.finfo(float).eps * (float(sigma[0]) if k else 0.0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = np.where(sigma > tol, sigma / (sigma**2 + lam2), 0.0)
+            step_map = (Vt[:k].T * inv) @ U[:, :k].T  # (n_k, m)
+            top = float(sigma[0]) if k else 0.0
+            sigma2 = np.zeros(n_k)
+            sigma2[:k] = sigma * sigma
+            V = Vt.T
+            rank = int(np.sum(sigma > RANK_TOLERANCE * max(1.0, top)))
+            null = V[:, rank:]  # (n_k, n_k - rank)
+            levels.append(
+                _Level(name, A_z, b, basis, A, lam2, step_map, V, sigma2, null)
+            )
+            basis = null if basis is None else basis @ null
+        return _Hierarchy(levels, nz0)
+
+    def _free_z(self, f: Formulation, problem: object) -> np.ndarray:
+        assert isinstance(problem, _Hierarchy)
+        z = np.zeros(problem.nz)
+        for level in problem.levels:
+            basis = level.basis
+            c = -z if basis is None else -(basis.T @ z)  # damping acts on x
+            r = level.b - level.A_z @ z
+            step = c + level.step_map @ (r - level.A @ c)
+            z = z + step if basis is None else z + basis @ step
+        return z
+
+    def _solve_z(
+        self,
+        f: Formulation,
+        problem: object,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> tuple[np.ndarray, list[str]]:
+        assert isinstance(problem, _Hierarchy)
+        levels = problem.levels
+        if all(level.lam2 == 0.0 for level in levels[:-1]):
+            # no inequality active at the unconstrained hierarchy: it is the
+            # answer (each level reaches its unconstrained optimum and, with no
+            # damping above the last level, the optimum of every level is the
+            # same as level by level)
+            with np.errstate(invalid="ignore"):  # a NaN target: caught later
+                z_free = self._free_z(f, problem)
+            if holds(C, lower, upper, z_free):
+                return z_free, []
+        z = np.zeros(problem.nz)  # accumulated in the coordinates of Z_0
+        failures: list[str] = []
+        m = C.shape[0]
+        row_norms = np.sqrt(np.einsum("ij,ij->i", C, C)) if m else np.zeros(0)
+        for index, level in enumerate(levels):
+            basis = level.basis
+            c = -z if basis is None else -(basis.T @ z)  # damping acts on x
+            A = level.A
+            r = level.b - level.A_z @ z
+            step_free = c + level.step_map @ (r - A @ c)
+            C_level = C if basis is None else C @ basis
+            if m:
+                value = C @ z
+                lower_level, upper_level = lower - value, upper - value
+                if index > 0:
+                    # z = 0 (the higher levels' solution) must stay feasible:
+                    # rows the previous QP left a rounding error beyond their
+                    # bound are held at it
+                    lower_level = np.minimum(lower_level, 0.0)
+                    upper_level = np.maximum(upper_level, 0.0)
+            else:
+                lower_level = upper_level = np.zeros(0)
+            if holds(C_level, lower_level, upper_level, step_free):
+                step = step_free
+            else:
+                C_qp = C_level
+                if index > 0:
+                    C_qp, lower_qp, upper_qp = _free_rows(
+                        C_level, lower_level, upper_level, row_norms
+                    )
+                else:
+                    lower_qp, upper_qp = lower_level, upper_level
+                try:
+                    step = self._level_qp(level, index, r, c, C_qp, lower_qp, upper_qp)
+                except QPBackendError as exc:
+                    if index == 0:
+                        raise
+                    failures.append(
+                        f"{level.name}: {exc}; kept the higher levels' solution"
+                    )
+                    step = np.zeros(A.shape[1])
+                step = _within_rows(C_level, lower_level, upper_level, step, index)
+            z = z + step if basis is None else z + basis @ step
+        return z, failures
+
+    def _level_qp(
+        self,
+        level: _Level,
+        index: int,
+        r: np.ndarray,
+        c: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        widened: bool = False,
+    ) -> np.ndarray:
+        r""":math:`\min\|A s - r\|^2 + w\|s - c\|^2 + \rho\|N^T(s - c)\|^2` (backend).
+
+        N spans ker A: :math:`\rho` (:data:`NULL_REGULARIZATION`) makes the
+        Hessian definite without touching the directions the level sees, and
+        what it picks in ker A is overwritten by the lower levels (they move
+        in ker A from any optimum of this level). With the SVD
+        :math:`A = U\Sigma V^T` the Hessian is :math:`V D V^T`,
+        :math:`D = \Sigma^2 + w + \rho [\ker]`, so the backend solves in
+        :math:`y = D^{1/2}V^T(s - c)`, where the Hessian is the identity
+        (a projection: few iterations, an exact hot start).
+        """
+        V = level.V
+        n = V.shape[0]
+        top2 = max(1.0, float(level.sigma2[0])) if n else 1.0
+        weight = level.lam2 + max(QP_REGULARIZATION, LEVEL_REGULARIZATION * top2)
+        d = level.sigma2 + weight  # (n,) eigenvalues of the Hessian along V
+        n_null = level.null.shape[1]
+        if n_null:
+            d[n - n_null :] += NULL_REGULARIZATION * top2
+        T = V / np.sqrt(d)  # (n, n): s = c + T y
+        # the first level's backend warm-starts from the previous y: align
+        R = self._alignment(T, level.basis, index) if index == 0 else None
+        if R is not None:
+            T = T @ R
+        # cost in y: 1/2 |y|^2 - (T^T A^T (r - A c)) y
+        q = -(T.T @ (level.A.T @ (r - level.A @ c)))
+        C_y = C @ T
+        shift = C @ c
+        lower_y, upper_y = lower - shift, upper - shift
+        y0 = np.sqrt(d) * (V.T @ c)
+        y0 = -(y0 if R is None else R.T @ y0)  # s = 0
+        if index > 0:  # s = 0 is feasible: an exact primal active set from there
+            up, low = np.isfinite(upper_y), np.isfinite(lower_y)
+            G = np.concatenate([C_y[up], -C_y[low]])
+            h = np.concatenate([upper_y[up], -lower_y[low]])
+            key = (index, n, G.shape[0])
+            y, working = projection_active_set(q, G, h, y0, self._working.get(key))
+            self._working[key] = working
+            return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y)
+        P = np.eye(n)
+        try:
+            y = self.backend.solve_bounds(
+                P, q, C_y, lower_y, upper_y, ("level", index, n)
+            )
+        except QPBackendError:
+            y = None  # type: ignore[assignment]
+        if y is None or not _holds_tightly(C_y, lower_y, upper_y, y):
+            # the backend failed or stopped short of the rows (badly scaled
+            # rows): an exact active set (primal from s = 0 if feasible, else
+            # dual), if the rows have a common point
+            up, low = np.isfinite(upper_y), np.isfinite(lower_y)
+            G = np.concatenate([C_y[up], -C_y[low]])
+            h = np.concatenate([upper_y[up], -lower_y[low]])
+            exact: np.ndarray | None
+            if holds(C, lower, upper, np.zeros(n)):  # s = 0 feasible: primal
+                exact = projection_active_set(q, G, h, y0)[0]
+            else:
+                exact = dual_active_set(q, G, h)
+            if exact is not None and _holds_tightly(C_y, lower_y, upper_y, exact):
+                y = exact
+            elif y is None or not _holds_tightly(C_y, lower_y, upper_y, y, 10.0):
+                # (nearly) no common point: last, the level unwhitened (rows
+                # of very different scale), else the caller relaxes the rows
+                s = self._unwhitened(level, index, r, c, C, lower, upper, weight)
+                if s is not None:
+                    return s
+                if not widened:
+                    # a common point to the controller's tolerance but not to
+                    # the solvers' (on unit rows): e.g. a relaxation's bounds,
+                    # held to KKT_TOLERANCE in the rows' own units, miss by
+                    # 1e-7 on rows of norm 1e-2. Once more, every bound
+                    # widened by WIDENING [unit of the row]
+                    return self._level_qp(
+                        level,
+                        index,
+                        r,
+                        c,
+                        C,
+                        lower - WIDENING,
+                        upper + WIDENING,
+                        widened=True,
+                    )
+                raise QPBackendError(
+                    f"{self.solver}: the rows of {level.name} have no common "
+                    "point (to rounding)"
+                )
+        return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y)
+
+    def _unwhitened(
+        self,
+        level: _Level,
+        index: int,
+        r: np.ndarray,
+        c: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        weight: float,
+    ) -> np.ndarray | None:
+        r""":math:`\min\|As - r\|^2 + w\|s - c\|^2` by the backend in s, or None.
+
+        Accepted if it keeps the rows to the controller's final tolerance.
+        """
+        A = level.A
+        n = A.shape[1]
+        P = A.T @ A
+        P.flat[:: n + 1] += weight
+        try:
+            s = self.backend.solve_bounds(
+                P, -(A.T @ r) - weight * c, C, lower, upper, ("level s", index, n)
+            )
+        except QPBackendError:
+            return None
+        return s if _holds_tightly(C, lower, upper, s, 10.0) else None
+
+    def _exact_on_active(
+        self,
+        level: _Level,
+        r: np.ndarray,
+        c: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        s: np.ndarray,
+    ) -> np.ndarray:
+        r"""The level's optimum without :math:`\rho`, on the rows active at s.
+
+        On the active rows :math:`C_W s = d_W` (:math:`s = s_p + N_W t`), the
+        level's own cost :math:`\|As - r\|^2 + w\|s - c\|^2` is minimised
+        by least squares, t held near the regularised solution only in the
+        directions the cost does not see. Returned if it keeps every row and
+        costs no more than s, else s: the regularisation then biases the
+        level's residual by :math:`O(\rho)` at most.
+        """
+        if C.shape[0] == 0 or level.null.shape[1] == 0:
+            return s  # no rows, or no regularisation in ker A: s is exact
+        value = C @ s
+        tol_u = 10.0 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper))
+        tol_l = 10.0 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower))
+        with np.errstate(invalid="ignore"):  # inf - inf: never at that bound
+            at_upper = value >= upper - tol_u
+            at_lower = (value <= lower + tol_l) & ~at_upper
+        active = at_upper | at_lower
+        if not active.any():
+            return s
+        C_w = C[active]  # (k, n)
+        d_w = np.where(at_upper, upper, lower)[active]
+        U, sigma, Vt = np.linalg.svd(C_w, full_matrices=True)
+        rank = int(np.sum(sigma > RANK_TOLERANCE * max(1.0, float(sigma[0]))))
+        s_p = Vt[:rank].T @ ((U[:, :rank].T @ d_w) / sigma[:rank])
+        N_w = Vt[rank:].T  # (n, n - rank)
+        if N_w.shape[1] == 0:
+            return s
+        A = level.A
+        n_t = N_w.shape[1]
+        top2 = max(1.0, float(level.sigma2[0])) if level.sigma2.shape[0] else 1.0
+        w = level.lam2 + QP_REGULARIZATION
+        hold = np.sqrt(QP_REGULARIZATION * top2)  # pull to the regularised t
+        M = np.vstack([A @ N_w, np.sqrt(w) * N_w, hold * np.eye(n_t)])
+        rhs = np.concatenate(
+            [r - A @ s_p, np.sqrt(w) * (c - s_p), hold * (N_w.T @ (s - s_p))]
+        )
+        s_exact = s_p + N_w @ np.linalg.lstsq(M, rhs, rcond=None)[0]
+        if not _holds_tightly(C, lower, upper, s_exact):
+            return s
+
+        def cost(x: np.ndarray) -> float:
+            e = A @ x - r
+            d = x - c
+            return float(e @ e + w * (d @ d))
+
+        before = cost(s)
+        return s_exact if cost(s_exact) <= before + 1e-12 * (1.0 + before) else s
+
+    def _alignment(
+        self, T: np.ndarray, basis: np.ndarray | None, index: int
+    ) -> np.ndarray:
+        r"""R orthogonal: the frame T R is the closest to the previous tick's (in z).
+
+        The Hessian in y stays the identity for any R; R (orthogonal
+        Procrustes: :math:`R = \mathrm{polar}(T^TB^TF_{prev})`) removes the
+        arbitrary signs and rotations of the SVD between ticks, so warm
+        starts (the previous y) stay meaningful.
+        """
+        frame = T if basis is None else basis @ T  # (nz, n) columns in z
+        key = (index, T.shape[1], frame.shape[0])
+        previous = self._frames.get(key)
+        if previous is None:
+            R = np.eye(T.shape[1])
+        else:
+            U, _, Wt = np.linalg.svd(frame.T @ previous)
+            R = U @ Wt
+        self._frames[key] = frame @ R
+        return R
+
+    def __repr__(self) -> str:
+        return f"ReferenceHierarchicalQPController(level={self.level!r}, solver={self.solver!r})"
