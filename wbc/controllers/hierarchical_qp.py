@@ -81,6 +81,7 @@ MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
 # have no common point to the solvers' tolerance (a third of the controller's
 # SOLUTION_TOLERANCE: the final check still holds)
 WIDENING = 3e-8
+_EPS = float(np.finfo(float).eps)
 
 
 class _Level:
@@ -404,20 +405,28 @@ class HierarchicalQPController(QPController):
                 break
             A = A_z if basis is None else A_z @ basis
             U, sigma, Vt = np.linalg.svd(A, full_matrices=True)
-            k = min(A.shape)
-            sigma_min = float(sigma[k - 1]) if k else 1.0
+            k = sigma.shape[0]  # min(A.shape)
+            values = sigma.tolist()  # descending; Python floats: cheaper here
+            top = values[0] if k else 0.0
+            sigma_min = values[-1] if k else 1.0
             lam2 = adaptive_damping(sigma_min, self.damping, self.singular_threshold)
             lam2 += self.regularization if name == "minimum norm" else 0.0
             # damped minimum-norm inverse (as damped_solve): V diag(inv) U^T
-            tol = max(A.shape) * np.finfo(float).eps * (float(sigma[0]) if k else 0.0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                inv = np.where(sigma > tol, sigma / (sigma**2 + lam2), 0.0)
+            tol = max(A.shape) * _EPS * top
+            if k and sigma_min > tol:
+                inv = sigma / (sigma * sigma + lam2)
+            else:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    inv = np.where(sigma > tol, sigma / (sigma**2 + lam2), 0.0)
             step_map = (Vt[:k].T * inv) @ U[:, :k].T  # (n_k, m)
-            top = float(sigma[0]) if k else 0.0
             sigma2 = np.zeros(n_k)
             sigma2[:k] = sigma * sigma
             V = Vt.T
-            rank = int(np.sum(sigma > RANK_TOLERANCE * max(1.0, top)))
+            threshold = RANK_TOLERANCE * max(1.0, top)
+            if k and sigma_min > threshold:
+                rank = k
+            else:
+                rank = sum(1 for v in values if v > threshold)
             null = V[:, rank:]  # (n_k, n_k - rank)
             levels.append(
                 _Level(name, A_z, b, basis, A, lam2, step_map, V, sigma2, null)
@@ -530,33 +539,42 @@ class HierarchicalQPController(QPController):
         n_null = level.null.shape[1]
         if n_null:
             d[n - n_null :] += NULL_REGULARIZATION * top2
-        T = V / np.sqrt(d)  # (n, n): s = c + T y
-        # the first level's backend warm-starts from the previous y: align
-        R = self._alignment(T, level.basis, index) if index == 0 else None
-        if R is not None:
-            T = T @ R
+        root = np.sqrt(d)
+        T = V / root  # (n, n): s = c + T y
         # cost in y: 1/2 |y|^2 - (T^T A^T (r - A c)) y
         q = -(T.T @ (level.A.T @ (r - level.A @ c)))
         C_y = C @ T
         shift = C @ c
         lower_y, upper_y = lower - shift, upper - shift
-        y0 = np.sqrt(d) * (V.T @ c)
-        y0 = -(y0 if R is None else R.T @ y0)  # s = 0
+        y0 = -(root * (V.T @ c))  # s = 0
         if index > 0:  # s = 0 is feasible: an exact primal active set from there
             up, low = np.isfinite(upper_y), np.isfinite(lower_y)
             G = np.concatenate([C_y[up], -C_y[low]])
             h = np.concatenate([upper_y[up], -lower_y[low]])
             key = (index, n, G.shape[0])
-            y, working = projection_active_set(q, G, h, y0, self._working.get(key))
+            y_w, working = projection_active_set(q, G, h, y0, self._working.get(key))
             self._working[key] = working
-            return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y)
-        P = np.eye(n)
-        try:
-            y = self.backend.solve_bounds(
-                P, q, C_y, lower_y, upper_y, ("level", index, n)
-            )
-        except QPBackendError:
-            y = None  # type: ignore[assignment]
+            return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y_w)
+        P = np.eye(n)  # writable: proxsuite rejects a read-only P
+        backend_key = ("level", index, n)
+        # the last active set first: its KKT point is the optimum in any
+        # orthonormal frame of y. Only when it fails does the backend
+        # warm-start from the previous y: the frame is then aligned to the
+        # previous tick's (the frame of the stored y)
+        y: np.ndarray | None = self.backend.hot_start(
+            P, q, C_y, lower_y, upper_y, backend_key
+        )
+        if y is not None:
+            self._keep_frame(T, level.basis, index)
+        else:
+            R = self._alignment(T, level.basis, index)
+            T, q, C_y, y0 = T @ R, R.T @ q, C_y @ R, R.T @ y0
+            try:
+                y = self.backend.solve_bounds(
+                    P, q, C_y, lower_y, upper_y, backend_key, hot_start=False
+                )
+            except QPBackendError:
+                y = None
         if y is None or not _holds_tightly(C_y, lower_y, upper_y, y):
             # the backend failed or stopped short of the rows (badly scaled
             # rows): an exact active set (primal from s = 0 if feasible, else
@@ -648,42 +666,59 @@ class HierarchicalQPController(QPController):
         if C.shape[0] == 0 or level.null.shape[1] == 0:
             return s  # no rows, or no regularisation in ker A: s is exact
         value = C @ s
-        tol_u = 10.0 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper))
-        tol_l = 10.0 * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower))
         with np.errstate(invalid="ignore"):  # inf - inf: never at that bound
-            at_upper = value >= upper - tol_u
-            at_lower = (value <= lower + tol_l) & ~at_upper
-        active = at_upper | at_lower
-        if not active.any():
+            at_upper = value >= upper - 10.0 * (
+                ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper)
+            )
+            at_lower = value <= lower + 10.0 * (
+                ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower)
+            )
+        at_lower &= ~at_upper
+        active = np.flatnonzero(at_upper | at_lower)
+        if not active.shape[0]:
             return s
         C_w = C[active]  # (k, n)
-        d_w = np.where(at_upper, upper, lower)[active]
+        d_w = np.where(at_upper[active], upper[active], lower[active])
         U, sigma, Vt = np.linalg.svd(C_w, full_matrices=True)
-        rank = int(np.sum(sigma > RANK_TOLERANCE * max(1.0, float(sigma[0]))))
-        s_p = Vt[:rank].T @ ((U[:, :rank].T @ d_w) / sigma[:rank])
-        N_w = Vt[rank:].T  # (n, n - rank)
-        if N_w.shape[1] == 0:
+        threshold = RANK_TOLERANCE * max(1.0, float(sigma[0]))
+        rank = (
+            sigma.shape[0]
+            if sigma[-1] > threshold
+            else int(np.count_nonzero(sigma > threshold))
+        )
+        n = C.shape[1]
+        if rank == n:
             return s
+        s_p = Vt[:rank].T @ ((U[:, :rank].T @ d_w) / sigma[:rank])
+        N_w = Vt[rank:].T  # (n, n - rank) orthonormal basis of ker C_w
         A = level.A
-        n_t = N_w.shape[1]
         top2 = max(1.0, float(level.sigma2[0])) if level.sigma2.shape[0] else 1.0
         w = level.lam2 + QP_REGULARIZATION
-        hold = np.sqrt(QP_REGULARIZATION * top2)  # pull to the regularised t
-        M = np.vstack([A @ N_w, np.sqrt(w) * N_w, hold * np.eye(n_t)])
-        rhs = np.concatenate(
-            [r - A @ s_p, np.sqrt(w) * (c - s_p), hold * (N_w.T @ (s - s_p))]
-        )
-        s_exact = s_p + N_w @ np.linalg.lstsq(M, rhs, rcond=None)[0]
+        hold2 = QP_REGULARIZATION * top2  # pull to the regularised t
+        # min |A N t - (r - A s_p)|^2 + w |N t - (c - s_p)|^2 + hold2 |t - t_s|
+        # (t_s = N^T (s - s_p)); N orthonormal: the last two terms are
+        # mu |t - t0|^2 + const, mu = w + hold2, t0 their weighted mean. With
+        # t = t0 + delta, a ridge regression on B = A N by B's SVD
+        mu = w + hold2
+        t0 = N_w.T @ ((w / mu) * (c - s_p) + (hold2 / mu) * (s - s_p))
+        x0 = s_p + N_w @ t0
+        B = A @ N_w  # (m, n - rank)
+        Ub, sb, Vbt = np.linalg.svd(B, full_matrices=False)
+        e = r - A @ x0
+        delta = Vbt.T @ ((sb / (sb * sb + mu)) * (Ub.T @ e))
+        s_exact = x0 + N_w @ delta
         if not _holds_tightly(C, lower, upper, s_exact):
             return s
+        e_s, d_s = A @ s - r, s - c
+        e_x, d_x = A @ s_exact - r, s_exact - c
+        before = float(e_s @ e_s + w * (d_s @ d_s))
+        after = float(e_x @ e_x + w * (d_x @ d_x))
+        return s_exact if after <= before + 1e-12 * (1.0 + before) else s
 
-        def cost(x: np.ndarray) -> float:
-            e = A @ x - r
-            d = x - c
-            return float(e @ e + w * (d @ d))
-
-        before = cost(s)
-        return s_exact if cost(s_exact) <= before + 1e-12 * (1.0 + before) else s
+    def _keep_frame(self, T: np.ndarray, basis: np.ndarray | None, index: int) -> None:
+        """Store the frame T (in z) as the one the backend's last y is in."""
+        frame = T if basis is None else basis @ T  # (nz, n) columns in z
+        self._frames[(index, T.shape[1], frame.shape[0])] = frame
 
     def _alignment(
         self, T: np.ndarray, basis: np.ndarray | None, index: int
