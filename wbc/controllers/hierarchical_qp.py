@@ -59,6 +59,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.linalg import lapack
 
 from wbc.controllers.formulation import Formulation
 from wbc.controllers.least_squares import (
@@ -82,6 +83,24 @@ MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
 # SOLUTION_TOLERANCE: the final check still holds)
 WIDENING = 3e-8
 _EPS = float(np.finfo(float).eps)
+_BIG = 1e300  # cap of |bound| in tolerances (inf - inf would be NaN)
+
+
+def _svd(
+    A: np.ndarray, full_matrices: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """U, sigma, V^T as np.linalg.svd (LAPACK gesdd), without numpy's wrapper.
+
+    Called directly, gesdd costs a third of np.linalg.svd on these small
+    matrices; if it reports a failure, np.linalg.svd runs (and raises).
+    """
+    if A.shape[0] and A.shape[1]:
+        U, sigma, Vt, info = lapack.dgesdd(
+            A, compute_uv=1, full_matrices=int(full_matrices)
+        )
+        if info == 0:
+            return U, sigma, Vt
+    return np.linalg.svd(A, full_matrices=full_matrices)  # type: ignore[return-value]
 
 
 class _Level:
@@ -307,9 +326,8 @@ def projection_active_set(
     tol = ACTIVE_SET_TOLERANCE * (1.0 + np.abs(h))
     if guess is not None and 0 < guess.shape[0] <= n and keep[guess].all():
         G_w = G[guess]
-        try:
-            mu = np.linalg.solve(G_w @ G_w.T, -(G_w @ q) - h[guess])
-        except np.linalg.LinAlgError:
+        _, _, mu, info = lapack.dgesv(G_w @ G_w.T, -(G_w @ q) - h[guess])
+        if info != 0:  # singular
             mu = None
         if mu is not None and mu.min() >= -MULTIPLIER_TOLERANCE * (
             1.0 + np.abs(mu).max()
@@ -404,7 +422,7 @@ class HierarchicalQPController(QPController):
             if n_k == 0:
                 break
             A = A_z if basis is None else A_z @ basis
-            U, sigma, Vt = np.linalg.svd(A, full_matrices=True)
+            U, sigma, Vt = _svd(A)
             k = sigma.shape[0]  # min(A.shape)
             values = sigma.tolist()  # descending; Python floats: cheaper here
             top = values[0] if k else 0.0
@@ -666,20 +684,20 @@ class HierarchicalQPController(QPController):
         if C.shape[0] == 0 or level.null.shape[1] == 0:
             return s  # no rows, or no regularisation in ker A: s is exact
         value = C @ s
-        with np.errstate(invalid="ignore"):  # inf - inf: never at that bound
-            at_upper = value >= upper - 10.0 * (
-                ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper)
-            )
-            at_lower = value <= lower + 10.0 * (
-                ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower)
-            )
+        # (a bound's rounding share capped: an infinite bound is never reached)
+        at_upper = value >= upper - 10.0 * (
+            ROW_TOLERANCE + ROW_ROUNDING * np.minimum(np.abs(upper), _BIG)
+        )
+        at_lower = value <= lower + 10.0 * (
+            ROW_TOLERANCE + ROW_ROUNDING * np.minimum(np.abs(lower), _BIG)
+        )
         at_lower &= ~at_upper
         active = np.flatnonzero(at_upper | at_lower)
         if not active.shape[0]:
             return s
         C_w = C[active]  # (k, n)
         d_w = np.where(at_upper[active], upper[active], lower[active])
-        U, sigma, Vt = np.linalg.svd(C_w, full_matrices=True)
+        U, sigma, Vt = _svd(C_w)
         threshold = RANK_TOLERANCE * max(1.0, float(sigma[0]))
         rank = (
             sigma.shape[0]
@@ -703,7 +721,7 @@ class HierarchicalQPController(QPController):
         t0 = N_w.T @ ((w / mu) * (c - s_p) + (hold2 / mu) * (s - s_p))
         x0 = s_p + N_w @ t0
         B = A @ N_w  # (m, n - rank)
-        Ub, sb, Vbt = np.linalg.svd(B, full_matrices=False)
+        Ub, sb, Vbt = _svd(B, full_matrices=False)
         e = r - A @ x0
         delta = Vbt.T @ ((sb / (sb * sb + mu)) * (Ub.T @ e))
         s_exact = x0 + N_w @ delta
