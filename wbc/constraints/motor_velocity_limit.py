@@ -11,7 +11,10 @@ command a motor beyond its rating.
 
 With ``pivot_rows=True`` the bounds also hold the pivot of every driven
 castor to :math:`r c_{max}` (see :meth:`MotorVelocityLimit.compute_bounds`):
-one row per castor after the n_motors motor rows.
+one row per castor after the n_motors motor rows. On a steered base the
+wheel-spin and castor motors also get their rates at the end of the tick,
+to first order in the change of u (after the pivot rows). Readers of the
+motor rows take the first n_motors rows.
 """
 
 from __future__ import annotations
@@ -85,6 +88,13 @@ class MotorVelocityLimit(Constraint):
         self._castors = tuple(castors)
         self._castor_rates = [float(self.rate_max[row]) for row, *_ in castors]
         self._v_platform = robot.idx_v_platform
+        # motors whose rate map moves with the steering: wheel spins and
+        # castor swivels (their end-of-tick rows, see compute_bounds)
+        moving_v = np.concatenate([robot.idx_v_spin, robot._steer_oc_v])
+        moving = np.flatnonzero(np.isin(robot.motor_v_index, moving_v))
+        self._moving = moving if robot.platform.n_steered > 0 else moving[:0]
+        self._moving_v = robot.motor_v_index[self._moving]
+        self._moving_rate = self.rate_max[self._moving]
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         r""":math:`[M; -M] u \le [c_{max}; c_{max}]` (see :meth:`compute_bounds`)."""
@@ -145,14 +155,53 @@ class MotorVelocityLimit(Constraint):
             upper = np.maximum(self.rate_max - np.maximum(drift, 0.0), 0.0)
         else:  # M constant, or no tick
             lower, upper = self._lower, self.rate_max
-        if not self._castors:
+        moving = steered and self._moving.size > 0
+        if not (self._castors or moving):
             return Bounds(M, lower, upper, "u")
-        P, p_lower, p_upper = self._pivot_rows(state, dt if steered else 0.0)
+        rows, lowers, uppers = [M], [lower], [upper]
+        if self._castors:
+            P, p_lower, p_upper = self._pivot_rows(state, dt if steered else 0.0)
+            rows.append(P)
+            lowers.append(np.asarray(p_lower))
+            uppers.append(np.asarray(p_upper))
+        if moving:
+            E, e_lower, e_upper = self._end_of_tick_rows(state, dt)
+            rows.append(E)
+            lowers.append(e_lower)
+            uppers.append(e_upper)
         return Bounds(
-            np.vstack([M, P]),
-            np.concatenate([lower, p_lower]),
-            np.concatenate([upper, p_upper]),
-            "u",
+            np.vstack(rows), np.concatenate(lowers), np.concatenate(uppers), "u"
+        )
+
+    def _end_of_tick_rows(
+        self, state: RobotState, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""The rates of the steering-dependent motors after the tick, to first order.
+
+        At the end of the tick the rates are :math:`M(q^+)u^+` with
+        :math:`q^+ = q \oplus \Delta t\,S u^+`: to first order
+        :math:`M u^+ + \Delta t\,\dot S_m(u^+)u^+`, and the drift
+        :math:`\dot S_m(u^+)u^+` (quadratic in :math:`u^+`) is linearised
+        about the current u with its Jacobian :math:`J_m`
+        (:meth:`MobileManipulator.drift_jacobian`, :math:`J_m u = 2\dot S_m u`):
+        :math:`(M + \Delta t J_m)u^+ - \delta`, :math:`\delta = \Delta t\,
+        \dot S_m u`. The tightened motor rows above use :math:`\delta` at the
+        current u and miss the change of the drift with :math:`u^+`: in the
+        soak (car_panda, torque level) a car steering at its rated rate while
+        its drive wheels sped up ended each tick 0.02 rad/s past the bound
+        those rows had kept, and the torques could not take that back. These
+        rows see it; the bounds keep :math:`u^+ = 0` inside (there the rates
+        after the tick are 0, which the linearisation about u would miss).
+        Shape (n_moving, nu).
+        """
+        index = self._moving
+        E = state.motor_rate_map[index] + dt * state.drift_jacobian[self._moving_v]
+        delta = dt * state.drift_joint_acceleration[self._moving_v]
+        c = self._moving_rate
+        return (
+            E,
+            np.minimum(delta - c, 0.0),
+            np.maximum(delta + c, 0.0),
         )
 
     def _pivot_rows(

@@ -424,6 +424,43 @@ class MobileManipulator:
         S_dot.reshape(-1)[self._flat_maps] = derivatives
         return S_dot
 
+    def drift_jacobian(
+        self, q: np.ndarray, u: np.ndarray, S: np.ndarray | None = None
+    ) -> np.ndarray:
+        r"""Jacobian in u of the drift :math:`\dot S(q,u)\,u`, shape (nv, nu).
+
+        The drift is quadratic in u (Ṡ is linear in u, through
+        :math:`\dot\beta = S_\beta u`), so its Jacobian is
+        :math:`\dot S(q,u) + K` with :math:`K x = \dot S(q,x)\,u
+        = \sum_k (\partial S/\partial\beta_k\,u)(S_\beta x)_k` (eq. 13
+        differentiated once more), and :math:`J u = 2\dot S u`. It gives the
+        first-order change of the joint rates over a tick when u itself
+        changes: :math:`S(q^+)u^+ \approx S u^+ + \Delta t\,[\dot S u +
+        J(u^+ - u)]`.
+
+        Args:
+            q: Configuration, shape (nq,).
+            u: Reduced velocity, shape (nu,).
+            S: S(q) if already computed.
+        """
+        J = self.S_dot(q, u, S)
+        n_steered = self.platform.n_steered
+        if n_steered == 0:
+            return J
+        steering = self.steering_angles(q).tolist()
+        S = self._fill_S(np.asarray(steering)) if S is None else S
+        partial = np.zeros((self.nv, self.nu))  # dS/d(beta_k), one k at a time
+        flat = partial.reshape(-1)
+        columns = np.empty((self.nv, n_steered))  # dS/d(beta_k) u
+        unit = [0.0] * n_steered
+        for k in range(n_steered):
+            unit[k] = 1.0
+            _, derivatives = self.platform.flat_rate_maps(steering, unit)
+            unit[k] = 0.0
+            flat[self._flat_maps] = derivatives
+            columns[:, k] = partial.dot(u)
+        return J + columns.dot(S[self.idx_v_steer])
+
     def D(self, q: np.ndarray) -> np.ndarray:
         """Rows of eq. (7): no slipping is D v = 0, shape (2N - N_s, nv)."""
         platform = self.platform

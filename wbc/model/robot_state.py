@@ -168,6 +168,11 @@ class RobotState:
         return self.robot.S_dot(self.q, self.u, self.S)
 
     @cached_property
+    def drift_jacobian(self) -> np.ndarray:
+        """Jacobian in u of Ṡ(q, u) u, shape (nv, nu) (see MobileManipulator)."""
+        return self.robot.drift_jacobian(self.q, self.u, self.S)
+
+    @cached_property
     def motor_rate_map(self) -> np.ndarray:
         """Motor rates as a linear map of u, shape (n_motors, nu) (read-only)."""
         return self.robot.shared_motor_rate_map(self.q, self.S)
