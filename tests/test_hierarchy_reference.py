@@ -95,6 +95,7 @@ def test_tiago_benchmark_loop_matches_the_reference(tiago, n_levels, level):
     q, u = q0.copy(), np.zeros(robot.nu)
     dt = 1e-3
     worst, qp_ticks = 0.0, 0
+    previous = None  # (status, the reference's alpha_s) of the last tick
     for k in range(400):
         w = np.pi * k * dt
         frame.set_target(
@@ -107,6 +108,10 @@ def test_tiago_benchmark_loop_matches_the_reference(tiago, n_levels, level):
             state, tasks, constraints, dt
         )
         assert status.ok == expected_status.ok, (status.message, k)
+        assert status.active_constraints == expected_status.active_constraints
+        if previous is not None:  # alpha_s read a tick late: still its own tick's
+            assert abs(previous[0].alpha_s - previous[1]) <= 1e-9
+        previous = (status, expected_status.alpha_s)
         qp_ticks += bool(expected_status.active_constraints)
         a = command.u if level == "velocity" else command.torque
         b = expected.u if level == "velocity" else expected.torque

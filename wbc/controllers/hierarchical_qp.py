@@ -56,6 +56,7 @@ How a tick is solved (issues 6 and 7):
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -66,6 +67,7 @@ from wbc.controllers.least_squares import (
     QP_REGULARIZATION,
     adaptive_damping,
     holds,
+    largest_fraction_within,
 )
 from wbc.controllers.qp_controller import QPController
 from wbc.exceptions import QPBackendError
@@ -162,8 +164,7 @@ def _free_rows(
     noise would be scaled to a unit row by the backend and constrain at
     random. Sizes are kept so the backend's hot start still applies.
     """
-    norms = np.sqrt(np.einsum("ij,ij->i", C, C))
-    fixed = norms <= FIXED_ROW_TOLERANCE * row_norms
+    fixed = np.einsum("ij,ij->i", C, C) <= (FIXED_ROW_TOLERANCE * row_norms) ** 2
     if not fixed.any():
         return C, lower, upper
     C = C.copy()
@@ -184,9 +185,11 @@ def _within_rows(
     """
     if C.shape[0] == 0 or index == 0:
         return step
+    value = C @ step
+    if np.maximum(value - upper, lower - value).max() <= ROW_TOLERANCE:
+        return step  # the common case (the tolerance is at least this)
     tol_u = ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper)
     tol_l = ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower)
-    value = C @ step
     over = value > upper + tol_u
     under = value < lower - tol_l
     if not (over.any() or under.any()):
@@ -206,7 +209,11 @@ def _holds_tightly(
     factor: float = 1.0,
 ) -> bool:
     """l <= C y <= u to factor (ROW_TOLERANCE + ROW_ROUNDING |bound|)."""
+    if C.shape[0] == 0:
+        return True
     value = C @ y
+    if np.maximum(value - upper, lower - value).max() <= factor * ROW_TOLERANCE:
+        return True  # the common case (the tolerance is at least this); NaN: no
     tol_u = factor * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(upper))
     tol_l = factor * (ROW_TOLERANCE + ROW_ROUNDING * np.abs(lower))
     return bool((value <= upper + tol_u).all() and (value >= lower - tol_l).all())
@@ -382,10 +389,15 @@ class HierarchicalQPController(QPController):
         # per level: the working set of its last active-set solve
         self._working: dict[tuple[int, int, int], np.ndarray] = {}
 
-    def _level_rows(self, f: Formulation) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        """(name, A on z, b - A x0) per level, rows already scaled by sqrt(weight)."""
+    def _level_rows(
+        self, f: Formulation
+    ) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
+        """(name, A on z, b - A x0) per level, rows already scaled by sqrt(weight).
+
+        A generator: the levels after the one that leaves no freedom are
+        never built.
+        """
         nu, nz = f.nu, f.nz
-        levels = []
         for priority in sorted({t.task.priority for t in f.tasks}):
             group = [t for t in f.tasks if t.task.priority == priority]
             if len(group) == 1:
@@ -398,20 +410,17 @@ class HierarchicalQPController(QPController):
             A = J * s[:, None]
             if nz != nu:
                 A = np.hstack([A, np.zeros((A.shape[0], nz - nu))])
-            levels.append((f"priority {priority}", A, b * s))
+            yield (f"priority {priority}", A, b * s)
         if f.level == "torque":
             scale = np.sqrt(f.torque_weight)
-            levels.append(
-                (
-                    "torque distribution",
-                    scale[:, None] * f.torque_map,
-                    -scale * f.torque_offset,
-                )
+            yield (
+                "torque distribution",
+                scale[:, None] * f.torque_map,
+                -scale * f.torque_offset,
             )
         A = np.zeros((nu, nz))
         A.flat[:: nz + 1] = 1.0  # [I, 0]
-        levels.append(("minimum norm", A, np.zeros(nu)))
-        return levels
+        yield ("minimum norm", A, np.zeros(nu))
 
     def _prepare(self, f: Formulation) -> _Hierarchy:
         nz0 = f.nz
@@ -452,6 +461,23 @@ class HierarchicalQPController(QPController):
             basis = null if basis is None else basis @ null
         return _Hierarchy(levels, nz0)
 
+    def _alpha(
+        self,
+        f: Formulation,
+        problem: object,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> Callable[[], float]:
+        """alpha_s of the status, z without rows computed only when read.
+
+        The hierarchy of a tick is built anew each tick (its arrays are its
+        own), so it can be read later.
+        """
+        return lambda: largest_fraction_within(
+            C, lower, upper, self._free_z(f, problem)
+        )
+
     def _free_z(self, f: Formulation, problem: object) -> np.ndarray:
         assert isinstance(problem, _Hierarchy)
         z = np.zeros(problem.nz)
@@ -491,7 +517,8 @@ class HierarchicalQPController(QPController):
             c = -z if basis is None else -(basis.T @ z)  # damping acts on x
             A = level.A
             r = level.b - level.A_z @ z
-            step_free = c + level.step_map @ (r - A @ c)
+            rc = r - A @ c
+            step_free = c + level.step_map @ rc
             C_level = C if basis is None else C @ basis
             if m:
                 value = C @ z
@@ -515,7 +542,9 @@ class HierarchicalQPController(QPController):
                 else:
                     lower_qp, upper_qp = lower_level, upper_level
                 try:
-                    step = self._level_qp(level, index, r, c, C_qp, lower_qp, upper_qp)
+                    step = self._level_qp(
+                        level, index, r, c, C_qp, lower_qp, upper_qp, rc=rc
+                    )
                 except QPBackendError as exc:
                     if index == 0:
                         raise
@@ -537,6 +566,7 @@ class HierarchicalQPController(QPController):
         lower: np.ndarray,
         upper: np.ndarray,
         widened: bool = False,
+        rc: np.ndarray | None = None,
     ) -> np.ndarray:
         r""":math:`\min\|A s - r\|^2 + w\|s - c\|^2 + \rho\|N^T(s - c)\|^2` (backend).
 
@@ -547,7 +577,8 @@ class HierarchicalQPController(QPController):
         :math:`A = U\Sigma V^T` the Hessian is :math:`V D V^T`,
         :math:`D = \Sigma^2 + w + \rho [\ker]`, so the backend solves in
         :math:`y = D^{1/2}V^T(s - c)`, where the Hessian is the identity
-        (a projection: few iterations, an exact hot start).
+        (a projection: few iterations, an exact hot start). ``rc`` is
+        :math:`r - Ac` when the caller has it.
         """
         V = level.V
         n = V.shape[0]
@@ -560,7 +591,9 @@ class HierarchicalQPController(QPController):
         root = np.sqrt(d)
         T = V / root  # (n, n): s = c + T y
         # cost in y: 1/2 |y|^2 - (T^T A^T (r - A c)) y
-        q = -(T.T @ (level.A.T @ (r - level.A @ c)))
+        if rc is None:
+            rc = r - level.A @ c
+        q = -(T.T @ (level.A.T @ rc))
         C_y = C @ T
         shift = C @ c
         lower_y, upper_y = lower - shift, upper - shift
