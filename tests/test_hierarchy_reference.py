@@ -30,7 +30,7 @@ from wbc.constraints import (
     MotorTorqueLimit,
     MotorVelocityLimit,
 )
-from wbc.controllers import HierarchicalQPController
+from wbc.controllers import HierarchicalQPController, _hierarchy_kernel
 from wbc.model import RobotState
 from wbc.robots.presets import home_configuration
 from wbc.tasks import FrameTask, PostureTask
@@ -41,6 +41,16 @@ TOL = 1e-6  # [relative to max(1, |command|)] agreement with the reference
 def close(a, b, tol=TOL):
     scale = max(1.0, float(np.abs(b).max(initial=0.0)))
     return float(np.abs(a - b).max(initial=0.0)) / scale <= tol
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def kernel(request, monkeypatch):
+    """The compiled level pieces (numba) or the numpy code they stand for."""
+    if request.param == "compiled" and not _hierarchy_kernel.AVAILABLE:
+        pytest.skip("no numba")
+    if request.param == "numpy":
+        monkeypatch.setattr(_hierarchy_kernel, "AVAILABLE", False)
+    return request.param
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +97,7 @@ def tiago_problem(robot, n_levels, level):
 
 @pytest.mark.parametrize("level", ["velocity", "torque"])
 @pytest.mark.parametrize("n_levels", [2, 3])
-def test_tiago_benchmark_loop_matches_the_reference(tiago, n_levels, level):
+def test_tiago_benchmark_loop_matches_the_reference(tiago, n_levels, level, kernel):
     robot = tiago
     q0, center, frame, tasks, constraints = tiago_problem(robot, n_levels, level)
     controller = HierarchicalQPController(level=level)
@@ -129,7 +139,7 @@ def test_tiago_benchmark_loop_matches_the_reference(tiago, n_levels, level):
 
 
 @pytest.mark.parametrize("level", ["velocity", "torque"])
-def test_aggressive_random_cases_match_the_reference(robot, rng, level):
+def test_aggressive_random_cases_match_the_reference(robot, rng, level, kernel):
     controller = HierarchicalQPController(level=level)
     reference = ReferenceHierarchicalQPController(level=level)
     constraints = [MotorVelocityLimit(robot), JointPositionLimit(robot)]
@@ -152,7 +162,7 @@ def test_aggressive_random_cases_match_the_reference(robot, rng, level):
     assert active > 10
 
 
-def test_torque_loop_matches_the_reference(robot):
+def test_torque_loop_matches_the_reference(robot, kernel):
     """Closed loop at torque level: the warm starts see a sequence of ticks."""
     controller = HierarchicalQPController(level="torque")
     reference = ReferenceHierarchicalQPController(level="torque")
@@ -240,7 +250,7 @@ def fake_formulation(rng, n, level_rows):
     return SimpleNamespace(nu=n, nz=n, level="velocity", tasks=tasks)
 
 
-def test_each_level_reaches_the_lexicographic_optimum(rng):
+def test_each_level_reaches_the_lexicographic_optimum(rng, kernel):
     controller = HierarchicalQPController(damping=0.0, regularization=0.0)
     checked = binding = 0
     for trial in range(60):

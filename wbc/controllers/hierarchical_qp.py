@@ -62,6 +62,15 @@ from typing import Any
 import numpy as np
 from scipy.linalg import lapack
 
+from wbc.controllers import _hierarchy_kernel
+from wbc.controllers._hierarchy_kernel import (
+    ACTIVE_SET_TOLERANCE,
+    BIG,
+    MULTIPLIER_TOLERANCE,
+    RANK_TOLERANCE,
+    ROW_ROUNDING,
+    ROW_TOLERANCE,
+)
 from wbc.controllers.formulation import Formulation
 from wbc.controllers.least_squares import (
     QP_REGULARIZATION,
@@ -72,20 +81,14 @@ from wbc.controllers.least_squares import (
 from wbc.controllers.qp_controller import QPController
 from wbc.exceptions import QPBackendError
 
-RANK_TOLERANCE = 1e-9  # singular values of a level below this leave its null space
 LEVEL_REGULARIZATION = 0.0  # [relative to sigma_max^2] pull of a level's QP to c
 NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a level
 FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
-ROW_TOLERANCE = 1e-8  # [unit of the row] accepted excess of a level's step ...
-ROW_ROUNDING = 1e-15  # ... plus this fraction of |bound| (the final check is absolute)
-ACTIVE_SET_TOLERANCE = 1e-11  # [unit-norm row] accepted excess in the active set
-MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
 # [unit of the row] the first level's bounds are widened by this when its rows
 # have no common point to the solvers' tolerance (a third of the controller's
 # SOLUTION_TOLERANCE: the final check still holds)
 WIDENING = 3e-8
 _EPS = float(np.finfo(float).eps)
-_BIG = 1e300  # cap of |bound| in tolerances (inf - inf would be NaN)
 
 
 def _svd(
@@ -716,13 +719,20 @@ class HierarchicalQPController(QPController):
         """
         if C.shape[0] == 0 or level.null.shape[1] == 0:
             return s  # no rows, or no regularisation in ker A: s is exact
+        top2 = max(1.0, float(level.sigma2[0])) if level.sigma2.shape[0] else 1.0
+        w = level.lam2 + QP_REGULARIZATION
+        hold2 = QP_REGULARIZATION * top2  # pull to the regularised t
+        if _hierarchy_kernel.AVAILABLE:  # the same, compiled
+            return _hierarchy_kernel.polish(
+                C, lower, upper, level.A, r, c, s, w, hold2
+            )[0]
         value = C @ s
         # (a bound's rounding share capped: an infinite bound is never reached)
         at_upper = value >= upper - 10.0 * (
-            ROW_TOLERANCE + ROW_ROUNDING * np.minimum(np.abs(upper), _BIG)
+            ROW_TOLERANCE + ROW_ROUNDING * np.minimum(np.abs(upper), BIG)
         )
         at_lower = value <= lower + 10.0 * (
-            ROW_TOLERANCE + ROW_ROUNDING * np.minimum(np.abs(lower), _BIG)
+            ROW_TOLERANCE + ROW_ROUNDING * np.minimum(np.abs(lower), BIG)
         )
         at_lower &= ~at_upper
         active = np.flatnonzero(at_upper | at_lower)
@@ -743,9 +753,6 @@ class HierarchicalQPController(QPController):
         s_p = Vt[:rank].T @ ((U[:, :rank].T @ d_w) / sigma[:rank])
         N_w = Vt[rank:].T  # (n, n - rank) orthonormal basis of ker C_w
         A = level.A
-        top2 = max(1.0, float(level.sigma2[0])) if level.sigma2.shape[0] else 1.0
-        w = level.lam2 + QP_REGULARIZATION
-        hold2 = QP_REGULARIZATION * top2  # pull to the regularised t
         # min |A N t - (r - A s_p)|^2 + w |N t - (c - s_p)|^2 + hold2 |t - t_s|
         # (t_s = N^T (s - s_p)); N orthonormal: the last two terms are
         # mu |t - t0|^2 + const, mu = w + hold2, t0 their weighted mean. With
