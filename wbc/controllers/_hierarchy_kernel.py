@@ -4,9 +4,12 @@ r"""Compiled pieces of the hierarchical QP's level solve (numba, optional).
 :meth:`~wbc.controllers.hierarchical_qp.HierarchicalQPController._exact_on_active`
 in one call: the rows active at s, an orthonormal basis of their kernel
 (SVD), the level's exact optimum on them as a ridge regression (SVD of
-:math:`AN`), and the checks.
+:math:`AN`), and the checks. :func:`level_step` is a whole level below the first
+(``_solve_z`` with ``_level_qp``'s primal path) when its free step holds or
+the last working set still gives the optimum (the KKT conditions); it says
+so by its code, else the numpy code solves the level.
 
-It is some 40 numpy calls in the numpy code (0.5–1 µs each on these small
+The polish is some 40 numpy calls in the numpy code (0.5–1 µs each on these small
 arrays, ~45 µs on TIAGo) and a few µs here. Loops on small dense arrays; LAPACK
 through numba's ``np.linalg``. ``AVAILABLE`` is False without numba: the
 numpy code then runs (it is what these are tested against).
@@ -19,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from wbc.controllers.least_squares import FEASIBILITY_TOLERANCE, QP_REGULARIZATION
+
 # the tolerances of the hierarchy (hierarchical_qp imports them from here)
 RANK_TOLERANCE = 1e-9  # singular values of a level below this leave its null space
 ROW_TOLERANCE = 1e-8  # [unit of the row] accepted excess of a level's step ...
@@ -26,6 +31,9 @@ ROW_ROUNDING = 1e-15  # ... plus this fraction of |bound| (the final check is ab
 ACTIVE_SET_TOLERANCE = 1e-11  # [unit-norm row] accepted excess in the active set
 MULTIPLIER_TOLERANCE = 1e-12  # accepted negative multiplier at an optimum
 BIG = 1e300  # cap of |bound| in tolerances (inf - inf would be NaN)
+LEVEL_REGULARIZATION = 0.0  # [relative to sigma_max^2] pull of a level's QP to c
+NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a level
+FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
 
 try:
     from numba import njit
@@ -186,3 +194,280 @@ def polish(
     if after <= before + 1e-12 * (1.0 + before):
         return s_exact, True
     return s, False
+
+
+@_compiled
+def level_step(
+    z: np.ndarray,
+    basis: np.ndarray,
+    A_z: np.ndarray,
+    b: np.ndarray,
+    A: np.ndarray,
+    step_map: np.ndarray,
+    V: np.ndarray,
+    sigma2: np.ndarray,
+    n_null: int,
+    lam2: float,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    row_norms: np.ndarray,
+    guess: np.ndarray,
+    guess_rows: int,
+) -> tuple[np.ndarray, int]:  # pragma: no cover - compiled
+    r"""The step of a level below the first, in its basis (n_k,), and a code.
+
+    As ``_solve_z`` (level index > 0) and ``_level_qp``: the damped free
+    step if it holds the rows (code 0); else, on the rows not fixed by the
+    higher levels, the whitened QP's optimum on the last working set
+    ``guess`` (indices into the one-sided rows, of which there were
+    ``guess_rows``) if it satisfies the KKT conditions, polished and kept
+    within the rows (code 1). Code -1: neither; the numpy code solves it.
+    """
+    nz, n = basis.shape
+    m = A.shape[0]
+    p = C.shape[0]
+    # c = -basis^T z, r = b - A_z z, rc = r - A c, free = c + step_map rc
+    c = np.zeros(n)
+    for a in range(n):
+        acc = 0.0
+        for j in range(nz):
+            acc += basis[j, a] * z[j]
+        c[a] = -acc
+    r = np.empty(m)
+    rc = np.empty(m)
+    for i in range(m):
+        acc = b[i]
+        for j in range(nz):
+            acc -= A_z[i, j] * z[j]
+        r[i] = acc
+        acc2 = acc
+        for a in range(n):
+            acc2 -= A[i, a] * c[a]
+        rc[i] = acc2
+    free = c.copy()
+    for a in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += step_map[a, i] * rc[i]
+        free[a] += acc
+    # the level's rows: C basis, bounds shifted by C z and held at s = 0
+    C_level = np.zeros((p, n))
+    lower_level = np.empty(p)
+    upper_level = np.empty(p)
+    for i in range(p):
+        value = 0.0
+        for j in range(nz):
+            value += C[i, j] * z[j]
+        lower_level[i] = min(lower[i] - value, 0.0)
+        upper_level[i] = max(upper[i] - value, 0.0)
+        for a in range(n):
+            acc = 0.0
+            for j in range(nz):
+                acc += C[i, j] * basis[j, a]
+            C_level[i, a] = acc
+    held = True  # least_squares.holds
+    for i in range(p):
+        v = 0.0
+        for a in range(n):
+            v += C_level[i, a] * free[a]
+        u, low = upper_level[i], lower_level[i]
+        if not v <= u + FEASIBILITY_TOLERANCE * (1.0 + abs(u)):
+            held = False
+            break
+        if not v >= low - FEASIBILITY_TOLERANCE * (1.0 + abs(low)):
+            held = False
+            break
+    if held:
+        return free, 0
+    if guess.shape[0] == 0 or guess.shape[0] > n:
+        return free, -1
+    # rows fixed by the higher levels: zero, unbounded (_free_rows)
+    C_qp = C_level.copy()
+    lower_qp = lower_level.copy()
+    upper_qp = upper_level.copy()
+    for i in range(p):
+        sq = 0.0
+        for a in range(n):
+            sq += C_level[i, a] * C_level[i, a]
+        if sq <= (FIXED_ROW_TOLERANCE * row_norms[i]) ** 2:
+            for a in range(n):
+                C_qp[i, a] = 0.0
+            lower_qp[i] = -np.inf
+            upper_qp[i] = np.inf
+    # whitening (_level_qp): s = c + T y, T = V / sqrt(d)
+    top2 = max(1.0, sigma2[0]) if n else 1.0
+    weight = lam2 + max(QP_REGULARIZATION, LEVEL_REGULARIZATION * top2)
+    root = np.empty(n)
+    for a in range(n):
+        d = sigma2[a] + weight
+        if a >= n - n_null:
+            d += NULL_REGULARIZATION * top2
+        root[a] = np.sqrt(d)
+    T = np.empty((n, n))
+    for j in range(n):
+        for a in range(n):
+            T[j, a] = V[j, a] / root[a]
+    # q = -(T^T (A^T rc))
+    Atrc = np.zeros(n)
+    for j in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += A[i, j] * rc[i]
+        Atrc[j] = acc
+    q = np.empty(n)
+    for a in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += T[j, a] * Atrc[j]
+        q[a] = -acc
+    # one-sided rows in y: upper rows first, then lower rows (negated)
+    C_y = np.zeros((p, n))
+    shift = np.zeros(p)
+    for i in range(p):
+        acc = 0.0
+        for j in range(n):
+            acc += C_qp[i, j] * c[j]
+        shift[i] = acc
+        for a in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += C_qp[i, j] * T[j, a]
+            C_y[i, a] = acc
+    n_up = 0
+    n_low = 0
+    for i in range(p):
+        if np.isfinite(upper_qp[i] - shift[i]):
+            n_up += 1
+        if np.isfinite(lower_qp[i] - shift[i]):
+            n_low += 1
+    rows = n_up + n_low
+    if rows != guess_rows:
+        return free, -1
+    G = np.empty((rows, n))
+    h = np.empty(rows)
+    k = 0
+    for i in range(p):
+        bound = upper_qp[i] - shift[i]
+        if np.isfinite(bound):
+            G[k] = C_y[i]
+            h[k] = bound
+            k += 1
+    for i in range(p):
+        bound = lower_qp[i] - shift[i]
+        if np.isfinite(bound):
+            G[k] = -C_y[i]
+            h[k] = -bound
+            k += 1
+    # projection_active_set, its first step: unit rows, then the guess
+    keep = np.empty(rows, np.bool_)
+    for i in range(rows):
+        sq = 0.0
+        for a in range(n):
+            sq += G[i, a] * G[i, a]
+        norm = np.sqrt(sq)
+        keep[i] = norm > 1e-12
+        if keep[i]:
+            for a in range(n):
+                G[i, a] /= norm
+            h[i] /= norm
+        else:
+            for a in range(n):
+                G[i, a] = 0.0
+            h[i] = np.inf
+    n_w = guess.shape[0]
+    for a in range(n_w):
+        if guess[a] < 0 or guess[a] >= rows or not keep[guess[a]]:
+            return free, -1
+    M = np.empty((n_w, n_w))
+    rhs = np.empty(n_w)
+    for a in range(n_w):
+        ga = guess[a]
+        acc = 0.0
+        for j in range(n):
+            acc += G[ga, j] * q[j]
+        rhs[a] = -acc - h[ga]
+        for e in range(n_w):
+            ge = guess[e]
+            acc = 0.0
+            for j in range(n):
+                acc += G[ga, j] * G[ge, j]
+            M[a, e] = acc
+    # LU with partial pivoting (as LAPACK gesv); an exact zero pivot: singular
+    for col in range(n_w):
+        pivot = col
+        for a in range(col + 1, n_w):
+            if abs(M[a, col]) > abs(M[pivot, col]):
+                pivot = a
+        if M[pivot, col] == 0.0:
+            return free, -1
+        if pivot != col:
+            for e in range(n_w):
+                M[col, e], M[pivot, e] = M[pivot, e], M[col, e]
+            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        for a in range(col + 1, n_w):
+            factor = M[a, col] / M[col, col]
+            for e in range(col, n_w):
+                M[a, e] -= factor * M[col, e]
+            rhs[a] -= factor * rhs[col]
+    mu = np.empty(n_w)
+    for a in range(n_w - 1, -1, -1):
+        acc = rhs[a]
+        for e in range(a + 1, n_w):
+            acc -= M[a, e] * mu[e]
+        mu[a] = acc / M[a, a]
+    mu_min = np.inf
+    mu_max = 0.0
+    for a in range(n_w):
+        mu_min = min(mu_min, mu[a])
+        mu_max = max(mu_max, abs(mu[a]))
+    if not mu_min >= -MULTIPLIER_TOLERANCE * (1.0 + mu_max):
+        return free, -1
+    y = -q
+    for a in range(n_w):
+        ga = guess[a]
+        for j in range(n):
+            y[j] -= G[ga, j] * mu[a]
+    for i in range(rows):
+        acc = 0.0
+        for j in range(n):
+            acc += G[i, j] * y[j]
+        if not acc <= h[i] + ACTIVE_SET_TOLERANCE * (1.0 + abs(h[i])):
+            return free, -1
+    s = c.copy()
+    for j in range(n):
+        acc = 0.0
+        for a in range(n):
+            acc += T[j, a] * y[a]
+        s[j] += acc
+    if p and n_null:  # _exact_on_active
+        top2_level = max(1.0, sigma2[0]) if sigma2.shape[0] else 1.0
+        s = polish(
+            C_qp,
+            lower_qp,
+            upper_qp,
+            A,
+            r,
+            c,
+            s,
+            lam2 + QP_REGULARIZATION,
+            QP_REGULARIZATION * top2_level,
+        )[0]
+    # _within_rows: shortened if it overshoots a row of the level
+    t = 1.0
+    for i in range(p):
+        v = 0.0
+        for a in range(n):
+            v += C_level[i, a] * s[a]
+        u, low = upper_level[i], lower_level[i]
+        tol_u = ROW_TOLERANCE + ROW_ROUNDING * abs(u)
+        tol_l = ROW_TOLERANCE + ROW_ROUNDING * abs(low)
+        if v > u + tol_u:
+            t = min(t, (u + tol_u) / v)
+        elif v < low - tol_l:
+            t = min(t, (low - tol_l) / v)
+    if t < 1.0:
+        t = max(t, 0.0)
+        for a in range(n):
+            s[a] *= t
+    return s, 1

@@ -66,7 +66,10 @@ from wbc.controllers import _hierarchy_kernel
 from wbc.controllers._hierarchy_kernel import (
     ACTIVE_SET_TOLERANCE,
     BIG,
+    FIXED_ROW_TOLERANCE,
+    LEVEL_REGULARIZATION,
     MULTIPLIER_TOLERANCE,
+    NULL_REGULARIZATION,
     RANK_TOLERANCE,
     ROW_ROUNDING,
     ROW_TOLERANCE,
@@ -81,14 +84,12 @@ from wbc.controllers.least_squares import (
 from wbc.controllers.qp_controller import QPController
 from wbc.exceptions import QPBackendError
 
-LEVEL_REGULARIZATION = 0.0  # [relative to sigma_max^2] pull of a level's QP to c
-NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a level
-FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
 # [unit of the row] the first level's bounds are widened by this when its rows
 # have no common point to the solvers' tolerance (a third of the controller's
 # SOLUTION_TOLERANCE: the final check still holds)
 WIDENING = 3e-8
 _EPS = float(np.finfo(float).eps)
+_NO_ROWS = np.zeros(0, dtype=np.int64)  # no working set
 
 
 def _svd(
@@ -389,8 +390,9 @@ class HierarchicalQPController(QPController):
         super().__init__(*args, **kwargs)
         # per level: the z-frame of its last QP (aligns the next one to it)
         self._frames: dict[tuple[int, int, int], np.ndarray] = {}
-        # per level: the working set of its last active-set solve
-        self._working: dict[tuple[int, int, int], np.ndarray] = {}
+        # per level (index, size): the one-sided row count and the working set
+        # of its last active-set solve
+        self._working: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
 
     def _level_rows(
         self, f: Formulation
@@ -515,8 +517,34 @@ class HierarchicalQPController(QPController):
         failures: list[str] = []
         m = C.shape[0]
         row_norms = np.sqrt(np.einsum("ij,ij->i", C, C)) if m else np.zeros(0)
+        compiled = _hierarchy_kernel.AVAILABLE
         for index, level in enumerate(levels):
             basis = level.basis
+            if compiled and basis is not None:
+                # the whole level compiled, if its free step holds or its
+                # last working set still gives its optimum
+                last = self._working.get((index, basis.shape[1]))
+                step, code = _hierarchy_kernel.level_step(
+                    z,
+                    basis,
+                    level.A_z,
+                    level.b,
+                    level.A,
+                    level.step_map,
+                    level.V,
+                    level.sigma2,
+                    level.null.shape[1],
+                    level.lam2,
+                    C,
+                    lower,
+                    upper,
+                    row_norms,
+                    _NO_ROWS if last is None else last[1],
+                    -1 if last is None else last[0],
+                )
+                if code >= 0:
+                    z = z + basis @ step
+                    continue
             c = -z if basis is None else -(basis.T @ z)  # damping acts on x
             A = level.A
             r = level.b - level.A_z @ z
@@ -605,9 +633,11 @@ class HierarchicalQPController(QPController):
             up, low = np.isfinite(upper_y), np.isfinite(lower_y)
             G = np.concatenate([C_y[up], -C_y[low]])
             h = np.concatenate([upper_y[up], -lower_y[low]])
-            key = (index, n, G.shape[0])
-            y_w, working = projection_active_set(q, G, h, y0, self._working.get(key))
-            self._working[key] = working
+            key = (index, n)
+            last = self._working.get(key)  # (row count, working set)
+            guess = last[1] if last is not None and last[0] == G.shape[0] else None
+            y_w, working = projection_active_set(q, G, h, y0, guess)
+            self._working[key] = (G.shape[0], np.asarray(working, dtype=np.int64))
             return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y_w)
         P = np.eye(n)  # writable: proxsuite rejects a read-only P
         backend_key = ("level", index, n)
