@@ -7,7 +7,9 @@ in one call: the rows active at s, an orthonormal basis of their kernel
 :math:`AN`), and the checks. :func:`level_step` is a whole level below the first
 (``_solve_z`` with ``_level_qp``'s primal path) when its free step holds or
 the last working set still gives the optimum (the KKT conditions); it says
-so by its code, else the numpy code solves the level.
+so by its code, else the numpy code solves the level. :func:`first_level_step`
+is the first level on the rows active at the last tick's optimum (their KKT
+point, checked).
 
 The polish is some 40 numpy calls in the numpy code (0.5–1 µs each on these small
 arrays, ~45 µs on TIAGo) and a few µs here. Loops on small dense arrays; LAPACK
@@ -470,4 +472,195 @@ def level_step(
         t = max(t, 0.0)
         for a in range(n):
             s[a] *= t
+    return s, 1
+
+
+@_compiled
+def first_level_step(
+    b: np.ndarray,
+    A: np.ndarray,
+    step_map: np.ndarray,
+    V: np.ndarray,
+    sigma2: np.ndarray,
+    n_null: int,
+    lam2: float,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    active: np.ndarray,
+    at_upper: np.ndarray,
+) -> tuple[np.ndarray, int]:  # pragma: no cover - compiled
+    r"""The first level's step (z from 0) and a code.
+
+    As ``_solve_z`` and ``_level_qp`` at the first level: the damped free
+    step if it holds the rows (code 0); else the whitened QP's KKT point on
+    the rows ``active`` (at their upper bound where ``at_upper``), if its
+    multipliers have their signs and it keeps every row, polished (code 1):
+    the QP is strictly convex, so that point is its optimum whoever found
+    the rows. Code -1: neither; the numpy code (the backend) solves it.
+    """
+    m, n = A.shape
+    p = C.shape[0]
+    free = np.zeros(n)
+    for a in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += step_map[a, i] * b[i]
+        free[a] = acc
+    held = True  # least_squares.holds
+    for i in range(p):
+        v = 0.0
+        for j in range(n):
+            v += C[i, j] * free[j]
+        u, low = upper[i], lower[i]
+        if not v <= u + FEASIBILITY_TOLERANCE * (1.0 + abs(u)):
+            held = False
+            break
+        if not v >= low - FEASIBILITY_TOLERANCE * (1.0 + abs(low)):
+            held = False
+            break
+    if held:
+        return free, 0
+    n_w = active.shape[0]
+    if n_w == 0 or n_w > n:
+        return free, -1
+    top2 = max(1.0, sigma2[0]) if n else 1.0
+    weight = lam2 + max(QP_REGULARIZATION, LEVEL_REGULARIZATION * top2)
+    root = np.empty(n)
+    for a in range(n):
+        d = sigma2[a] + weight
+        if a >= n - n_null:
+            d += NULL_REGULARIZATION * top2
+        root[a] = np.sqrt(d)
+    T = np.empty((n, n))
+    for j in range(n):
+        for a in range(n):
+            T[j, a] = V[j, a] / root[a]
+    Atb = np.zeros(n)  # c = 0 at the first level: r - A c = b
+    for j in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += A[i, j] * b[i]
+        Atb[j] = acc
+    q = np.empty(n)
+    for a in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += T[j, a] * Atb[j]
+        q[a] = -acc
+    C_y = np.empty((p, n))
+    for i in range(p):
+        for a in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += C[i, j] * T[j, a]
+            C_y[i, a] = acc
+    # the active rows as unit rows g^T y <= e (a lower bound negated)
+    G_w = np.empty((n_w, n))
+    e_w = np.empty(n_w)
+    for a in range(n_w):
+        i = active[a]
+        if i < 0 or i >= p:
+            return free, -1
+        sign = 1.0 if at_upper[a] else -1.0
+        bound = upper[i] if at_upper[a] else lower[i]
+        if not np.isfinite(bound):
+            return free, -1
+        sq = 0.0
+        for j in range(n):
+            sq += C_y[i, j] * C_y[i, j]
+        norm = np.sqrt(sq)
+        if not norm > 1e-12:
+            return free, -1
+        for j in range(n):
+            G_w[a, j] = sign * C_y[i, j] / norm
+        e_w[a] = sign * bound / norm
+    M = np.empty((n_w, n_w))
+    rhs = np.empty(n_w)
+    for a in range(n_w):
+        acc = 0.0
+        for j in range(n):
+            acc += G_w[a, j] * q[j]
+        rhs[a] = -acc - e_w[a]
+        for c in range(n_w):
+            acc = 0.0
+            for j in range(n):
+                acc += G_w[a, j] * G_w[c, j]
+            M[a, c] = acc
+    largest = 0.0
+    smallest = np.inf
+    for col in range(n_w):  # LU, partial pivoting
+        pivot = col
+        for a in range(col + 1, n_w):
+            if abs(M[a, col]) > abs(M[pivot, col]):
+                pivot = a
+        if pivot != col:
+            for c in range(n_w):
+                M[col, c], M[pivot, c] = M[pivot, c], M[col, c]
+            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        value = abs(M[col, col])
+        largest = max(largest, value)
+        smallest = min(smallest, value)
+        if value == 0.0:
+            return free, -1
+        for a in range(col + 1, n_w):
+            factor = M[a, col] / M[col, col]
+            for c in range(col, n_w):
+                M[a, c] -= factor * M[col, c]
+            rhs[a] -= factor * rhs[col]
+    if smallest < 1e-8 * largest:  # nearly dependent rows: not trusted
+        return free, -1
+    mu = np.empty(n_w)
+    for a in range(n_w - 1, -1, -1):
+        acc = rhs[a]
+        for c in range(a + 1, n_w):
+            acc -= M[a, c] * mu[c]
+        mu[a] = acc / M[a, a]
+    mu_min = np.inf
+    mu_max = 0.0
+    for a in range(n_w):
+        mu_min = min(mu_min, mu[a])
+        mu_max = max(mu_max, abs(mu[a]))
+    if not mu_min >= -MULTIPLIER_TOLERANCE * (1.0 + mu_max):
+        return free, -1
+    y = -q
+    for a in range(n_w):
+        for j in range(n):
+            y[j] -= G_w[a, j] * mu[a]
+    s = np.zeros(n)
+    for j in range(n):
+        acc = 0.0
+        for a in range(n):
+            acc += T[j, a] * y[a]
+        s[j] = acc
+    for i in range(p):  # every row: unit rows to ACTIVE_SET_TOLERANCE, and
+        # in the row's units to ROW_TOLERANCE (as _holds_tightly)
+        v = 0.0
+        sq = 0.0
+        for j in range(n):
+            v += C[i, j] * s[j]
+            sq += C_y[i, j] * C_y[i, j]
+        norm = max(np.sqrt(sq), 1e-300)
+        u, low = upper[i], lower[i]
+        if not v <= u + ROW_TOLERANCE + ROW_ROUNDING * abs(u):
+            return free, -1
+        if not v >= low - ROW_TOLERANCE - ROW_ROUNDING * abs(low):
+            return free, -1
+        if sq > 1e-24:
+            if not (v - u) / norm <= ACTIVE_SET_TOLERANCE * (1.0 + abs(u) / norm):
+                return free, -1
+            if not (low - v) / norm <= ACTIVE_SET_TOLERANCE * (1.0 + abs(low) / norm):
+                return free, -1
+    if p and n_null:  # _exact_on_active
+        s = polish(
+            C,
+            lower,
+            upper,
+            A,
+            b,
+            np.zeros(n),
+            s,
+            lam2 + QP_REGULARIZATION,
+            QP_REGULARIZATION * top2,
+        )[0]
     return s, 1

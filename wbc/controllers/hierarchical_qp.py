@@ -205,6 +205,21 @@ def _within_rows(
     return t * step
 
 
+def _active_rows(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows at a bound at s (as the polish finds them): indices, at the upper."""
+    value = C @ s
+    at_upper = value >= upper - 10.0 * (
+        ROW_TOLERANCE + ROW_ROUNDING * np.minimum(np.abs(upper), BIG)
+    )
+    at_lower = value <= lower + 10.0 * (
+        ROW_TOLERANCE + ROW_ROUNDING * np.minimum(np.abs(lower), BIG)
+    )
+    rows = np.flatnonzero(at_upper | at_lower).astype(np.int64)
+    return rows, at_upper[rows]
+
+
 def _holds_tightly(
     C: np.ndarray,
     lower: np.ndarray,
@@ -390,6 +405,9 @@ class HierarchicalQPController(QPController):
         super().__init__(*args, **kwargs)
         # per level: the z-frame of its last QP (aligns the next one to it)
         self._frames: dict[tuple[int, int, int], np.ndarray] = {}
+        # the first level's rows active at its last QP's optimum (by size and
+        # row count): their indices and whether at the upper bound
+        self._active0: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         # per level (index, size): the one-sided row count and the working set
         # of its last active-set solve
         self._working: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
@@ -520,7 +538,29 @@ class HierarchicalQPController(QPController):
         compiled = _hierarchy_kernel.AVAILABLE
         for index, level in enumerate(levels):
             basis = level.basis
-            if compiled and basis is not None:
+            if compiled and basis is None and m:
+                # the first level compiled, if its free step holds or the
+                # rows active at the last tick's optimum give this one
+                last0 = self._active0.get((level.A.shape[1], m))
+                if last0 is not None:
+                    step, code = _hierarchy_kernel.first_level_step(
+                        level.b,
+                        level.A,
+                        level.step_map,
+                        level.V,
+                        level.sigma2,
+                        level.null.shape[1],
+                        level.lam2,
+                        C,
+                        lower,
+                        upper,
+                        last0[0],
+                        last0[1],
+                    )
+                    if code >= 0:
+                        z = z + step
+                        continue
+            elif compiled and basis is not None:
                 # the whole level compiled, if its free step holds or its
                 # last working set still gives its optimum
                 last = self._working.get((index, basis.shape[1]))
@@ -584,6 +624,8 @@ class HierarchicalQPController(QPController):
                     )
                     step = np.zeros(A.shape[1])
                 step = _within_rows(C_level, lower_level, upper_level, step, index)
+                if index == 0 and m:
+                    self._active0[(A.shape[1], m)] = _active_rows(C, lower, upper, step)
             z = z + step if basis is None else z + basis @ step
         return z, failures
 
@@ -643,14 +685,12 @@ class HierarchicalQPController(QPController):
         backend_key = ("level", index, n)
         # the last active set first: its KKT point is the optimum in any
         # orthonormal frame of y. Only when it fails does the backend
-        # warm-start from the previous y: the frame is then aligned to the
-        # previous tick's (the frame of the stored y)
+        # warm-start, from its last solve's y: the frame is then aligned to
+        # that solve's (kept by _alignment)
         y: np.ndarray | None = self.backend.hot_start(
             P, q, C_y, lower_y, upper_y, backend_key
         )
-        if y is not None:
-            self._keep_frame(T, level.basis, index)
-        else:
+        if y is None:
             R = self._alignment(T, level.basis, index)
             T, q, C_y, y0 = T @ R, R.T @ q, C_y @ R, R.T @ y0
             try:
@@ -802,11 +842,6 @@ class HierarchicalQPController(QPController):
         before = float(e_s @ e_s + w * (d_s @ d_s))
         after = float(e_x @ e_x + w * (d_x @ d_x))
         return s_exact if after <= before + 1e-12 * (1.0 + before) else s
-
-    def _keep_frame(self, T: np.ndarray, basis: np.ndarray | None, index: int) -> None:
-        """Store the frame T (in z) as the one the backend's last y is in."""
-        frame = T if basis is None else basis @ T  # (nz, n) columns in z
-        self._frames[(index, T.shape[1], frame.shape[0])] = frame
 
     def _alignment(
         self, T: np.ndarray, basis: np.ndarray | None, index: int
