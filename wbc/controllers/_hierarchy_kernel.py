@@ -9,7 +9,8 @@ in one call: the rows active at s, an orthonormal basis of their kernel
 the last working set still gives the optimum (the KKT conditions); it says
 so by its code, else the numpy code solves the level. :func:`first_level_step`
 is the first level on the rows active at the last tick's optimum (their KKT
-point, checked).
+point, checked). :func:`level_factors` is a level's part of ``_prepare``
+(its SVD, damping, damped inverse and null space).
 
 The polish is some 40 numpy calls in the numpy code (0.5–1 µs each on these small
 arrays, ~45 µs on TIAGo) and a few µs here. Loops on small dense arrays; LAPACK
@@ -664,3 +665,68 @@ def first_level_step(
             QP_REGULARIZATION * top2,
         )[0]
     return s, 1
+
+
+@_compiled
+def level_factors(
+    A_z: np.ndarray,
+    basis: np.ndarray,
+    has_basis: bool,
+    damping: float,
+    singular_threshold: float,
+    extra_damping: float,
+) -> tuple[
+    np.ndarray, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]:  # pragma: no cover - compiled
+    r"""A level of ``_prepare``: A, lambda^2, step map, V, sigma^2, null, next basis.
+
+    :math:`A = A_z Z_{k-1}` (``basis``; A_z itself without one), its SVD
+    :math:`U\Sigma V^T`, the damping :math:`\lambda^2` of its smallest
+    singular value (``least_squares.adaptive_damping``) plus
+    ``extra_damping``, the damped minimum-norm inverse
+    :math:`V\,\mathrm{diag}(\sigma/(\sigma^2+\lambda^2))\,U^T` (singular
+    values below rounding dropped), :math:`\sigma^2` zero-padded to n_k,
+    the orthonormal basis of ker A (singular values below RANK_TOLERANCE
+    sigma_max) and :math:`Z_k = Z_{k-1}\,\mathrm{null}`. Needs m, n_k > 0.
+    """
+    if has_basis:
+        A = np.dot(A_z, basis)
+    else:
+        A = A_z.copy()
+    m, n = A.shape
+    U, sigma, Vt = np.linalg.svd(A, full_matrices=True)
+    k = sigma.shape[0]
+    top = sigma[0]
+    sigma_min = sigma[k - 1]
+    lam2 = 0.0
+    if damping > 0.0 and singular_threshold > 0.0 and sigma_min < singular_threshold:
+        ratio = sigma_min / singular_threshold
+        lam2 = damping * damping * (1.0 - ratio * ratio)
+    lam2 += extra_damping
+    tol = max(m, n) * 2.220446049250313e-16 * top
+    inv = np.zeros(k)
+    for a in range(k):
+        if sigma[a] > tol:
+            inv[a] = sigma[a] / (sigma[a] * sigma[a] + lam2)
+    step_map = np.zeros((n, m))
+    for j in range(n):
+        for i in range(m):
+            acc = 0.0
+            for a in range(k):
+                acc += Vt[a, j] * inv[a] * U[i, a]
+            step_map[j, i] = acc
+    sigma2 = np.zeros(n)
+    for a in range(k):
+        sigma2[a] = sigma[a] * sigma[a]
+    V = np.ascontiguousarray(Vt.T)
+    threshold = RANK_TOLERANCE * max(1.0, top)
+    rank = 0
+    for a in range(k):
+        if sigma[a] > threshold:
+            rank += 1
+    null = np.ascontiguousarray(V[:, rank:])
+    if has_basis:
+        next_basis = np.dot(basis, null)
+    else:
+        next_basis = null.copy()
+    return A, lam2, step_map, V, sigma2, null, next_basis

@@ -90,6 +90,7 @@ from wbc.exceptions import QPBackendError
 WIDENING = 3e-8
 _EPS = float(np.finfo(float).eps)
 _NO_ROWS = np.zeros(0, dtype=np.int64)  # no working set
+_NO_BASIS = np.zeros((0, 0))  # the identity, to the compiled level_factors
 
 
 def _svd(
@@ -453,6 +454,23 @@ class HierarchicalQPController(QPController):
             n_k = nz0 if basis is None else basis.shape[1]
             if n_k == 0:
                 break
+            extra = self.regularization if name == "minimum norm" else 0.0
+            if _hierarchy_kernel.AVAILABLE and A_z.shape[0]:  # the same, compiled
+                A, lam2, step_map, V, sigma2, null, next_basis = (
+                    _hierarchy_kernel.level_factors(
+                        A_z,
+                        _NO_BASIS if basis is None else basis,
+                        basis is not None,
+                        self.damping,
+                        self.singular_threshold,
+                        extra,
+                    )
+                )
+                levels.append(
+                    _Level(name, A_z, b, basis, A, lam2, step_map, V, sigma2, null)
+                )
+                basis = next_basis
+                continue
             A = A_z if basis is None else A_z @ basis
             U, sigma, Vt = _svd(A)
             k = sigma.shape[0]  # min(A.shape)
@@ -460,7 +478,7 @@ class HierarchicalQPController(QPController):
             top = values[0] if k else 0.0
             sigma_min = values[-1] if k else 1.0
             lam2 = adaptive_damping(sigma_min, self.damping, self.singular_threshold)
-            lam2 += self.regularization if name == "minimum norm" else 0.0
+            lam2 += extra
             # damped minimum-norm inverse (as damped_solve): V diag(inv) U^T
             tol = max(A.shape) * _EPS * top
             if k and sigma_min > tol:
