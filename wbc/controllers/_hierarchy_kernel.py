@@ -214,7 +214,6 @@ def level_step(
     C: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
-    row_norms: np.ndarray,
     guess: np.ndarray,
     guess_rows: int,
 ) -> tuple[np.ndarray, int]:  # pragma: no cover - compiled
@@ -258,10 +257,14 @@ def level_step(
     C_level = np.zeros((p, n))
     lower_level = np.empty(p)
     upper_level = np.empty(p)
+    row_sq = np.empty(p)  # |C_i|^2
     for i in range(p):
         value = 0.0
+        sq = 0.0
         for j in range(nz):
             value += C[i, j] * z[j]
+            sq += C[i, j] * C[i, j]
+        row_sq[i] = sq
         lower_level[i] = min(lower[i] - value, 0.0)
         upper_level[i] = max(upper[i] - value, 0.0)
         for a in range(n):
@@ -293,7 +296,7 @@ def level_step(
         sq = 0.0
         for a in range(n):
             sq += C_level[i, a] * C_level[i, a]
-        if sq <= (FIXED_ROW_TOLERANCE * row_norms[i]) ** 2:
+        if sq <= FIXED_ROW_TOLERANCE * FIXED_ROW_TOLERANCE * row_sq[i]:
             for a in range(n):
                 C_qp[i, a] = 0.0
             lower_qp[i] = -np.inf

@@ -450,7 +450,12 @@ class HierarchicalQPController(QPController):
         nz0 = f.nz
         basis: np.ndarray | None = None  # identity
         levels: list[_Level] = []
-        for name, A_z, b in self._level_rows(f):
+        rows = self._level_rows(f)
+        while basis is None or basis.shape[1]:
+            item = next(rows, None)  # (none after the level that leaves no freedom)
+            if item is None:
+                break
+            name, A_z, b = item
             n_k = nz0 if basis is None else basis.shape[1]
             if n_k == 0:
                 break
@@ -552,7 +557,7 @@ class HierarchicalQPController(QPController):
         z = np.zeros(problem.nz)  # accumulated in the coordinates of Z_0
         failures: list[str] = []
         m = C.shape[0]
-        row_norms = np.sqrt(np.einsum("ij,ij->i", C, C)) if m else np.zeros(0)
+        row_norms: np.ndarray | None = None  # |C_i|, when a level needs them
         compiled = _hierarchy_kernel.AVAILABLE
         for index, level in enumerate(levels):
             basis = level.basis
@@ -596,7 +601,6 @@ class HierarchicalQPController(QPController):
                     C,
                     lower,
                     upper,
-                    row_norms,
                     _NO_ROWS if last is None else last[1],
                     -1 if last is None else last[0],
                 )
@@ -625,6 +629,8 @@ class HierarchicalQPController(QPController):
             else:
                 C_qp = C_level
                 if index > 0:
+                    if row_norms is None:
+                        row_norms = np.sqrt(np.einsum("ij,ij->i", C, C))
                     C_qp, lower_qp, upper_qp = _free_rows(
                         C_level, lower_level, upper_level, row_norms
                     )
