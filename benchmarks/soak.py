@@ -10,7 +10,8 @@ a kinematic step of q̇ = S(q) u at velocity level, one semi-implicit Euler
 step of :func:`wbc.model.dynamics.forward_dynamics` at torque level.
 
 The constraints are a user's (``constraints_for``): motor velocity limits
-(at torque level at 90 % of the ratings, with castor pivot rows), joint
+(at torque level at 90 % of the ratings, with castor pivot rows and the
+wheel rates at the end of the tick), joint
 dampers braking within the acceleration limits and, at torque level, within
 half of what the torque ratings give (``torque_braking_deceleration``),
 torque limits, a mobility bound on (1,2) bases, the obstacle damper and the
@@ -328,10 +329,14 @@ def constraints_for(
         deceleration = np.minimum(deceleration, _torque_deceleration(robot))
     constraints: list[Constraint] = [
         # at torque level the castors' pivots too: a castor that turns into a
-        # fast pivot velocity spins past its rating faster than torques brake
+        # fast pivot velocity spins past its rating faster than torques brake;
+        # and the wheel rates at the end of the tick (car_panda, closed form:
+        # steering at its rated rate while the drive wheels sped up ended
+        # ticks 0.02 rad/s past the bound, and no torque took that back)
         MotorVelocityLimit(
             robot,
             pivot_rows=level == "torque",
+            end_of_tick=level == "torque",
             scale=TORQUE_LEVEL_RATE_SHARE if level == "torque" else 1.0,
         ),
         JointPositionLimit(robot, gain=DAMPER_GAIN, deceleration=deceleration),

@@ -112,12 +112,10 @@ def test_the_pivot_rows_are_the_pivot_speeds(trike):
         state = _random_state(robot, rng)
         state = RobotState(robot, state.q, rng.normal(size=robot.nu))
         b, b0 = limit.compute_bounds(state, DT), plain.compute_bounds(state, DT)
-        # the motor rows, the pivot rows, then the end-of-tick rows
-        assert b.C.shape == (b0.C.shape[0] + len(castors), robot.nu)
-        np.testing.assert_array_equal(b.C[:n], b0.C[:n])
-        np.testing.assert_array_equal(b.lower[:n], b0.lower[:n])
-        np.testing.assert_array_equal(b.upper[:n], b0.upper[:n])
-        np.testing.assert_array_equal(b.C[n + len(castors) :], b0.C[n:])
+        assert b.C.shape == (n + len(castors), robot.nu)
+        np.testing.assert_array_equal(b.C[:n], b0.C)
+        np.testing.assert_array_equal(b.lower[:n], b0.lower)
+        np.testing.assert_array_equal(b.upper[:n], b0.upper)
         pin.forwardKinematics(robot.model, data, state.q, state.v)
         for k, wheel in enumerate(castors):
             joint = robot.model.getJointId(wheel.steering_joint)

@@ -16,13 +16,13 @@ DT = 1e-3
 
 
 @pytest.mark.parametrize("name", ["pr2", "trike_panda"])
-def test_pivot_rows_leave_the_motor_scaling_unchanged(name):
-    """Rows after the n_motors motor rows: the same command, within the ratings.
+def test_pivot_rows_scale_the_task_term_too(name):
+    """Rows after the n_motors motor rows scale the task term (stage 1) too.
 
-    The closed form scales the task term by the motor rows (the first
-    n_motors of the bounds); pivot rows (driven castors) follow them and are
-    only reported. So the command equals the one without pivot rows, and its
-    motor rates keep the ratings.
+    Where the command without pivot rows keeps them, the command is the
+    same; where it breaks them, the task term slows down until they hold
+    (the joint clamps of stage 2 only touch arm joints, which the pivot rows
+    do not involve). Either way the motor rates keep the ratings.
     """
     robot = wbc.robots.load(name)
     rng = np.random.default_rng(3)
@@ -30,11 +30,14 @@ def test_pivot_rows_leave_the_motor_scaling_unchanged(name):
     ee = wbc.robots.PRESETS[name].end_effector
     plain = MotorVelocityLimit(robot)
     pivot = MotorVelocityLimit(robot, pivot_rows=True)
-    for _ in range(5):
+    n = robot.n_motors
+    same = scaled = 0
+    for _ in range(20):
         u = 0.3 * rng.normal(size=robot.nu)
         state = RobotState(robot, q0, u)
-        assert pivot.compute_bounds(state, DT).C.shape[0] > robot.n_motors
-        goal = state.frame_placement(ee).translation + rng.normal(size=3) * 0.2
+        bounds = pivot.compute_bounds(state, DT)
+        assert bounds.C.shape[0] > n
+        goal = state.frame_placement(ee).translation + rng.normal(size=3) * 0.5
         tasks = [
             FrameTask(robot, ee, goal, axes="position", gain=10.0),
             PostureTask(robot, robot.arm_positions(q0), weight=1e-2),
@@ -46,6 +49,16 @@ def test_pivot_rows_leave_the_motor_scaling_unchanged(name):
             )
             assert "braking" not in status.message, status.message
             commands.append(command.u)
-        np.testing.assert_allclose(commands[1], commands[0], rtol=0, atol=1e-12)
+        value = bounds.C[n:] @ commands[0]
+        if np.all((value <= bounds.upper[n:]) & (value >= bounds.lower[n:])):
+            np.testing.assert_allclose(commands[1], commands[0], rtol=0, atol=1e-12)
+            same += 1
+        else:
+            value = bounds.C[n:] @ commands[1]
+            assert np.all(value <= bounds.upper[n:] + 1e-9)
+            assert np.all(value >= bounds.lower[n:] - 1e-9)
+            scaled += 1
         rates = state.motor_rate_map @ commands[1]
         assert np.all(np.abs(rates) <= pivot.rate_max + 1e-9)
+    # PR2's pivot rows (its castor spin ratings are high) bind in none of these
+    assert same > 0 and (scaled > 0 or name == "pr2"), (same, scaled)

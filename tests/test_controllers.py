@@ -186,8 +186,9 @@ def test_closed_form_alpha_s_keeps_limits_when_the_task_term_does(robot, rng):
             kept += 1
             scaled += status.alpha_s < 5.0
             free, _ = unscaled.compute_command(state, [task, potential], [], DT)
-            violated_without += np.any(np.abs(M @ free.u) > limit.rate_max)
-        elif np.any(np.abs(M @ command.u) > limit.rate_max + 1e-7):
+            n = robot.n_motors  # the motor rows (end-of-tick rows follow them)
+            violated_without += np.any(np.abs(M[:n] @ free.u) > limit.rate_max)
+        elif np.any(np.abs(M[: robot.n_motors] @ command.u) > limit.rate_max + 1e-7):
             assert not status.ok and "motor_velocity_limit" in status.message
     assert kept > 30 and scaled > 5 and violated_without > 5
 

@@ -70,7 +70,7 @@ def test_end_of_tick_rows_are_exact_to_first_order_in_the_change_of_u(
     happens to be small, theirs is second order too).
     """
     robot = wbc.robots.load(preset)
-    limit = MotorVelocityLimit(robot)
+    limit = MotorVelocityLimit(robot, end_of_tick=True)
     n, moving = robot.n_motors, limit._moving
     assert moving.size > 0
     rng = np.random.default_rng(11)
@@ -115,7 +115,7 @@ def test_a_command_on_the_rows_ends_the_tick_within_the_ratings(preset: str) -> 
     drift at the current u, let such commands end further past them.
     """
     robot = wbc.robots.load(preset)
-    limit = MotorVelocityLimit(robot)
+    limit = MotorVelocityLimit(robot, end_of_tick=True)
     n, moving = robot.n_motors, limit._moving
     c = limit.rate_max[moving]
     rng = np.random.default_rng(7)

@@ -11,10 +11,10 @@ command a motor beyond its rating.
 
 With ``pivot_rows=True`` the bounds also hold the pivot of every driven
 castor to :math:`r c_{max}` (see :meth:`MotorVelocityLimit.compute_bounds`):
-one row per castor after the n_motors motor rows. On a steered base the
-wheel-spin and castor motors also get their rates at the end of the tick,
-to first order in the change of u (after the pivot rows). Readers of the
-motor rows take the first n_motors rows.
+one row per castor after the n_motors motor rows. With ``end_of_tick=True``
+on a steered base the wheel-spin and castor motors also get their rates at
+the end of the tick, to first order in the change of u (after the pivot
+rows). Readers of the motor rows take the first n_motors rows.
 """
 
 from __future__ import annotations
@@ -46,6 +46,15 @@ class MotorVelocityLimit(Constraint):
             to what its spin motor can follow once the castor has turned
             (rows n_motors onwards; readers of the motor rows take the first
             n_motors).
+        end_of_tick: On a steered base, add a row per wheel-spin and castor
+            motor that holds its rate at the end of the tick to first order
+            in the change of u (after the pivot rows; see
+            :meth:`_end_of_tick_rows`). Recommended at torque level, where a
+            rate past its rating may take more than one tick to bring back;
+            off by default: the rows are nearly parallel to the motor rows,
+            which makes the QPs' active sets degenerate (more solver
+            fallbacks in the tests), and at velocity level the tightened
+            motor rows suffice.
 
     Raises:
         ConstraintDefinitionError: for bad limits or scale.
@@ -60,6 +69,7 @@ class MotorVelocityLimit(Constraint):
         priority: int = 0,
         relaxable: bool = False,
         pivot_rows: bool = False,
+        end_of_tick: bool = False,
     ) -> None:
         super().__init__(name, priority, relaxable=relaxable)
         self.rate_max = motor_limits(  # (n_motors,) [rad/s]
@@ -92,7 +102,9 @@ class MotorVelocityLimit(Constraint):
         # castor swivels (their end-of-tick rows, see compute_bounds)
         moving_v = np.concatenate([robot.idx_v_spin, robot._steer_oc_v])
         moving = np.flatnonzero(np.isin(robot.motor_v_index, moving_v))
-        self._moving = moving if robot.platform.n_steered > 0 else moving[:0]
+        self.end_of_tick = bool(end_of_tick)
+        steered = robot.platform.n_steered > 0 and self.end_of_tick
+        self._moving = moving if steered else moving[:0]
         self._moving_v = robot.motor_v_index[self._moving]
         self._moving_rate = self.rate_max[self._moving]
 

@@ -130,6 +130,11 @@ from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
 from wbc.constraints.motor_torque_limit import MotorTorqueLimit
 from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
+
+try:  # the compiled velocity tick (numba, a dependency; optional here)
+    from wbc.controllers import _closed_form_kernel as kernel
+except ImportError:  # pragma: no cover - the numpy path runs
+    kernel = None  # type: ignore[assignment]
 from wbc.controllers._joint_box import OneJointRows, one_joint_rows, single_joint_box
 from wbc.controllers.command import Command, Level, Status
 from wbc.controllers.controller import Controller, torque_weight_of
@@ -170,6 +175,20 @@ def redundancy_scaling(
         return float(alpha_s_max)
     ratios = (c_max[moving] * np.sign(c_red[moving]) - c_op[moving]) / c_red[moving]
     return min(max(float(ratios.min()), 0.0), float(alpha_s_max))
+
+
+def _ratio(
+    start: np.ndarray, slope: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> float:
+    r"""The largest :math:`t \ge 0` with :math:`l \le s + t\,d \le h` row by row.
+
+    Rows already outside that move further out give 0 (as
+    :func:`redundancy_scaling`); ``inf`` if no row limits t.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(slope > 0.0, (upper - start) / slope, (lower - start) / slope)
+    t = t[(np.abs(slope) > 1e-15) & np.isfinite(t)]
+    return max(float(t.min()), 0.0) if t.size else math.inf
 
 
 def _metric(metric: str | npt.ArrayLike, nu: int) -> str | np.ndarray:
@@ -586,6 +605,72 @@ def _residuals(
     return residuals
 
 
+class _VelocityPlan:
+    """What the compiled velocity tick needs for one task and constraint list.
+
+    Made when the list changes (same objects: same plan), with the buffers
+    the kernel writes in place.
+    """
+
+    __slots__ = (
+        "key",
+        "rows",
+        "B",
+        "z",
+        "u",
+        "out",
+        "gram",
+        "factor",
+        "joint",
+        "motor",
+        "n_motors",
+        "boxes",
+    )
+
+    def __init__(
+        self,
+        key: tuple[tuple[int, ...], tuple[int, ...]],
+        rows: list[tuple[Task, int, int]],
+        nu: int,
+        joint: int,
+        motor: int,
+        n_motors: int,
+    ) -> None:
+        self.key = key
+        self.rows = rows  # (task, first row, end row) in B
+        k = rows[-1][2] if rows else 0
+        self.B, self.z = np.zeros((k, nu)), np.zeros(k)
+        self.u, self.out = np.zeros(nu), np.zeros(4)
+        m = min(k, nu)
+        self.gram, self.factor = np.zeros((m, m)), np.zeros((m, m))
+        self.joint, self.motor = joint, motor  # their index in constraints, or -1
+        self.n_motors = n_motors
+        # id of a OneJointRows -> (it, rows, columns as int64, entries)
+        self.boxes: dict[
+            int, tuple[OneJointRows, np.ndarray, np.ndarray, np.ndarray]
+        ] = {}
+
+    def box(self, one: OneJointRows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows, columns (int64) and entries of one-joint rows, made once."""
+        found = self.boxes.get(id(one))
+        if found is None or found[0] is not one:
+            if len(self.boxes) > 8:
+                self.boxes.clear()
+            found = (
+                one,
+                one.rows.astype(np.int64),
+                one.columns.astype(np.int64),
+                np.ascontiguousarray(one.entries, dtype=float),
+            )
+            self.boxes[id(one)] = found
+        return found[1], found[2], found[3]
+
+
+_NO_ROWS = np.zeros(0, dtype=np.int64)
+_NO_VALUES = np.zeros(0)
+_NO_MATRIX = np.zeros((0, 0))
+
+
 class ClosedFormController(Controller):
     r"""Weighted damped pseudo-inverse, null-space gradient descent and α_s.
 
@@ -642,6 +727,12 @@ class ClosedFormController(Controller):
             int, tuple[OneJointRows, slice | np.ndarray, slice | np.ndarray]
         ] = {}  # their rows and columns, as slices where they are ranges
         self._qp: QPBackend | None = None  # stage 2 at torque level
+        self._plan: _VelocityPlan | None = None  # the compiled velocity tick's
+        self._fast = (
+            kernel is not None
+            and self.scale_task_term
+            and (metric is None or (isinstance(metric, str) and metric == "identity"))
+        )
         # (ids of the task weights, the weights, sqrt stacked, as column, all 1)
         self._weight_cache: (
             tuple[tuple[int, ...], tuple[np.ndarray, ...], np.ndarray, np.ndarray, bool]
@@ -703,6 +794,10 @@ class ClosedFormController(Controller):
         constraints: list[Constraint],
         dt: float,
     ) -> tuple[Command, Status]:
+        if self._fast and self.level == "velocity":
+            compiled = self._velocity_tick(state, tasks, constraints, dt)
+            if compiled is not None:
+                return compiled
         robot = state.robot
         nu = robot.nu
         level = self.level
@@ -918,6 +1013,173 @@ class ClosedFormController(Controller):
         )
         return command, status
 
+    # ------------------------------------------------------------ fast path
+    def _velocity_plan(
+        self, state: RobotState, tasks: list[Task], constraints: list[Constraint]
+    ) -> _VelocityPlan | None:
+        """The plan of the compiled tick, or None where it does not apply.
+
+        It applies at velocity level with the identity metric and the task
+        term scaled, without potentials, with at most one joint damper and
+        one motor velocity limit (others are only checked for the status).
+        """
+        key = (tuple(map(id, tasks)), tuple(map(id, constraints)))
+        plan = self._plan
+        if plan is not None and plan.key == key:
+            return plan
+        if any(isinstance(t, Potential) for t in tasks):
+            return None
+        rows, start = [], 0
+        for task in tasks:
+            k = int(np.shape(task.compute_jacobian(state))[0])
+            rows.append((task, start, start + k))
+            start += k
+        kinds = [_kind(c) for c in constraints]
+        if kinds.count(_JOINT) > 1 or kinds.count(_MOTOR_VELOCITY) > 1:
+            return None
+        joint = kinds.index(_JOINT) if _JOINT in kinds else -1
+        motor = kinds.index(_MOTOR_VELOCITY) if _MOTOR_VELOCITY in kinds else -1
+        robot = state.robot
+        plan = _VelocityPlan(key, rows, robot.nu, joint, motor, robot.n_motors)
+        self._plan = plan
+        return plan
+
+    def _velocity_tick(
+        self,
+        state: RobotState,
+        tasks: list[Task],
+        constraints: list[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status] | None:
+        r"""The velocity-level tick by :func:`~._closed_form_kernel.velocity_tick`.
+
+        The same command and status as the reference path (the rest of
+        :meth:`_compute`), tested against it; None when the kernel does not
+        apply (the reference path then runs).
+        """
+        plan = self._velocity_plan(state, tasks, constraints)
+        if plan is None:
+            return None
+        B, z = plan.B, plan.z
+        named: list[tuple[Task, np.ndarray, np.ndarray]] = []
+        weights = []
+        for task, first, end in plan.rows:
+            J = task.compute_jacobian(state)
+            b = task.compute_desired_velocity(state)
+            if J.shape[0] != end - first:
+                self._plan = None
+                return None
+            B[first:end] = J
+            z[first:end] = b
+            named.append((task, J, b))
+            weights.append(task.weight)
+        root, _, _ = self._sqrt_weights(weights)
+        blocks: list[tuple[Constraint, Bounds]] = []
+        joint_bounds = motor_bounds = None
+        for index, constraint in enumerate(constraints):
+            bounds = constraint.compute_bounds(state, dt)
+            if bounds is None or bounds.C.shape[0] == 0:
+                continue
+            if bounds.variable == "torque":
+                continue
+            if index == plan.joint:
+                joint_bounds = bounds
+            elif index == plan.motor:
+                motor_bounds = bounds
+            blocks.append((constraint, bounds))
+        j_rows = j_columns = m_rows = m_columns = _NO_ROWS
+        j_entries = j_lower = j_upper = m_entries = _NO_VALUES
+        if joint_bounds is not None:
+            if joint_bounds.variable != "u":
+                return None
+            one = one_joint_rows(joint_bounds.C, self._structure)
+            if not one.every_row:
+                return None
+            j_rows, j_columns, j_entries = plan.box(one)
+            j_lower, j_upper = joint_bounds.lower, joint_bounds.upper
+        C_motor, rating, m_lower, m_upper, n_m = (
+            _NO_MATRIX,
+            _NO_VALUES,
+            _NO_VALUES,
+            _NO_VALUES,
+            0,
+        )
+        if motor_bounds is not None:
+            if motor_bounds.variable != "u":
+                return None
+            one = one_joint_rows(motor_bounds.C, self._structure)
+            m_rows, m_columns, m_entries = plan.box(one)
+            C_motor = motor_bounds.C
+            motor = constraints[plan.motor]
+            assert isinstance(motor, MotorVelocityLimit)
+            rating, n_m = motor.rate_max, plan.n_motors
+            m_lower, m_upper = motor_bounds.lower, motor_bounds.upper
+        u, out = plan.u, plan.out
+        out[0] = self.alpha_s_max
+        code = kernel.NOT_FINITE
+        try:
+            code = kernel.velocity_tick(
+                B,
+                z,
+                root,
+                self.damping,
+                self.singular_threshold,
+                C_motor,
+                rating,
+                m_lower,
+                m_upper,
+                n_m,
+                j_rows,
+                j_columns,
+                j_entries,
+                j_lower,
+                j_upper,
+                m_rows,
+                m_columns,
+                m_entries,
+                u,
+                out,
+                plan.gram,
+                plan.factor,
+            )
+        except (TypeError, ValueError):  # arrays numba does not take: reference
+            pass
+        if code != kernel.SOLVED:
+            return None
+        u_new = u.copy()
+        command = Command(u=u_new, level="velocity")
+        # the status, as the reference path words it
+        broken: list[str] = []
+        active: list[str] = []
+        worst: dict[str, float] = {}
+        for constraint, bounds in blocks:
+            if bounds is joint_bounds:
+                excess = float(out[1])
+            elif bounds is motor_bounds:
+                excess = float(out[2])
+            else:
+                C, lower, upper, var = bounds
+                value = C.dot(u_new) if var == "u" else C @ ((u_new - state.u) / dt)
+                excess = float(np.maximum(value - upper, lower - value).max())
+            name = constraint.name
+            if name not in worst or excess > worst[name]:
+                worst[name] = excess
+        for name, excess in worst.items():
+            if excess > -VIOLATION_TOLERANCE:
+                active.append(name)
+            if excess > VIOLATION_TOLERANCE:
+                broken.append(f"closed form violates {name!r} by {excess:.3g}")
+        if joint_bounds is not None and out[3] > 0.0:
+            broken += _joints_past_their_limits(blocks, dt, worst)
+        rows = [(t.name, J, b) for t, J, b in named]
+        return command, Status(
+            ok=not broken,
+            message="; ".join(broken),
+            alpha_s=float(out[0]),
+            active_constraints=tuple(active),
+            task_residuals=lambda: _residuals(rows, u_new),
+        )
+
     # ------------------------------------------------------------ limits
     def _torque_rows(
         self,
@@ -1033,14 +1295,48 @@ class ClosedFormController(Controller):
             np.maximum(ratio, 1e-300, out=ratio)
             np.divide(c_max, ratio, out=ratio)
             fit = float(ratio.min())
+            extra = self._extra_motor_rows(state, blocks)
+            if extra is not None:  # rows after the motor rows, from rest
+                fit = min(
+                    fit, _ratio(np.zeros(extra[1].shape), extra[0] @ c_op, *extra[1:])
+                )
             if fit < 1.0:  # eq. 27 fails: the task term slows down, no redundancy
                 u, alpha = fit * c_op, 0.0
             elif c_red is None:
                 u = c_op
             else:
                 alpha = redundancy_scaling(M_c_op, M @ c_red, c_max, alpha)
+                if extra is not None:
+                    E = extra[0]
+                    alpha = min(alpha, _ratio(E @ c_op, E @ c_red, *extra[1:]))
                 u = c_op + alpha * c_red
         return self._clamp_arm(blocks, c_op.shape[0], u), alpha
+
+    @staticmethod
+    def _extra_motor_rows(
+        state: RobotState, blocks: list[tuple[Constraint, Bounds]]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Rows of the MotorVelocityLimits after their n_motors motor rows.
+
+        The end-of-tick rows of a steered base and the castors' pivot rows
+        (see :meth:`MotorVelocityLimit.compute_bounds`): ``(C, lower, upper)``
+        stacked, or None.
+        """
+        n = state.robot.n_motors
+        found = [
+            (b.C[n:], b.lower[n:], b.upper[n:])
+            for c, b in blocks
+            if _kind(c) == _MOTOR_VELOCITY and b.C.shape[0] > n
+        ]
+        if not found:
+            return None
+        if len(found) == 1:
+            return found[0]
+        return (
+            np.vstack([f[0] for f in found]),
+            np.concatenate([f[1] for f in found]),
+            np.concatenate([f[2] for f in found]),
+        )
 
     def _box_index(
         self, one: OneJointRows

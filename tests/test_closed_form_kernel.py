@@ -1,0 +1,211 @@
+"""The closed form's compiled velocity tick against its reference path.
+
+The reference is the numpy path of ``ClosedFormController._compute`` (the
+paper's eq. 18 with the limits' stages, itself tested against independent
+truths in test_controllers*.py and test_closed_form_limits.py). Both get the
+same states, from the soak's random missions: reachable and unreachable
+targets, random weights and gains, joints at and past their limits,
+obstacles, acceleration limits, mode switches, singular arms.
+"""
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import wbc.robots
+from wbc.controllers import ClosedFormController
+from wbc.controllers import _closed_form_kernel as kernel
+from wbc.model import RobotState
+from wbc.robots.presets import PRESETS, home_configuration
+from wbc.simulation.integrators import kinematic_step
+from wbc.tasks import PostureTask
+from wbc.tasks.potential import Potential
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
+DT = 0.01
+
+
+def _soak():
+    spec = importlib.util.spec_from_file_location("soak", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["soak"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _with_arm(robot, q: np.ndarray, arm: np.ndarray) -> np.ndarray:
+    """q with the arm joints at ``arm`` (continuous joints as cos, sin)."""
+    q = q.copy()
+    for value, joint in zip(arm, robot.arm_joint_ids, strict=True):
+        i, nq = robot.model.joints[joint].idx_q, robot.model.joints[joint].nq
+        if nq == 1:
+            q[i] = value
+        else:
+            q[i], q[i + 1] = math.cos(value), math.sin(value)
+    return q
+
+
+def _reference() -> ClosedFormController:
+    controller = ClosedFormController(level="velocity")
+    controller._fast = False  # the numpy path of _compute
+    return controller
+
+
+def _same(fast, reference) -> None:
+    (c1, s1), (c2, s2) = fast, reference
+    scale = 1.0 + float(np.abs(c2.u).max())
+    np.testing.assert_allclose(c1.u, c2.u, rtol=0.0, atol=1e-9 * scale)
+    assert (s1.ok, s1.active_constraints) == (s2.ok, s2.active_constraints)
+    assert s1.message.split(" by ")[0] == s2.message.split(" by ")[0]
+    assert s1.alpha_s == pytest.approx(s2.alpha_s, abs=1e-9)
+    r1, r2 = s1.task_residuals, s2.task_residuals
+    assert r1.keys() == r2.keys()
+    for name in r1:
+        assert r1[name] == pytest.approx(r2[name], rel=1e-7, abs=1e-9)
+
+
+@pytest.mark.parametrize("preset", wbc.robots.names())
+def test_the_compiled_tick_gives_the_reference_command_and_status(
+    preset: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """800 ticks of a random mission: same command (1e-9) and same status.
+
+    The kernel must run on the ticks without potentials, and ticks with the
+    task term scaled must occur.
+    """
+    soak = _soak()
+    robot = wbc.robots.load(preset)
+    rng = np.random.default_rng(3)
+    mission = soak.RandomMission(robot, PRESETS[preset].end_effector, rng)
+    fast, reference = ClosedFormController(level="velocity"), _reference()
+    calls = {"kernel": 0, "scaled": 0}
+    compiled = kernel.velocity_tick
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        code = compiled(*args)
+        calls["kernel"] += code == kernel.SOLVED
+        out = args[-3]
+        calls["scaled"] += out[0] == 0.0
+        return code
+
+    monkeypatch.setattr(kernel, "velocity_tick", counted)
+    q, u = home_configuration(robot, preset), np.zeros(robot.nu)
+    lower, upper = robot.arm_position_limits
+    beyond = np.where(np.isfinite(upper), upper + 0.5, robot.arm_positions(q) + 1.0)
+    constraints, tasks = [], []
+    for tick in range(800):
+        state = RobotState(robot, q, u)
+        if tick % 100 == 0:
+            mission.switch(state)
+            constraints = soak.constraints_for(
+                robot, "velocity", mission.obstacle, PRESETS[preset].end_effector
+            )
+            tasks = list(mission.tasks)
+            mode = tick // 100
+            if mode % 2 == 0:  # no potentials: the kernel's ticks
+                tasks = [t for t in tasks if not isinstance(t, Potential)]
+            if mode % 4 == 0:  # the arm driven past its limits: clamped
+                tasks = [PostureTask(robot, beyond, gain=10.0)]
+        a = fast.compute_command(state, tasks, constraints, DT)
+        b = reference.compute_command(state, tasks, constraints, DT)
+        _same(a, b)
+        u = a[0].u
+        q = kinematic_step(robot, q, u, DT)
+    assert calls["kernel"] >= 350, calls
+    assert calls["scaled"] > 0, calls
+
+
+@pytest.mark.parametrize("preset", ("tiago", "pr2", "car_panda"))
+def test_joints_at_their_limits_are_clamped_alike(
+    preset: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every arm joint 1e-3 from a limit, driven past it: the dampers bind."""
+    robot = wbc.robots.load(preset)
+    soak = _soak()
+    frame = PRESETS[preset].end_effector
+    rng = np.random.default_rng(5)
+    lower, upper = robot.arm_position_limits
+    limited = np.isfinite(lower) & np.isfinite(upper)
+    clamped = []
+    compiled = kernel.velocity_tick
+
+    def spy(*args):  # type: ignore[no-untyped-def]
+        code = compiled(*args)
+        clamped.append(args[-3][1] > -1e-9)  # a joint row at its bound
+        return code
+
+    monkeypatch.setattr(kernel, "velocity_tick", spy)
+    q0 = home_configuration(robot, preset)
+    for _ in range(10):
+        side = rng.random(robot.n_arm) < 0.5
+        arm = np.where(side, upper - 1e-3, lower + 1e-3)
+        arm = np.where(limited, arm, robot.arm_positions(q0))
+        q = _with_arm(robot, q0, arm)
+        u = 0.2 * rng.normal(size=robot.nu)
+        state = RobotState(robot, q, u)
+        beyond = np.where(side, upper + 0.5, lower - 0.5)
+        beyond = np.where(limited, beyond, arm)
+        tasks = [PostureTask(robot, beyond, gain=10.0)]
+        constraints = soak.constraints_for(robot, "velocity", None, frame)
+        _same(
+            ClosedFormController(level="velocity").compute_command(
+                state, tasks, constraints, DT
+            ),
+            _reference().compute_command(state, tasks, constraints, DT),
+        )
+    assert sum(clamped) >= 8, clamped
+
+
+def test_a_singular_arm_takes_the_damped_branch_in_both(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A stretched arm (σ_min → 0): λ² > 0 in the kernel, the same command."""
+    from wbc.tasks import FrameTask
+
+    robot = wbc.robots.load("tiago")
+    q = home_configuration(robot, "tiago")
+    arm = robot.arm_positions(q).copy()
+    arm[1:] = 0.0  # torso up, every arm joint at zero: the arm stretched
+    q = _with_arm(robot, q, arm)
+    state = RobotState(robot, q, np.zeros(robot.nu))
+    frame = PRESETS["tiago"].end_effector
+    far = state.frame_placement(frame).translation + np.array([2.0, 0.0, 0.5])
+    tasks = [FrameTask(robot, frame, far, axes="position", gain=5.0)]
+    gram_lowest = []
+    compiled = kernel.velocity_tick
+
+    def spy(*args):  # type: ignore[no-untyped-def]
+        code = compiled(*args)
+        gram_lowest.append(float(np.linalg.eigvalsh(args[-2])[0]))
+        return code
+
+    monkeypatch.setattr(kernel, "velocity_tick", spy)
+    fast, reference = ClosedFormController(level="velocity"), _reference()
+    _same(
+        fast.compute_command(state, tasks, [], DT),
+        reference.compute_command(state, tasks, [], DT),
+    )
+    assert gram_lowest, "the kernel did not run"
+
+
+def test_potentials_take_the_reference_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The kernel has no null-space stage: a potential in the set skips it."""
+    from wbc.tasks import JointLimitPotential
+
+    robot = wbc.robots.load("tiago")
+    q = home_configuration(robot, "tiago")
+    state = RobotState(robot, q, np.zeros(robot.nu))
+    tasks = [
+        PostureTask(robot, robot.arm_positions(q) + 0.1, gain=1.0),
+        JointLimitPotential(robot, gain=1.0),
+    ]
+    ran = []
+    monkeypatch.setattr(kernel, "velocity_tick", lambda *a: ran.append(1) or 0)
+    command, status = ClosedFormController(level="velocity").compute_command(
+        state, tasks, [], DT
+    )
+    assert not ran and status.ok and math.isfinite(float(command.u.sum()))
