@@ -645,25 +645,33 @@ class _VelocityPlan:
         self.gram, self.factor = np.zeros((m, m)), np.zeros((m, m))
         self.joint, self.motor = joint, motor  # their index in constraints, or -1
         self.n_motors = n_motors
-        # id of a OneJointRows -> (it, rows, columns as int64, entries)
+        # id of a bounds matrix -> (it, rows, columns as int64, entries, all)
         self.boxes: dict[
-            int, tuple[OneJointRows, np.ndarray, np.ndarray, np.ndarray]
+            int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]
         ] = {}
 
-    def box(self, one: OneJointRows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Rows, columns (int64) and entries of one-joint rows, made once."""
-        found = self.boxes.get(id(one))
-        if found is None or found[0] is not one:
-            if len(self.boxes) > 8:
-                self.boxes.clear()
-            found = (
-                one,
-                one.rows.astype(np.int64),
-                one.columns.astype(np.int64),
-                np.ascontiguousarray(one.entries, dtype=float),
-            )
-            self.boxes[id(one)] = found
-        return found[1], found[2], found[3]
+    def box(
+        self, C: np.ndarray, cache: dict[int, OneJointRows]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Rows, columns (int64), entries of C's one-joint rows, every row one?
+
+        Made once per read-only C (a writeable one, new each tick, each time).
+        """
+        found = self.boxes.get(id(C))
+        if found is not None and found[0] is C and not C.flags.writeable:
+            return found[1], found[2], found[3], found[4]
+        one = one_joint_rows(C, cache)
+        if len(self.boxes) > 8:
+            self.boxes.clear()
+        found = (
+            C,
+            one.rows.astype(np.int64),
+            one.columns.astype(np.int64),
+            np.ascontiguousarray(one.entries, dtype=float),
+            one.every_row,
+        )
+        self.boxes[id(C)] = found
+        return found[1], found[2], found[3], found[4]
 
 
 _NO_ROWS = np.zeros(0, dtype=np.int64)
@@ -1092,10 +1100,11 @@ class ClosedFormController(Controller):
         if joint_bounds is not None:
             if joint_bounds.variable != "u":
                 return None
-            one = one_joint_rows(joint_bounds.C, self._structure)
-            if not one.every_row:
+            j_rows, j_columns, j_entries, every = plan.box(
+                joint_bounds.C, self._structure
+            )
+            if not every:
                 return None
-            j_rows, j_columns, j_entries = plan.box(one)
             j_lower, j_upper = joint_bounds.lower, joint_bounds.upper
         C_motor, rating, m_lower, m_upper, n_m = (
             _NO_MATRIX,
@@ -1107,8 +1116,7 @@ class ClosedFormController(Controller):
         if motor_bounds is not None:
             if motor_bounds.variable != "u":
                 return None
-            one = one_joint_rows(motor_bounds.C, self._structure)
-            m_rows, m_columns, m_entries = plan.box(one)
+            m_rows, m_columns, m_entries, _ = plan.box(motor_bounds.C, self._structure)
             C_motor = motor_bounds.C
             motor = constraints[plan.motor]
             assert isinstance(motor, MotorVelocityLimit)
