@@ -35,7 +35,7 @@ from wbc.model import RobotState
 from wbc.robots.presets import home_configuration
 from wbc.tasks import FrameTask, PostureTask
 
-TOL = 1e-6  # [relative to max(1, |command|)] agreement with the reference
+TOL = 1e-8  # [relative to max(1, |command|)] agreement with the reference (seen: 2e-10)
 
 
 def close(a, b, tol=TOL):

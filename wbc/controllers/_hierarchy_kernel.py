@@ -37,6 +37,9 @@ BIG = 1e300  # cap of |bound| in tolerances (inf - inf would be NaN)
 LEVEL_REGULARIZATION = 0.0  # [relative to sigma_max^2] pull of a level's QP to c
 NULL_REGULARIZATION = 1e-7  # [relative to sigma_max^2] pull to c in ker A of a level
 FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed above
+# a compiled first level's KKT point may exceed a row by this fraction of
+# (1 + |bound| + sum_j |C_ij s_j|): rounding only
+STRICT_TOLERANCE = 1e-12
 
 try:
     from numba import njit
@@ -637,24 +640,20 @@ def first_level_step(
         for a in range(n):
             acc += T[j, a] * y[a]
         s[j] = acc
-    for i in range(p):  # every row: unit rows to ACTIVE_SET_TOLERANCE, and
-        # in the row's units to ROW_TOLERANCE (as _holds_tightly)
+    # every row held: the rows of the set are at their bounds (to rounding),
+    # any other row must hold to rounding too (one that exceeds even slightly
+    # is entering the active set: the numpy code then solves the level)
+    for i in range(p):
         v = 0.0
-        sq = 0.0
+        scale = 0.0
         for j in range(n):
             v += C[i, j] * s[j]
-            sq += C_y[i, j] * C_y[i, j]
-        norm = max(np.sqrt(sq), 1e-300)
+            scale += abs(C[i, j] * s[j])
         u, low = upper[i], lower[i]
-        if not v <= u + ROW_TOLERANCE + ROW_ROUNDING * abs(u):
+        if not v <= u + STRICT_TOLERANCE * (1.0 + abs(u) + scale):
             return free, -1
-        if not v >= low - ROW_TOLERANCE - ROW_ROUNDING * abs(low):
+        if not v >= low - STRICT_TOLERANCE * (1.0 + abs(low) + scale):
             return free, -1
-        if sq > 1e-24:
-            if not (v - u) / norm <= ACTIVE_SET_TOLERANCE * (1.0 + abs(u) / norm):
-                return free, -1
-            if not (low - v) / norm <= ACTIVE_SET_TOLERANCE * (1.0 + abs(low) / norm):
-                return free, -1
     if p and n_null:  # _exact_on_active
         s = polish(
             C,
