@@ -14,6 +14,7 @@ tick against the number of tasks and against the robot's size.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import os
 import platform
@@ -417,31 +418,54 @@ def main() -> None:
         default="wall",
         help="wall time (default) or the thread's CPU time (a shared machine)",
     )
+    parser.add_argument(
+        "--only",
+        default="",
+        help="comma-separated shell patterns (fnmatch): run only the rows whose "
+        "label matches one, e.g. 'tiago weighted_qp velocity', 'tiago weighted_qp "
+        "*', '*floor*', '*pink*'; the model rows (kinematics floor) always run",
+    )
     args = parser.parse_args()
     global CLOCK
     CLOCK = args.clock
     info = machine()
     info["clock"] = args.clock
     names = args.robots.split(",")
+    only = [part for part in args.only.split(",") if part]
+
+    def wanted(label: str) -> bool:
+        return not only or any(fnmatch.fnmatchcase(label, part) for part in only)
+
     rows = model_rows(names, args.ticks)
     for name in names:
         for level in ("velocity", "torque"):
             for kind in ("closed_form", "weighted_qp", "hqp2", "hqp3"):
-                rows.append(controller_row(name, kind, level, args.ticks))
-    for n_tasks in (1, 2, 5, 10, 20):
+                if wanted(f"{name} {kind} {level}"):
+                    rows.append(controller_row(name, kind, level, args.ticks))
+    for n_tasks in (1, 2, 5, 10, 20):  # 2: the main row again (scaling series)
+        if wanted(f"tiago weighted_qp velocity ({n_tasks} tasks)"):
+            rows.append(
+                controller_row("tiago", "weighted_qp", "velocity", args.ticks, n_tasks)
+            )
+    if wanted("tiago weighted_qp velocity (daqp)"):
         rows.append(
-            controller_row("tiago", "weighted_qp", "velocity", args.ticks, n_tasks)
+            controller_row(
+                "tiago", "weighted_qp", "velocity", args.ticks, solver="daqp"
+            )
         )
-    rows.append(
-        controller_row("tiago", "weighted_qp", "velocity", args.ticks, solver="daqp")
-    )
     for level in ("velocity", "torque"):
-        rows.append(
-            controller_row("tiago", "weighted_qp", level, args.ticks, read_status=True)
-        )
-    floor_qp = raw_proxsuite_floor(args.ticks)
-    rows.append(floor_qp)
-    rows.extend(pink_rows(args.ticks))
+        if wanted(f"tiago weighted_qp {level} + status read"):
+            rows.append(
+                controller_row(
+                    "tiago", "weighted_qp", level, args.ticks, read_status=True
+                )
+            )
+    floor_qp: dict = {}
+    if wanted("tiago raw warm-started proxqp (floor)"):
+        floor_qp = raw_proxsuite_floor(args.ticks)
+        rows.append(floor_qp)
+    if wanted("tiago pink"):
+        rows.extend(pink_rows(args.ticks))
     print(
         f"machine: {info['cpu']}, {info['cores']} cores, python {info['python']}, "
         f"{info['versions']}, {info['date']}, clock {info['clock']}\n"
@@ -477,7 +501,7 @@ def summary(rows: list[dict], floor_qp: dict) -> list[str]:
     ours = median("tiago", "weighted_qp velocity")
     kinematics = median("tiago", "pinocchio kinematics + 1 frame Jacobian (floor)")
     lines = []
-    if ours is not None and kinematics is not None:
+    if ours is not None and kinematics is not None and floor_qp:
         floor = kinematics + floor_qp["median_us"]
         lines.append(
             f"TIAGo weighted QP velocity tick {ours:.1f} us = {ours / floor:.2f} x "

@@ -40,6 +40,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -176,6 +177,20 @@ class ConstraintRows:
         return out
 
 
+def residual_mapping(tasks: Sequence[Task], norms: Sequence[float]) -> dict[str, float]:
+    """Task name -> residual norm; a repeated name gets ``#2``, ``#3``, ..."""
+    out: dict[str, float] = {}
+    for task, value in zip(tasks, norms, strict=True):
+        name = task.name
+        if name in out:
+            k = 2
+            while f"{name}#{k}" in out:
+                k += 1
+            name = f"{name}#{k}"
+        out[name] = value
+    return out
+
+
 _SCALED_IDENTITIES: dict[tuple[int, float], np.ndarray] = {}
 
 
@@ -247,6 +262,25 @@ def _robot_terms(robot: MobileManipulator) -> _RobotTerms:
     return terms
 
 
+def actuation(
+    terms: _RobotTerms, robot: MobileManipulator, M_bar: np.ndarray, weight: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    r""":math:`\bar M^\star` and N, reused while :math:`\bar M` is constant."""
+    constant = robot.platform.n_steered == 0  # then S, hence M_bar, are constant
+    key = weight.tobytes()
+    if constant and terms.actuation is not None and terms.actuation[0] == key:
+        return terms.actuation[1], terms.actuation[2]
+    if M_bar.shape[0] == M_bar.shape[1]:  # not over-actuated: M* = M_bar^-1
+        M_star = np.linalg.inv(M_bar)
+        N = np.zeros((M_bar.shape[1], 0))
+    else:
+        M_star = weighted_inverse(M_bar, weight)
+        N = null_space(M_bar)
+    if constant:
+        terms.actuation = (key, M_star, N)
+    return M_star, N
+
+
 def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     r""":func:`wbc.model.dynamics.reduced_dynamics`, on a pinocchio Data of its own.
 
@@ -278,6 +312,19 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     return dyn
 
 
+class Evaluated(NamedTuple):
+    """What the tasks and constraints returned for a tick, already called.
+
+    A caller that has evaluated them (the weighted QP's fast tick, when it
+    hands the tick over to the reference path) passes them on so that no
+    task or constraint is called twice in a tick.
+    """
+
+    wrenches: tuple[ExternalWrench, ...] | None  # torque level, else None
+    task_values: list[tuple[np.ndarray, np.ndarray]]  # (J, b) per task
+    bounds: list[Bounds | None]  # compute_bounds per constraint
+
+
 class Formulation:
     r"""Rows and parametrisation of one tick (see module docstring).
 
@@ -289,6 +336,8 @@ class Formulation:
         level: ``"velocity"`` or ``"torque"``.
         torque_weight: W of the torque distribution, shape (n_motors,);
             default :math:`1/\Gamma_{max}^2`.
+        evaluated: The tasks' and constraints' values of this tick when the
+            caller already has them (:class:`Evaluated`); computed if None.
     """
 
     def __init__(
@@ -299,8 +348,11 @@ class Formulation:
         dt: float,
         level: Level,
         torque_weight: np.ndarray | None = None,
+        *,
+        evaluated: Evaluated | None = None,
     ) -> None:
         robot = state.robot
+        self._evaluated = evaluated
         self.state, self.level, self.dt = state, level, dt
         self.nu, self.n_motors = robot.nu, robot.n_motors
         self._robot_terms = terms = _robot_terms(robot)
@@ -323,6 +375,7 @@ class Formulation:
             self._setup_torque(state, tasks)
         self.tasks = self._all_task_rows(tasks)
         self._blocks: list[tuple[Constraint, Bounds]] = []
+        self.all_bounds: list[Bounds | None] = []  # compute_bounds per constraint
         self.rows = self._constraint_rows(constraints)
         self._inequalities: list[InequalityRows] | None = None
 
@@ -426,12 +479,16 @@ class Formulation:
         robot = state.robot
         dyn = fast_reduced_dynamics(state)
         self.dynamics = dyn
-        wrenches: list[ExternalWrench] = []
-        for task in tasks:
-            found = task.external_wrenches(state)
-            if found:
-                wrenches.extend(found)
-        self.wrenches = tuple(wrenches)
+        evaluated = self._evaluated
+        if evaluated is not None and evaluated.wrenches is not None:
+            self.wrenches = evaluated.wrenches
+        else:
+            wrenches: list[ExternalWrench] = []
+            for task in tasks:
+                found = task.external_wrenches(state)
+                if found:
+                    wrenches.extend(found)
+            self.wrenches = tuple(wrenches)
         self._contact_force = None
         if self.wrenches:
             self._contact_force = state.S.T @ generalized_wrench_force(
@@ -457,19 +514,7 @@ class Formulation:
         r""":math:`\bar M^\star` and N, reused while :math:`\bar M` is constant."""
         terms = self._terms
         assert terms is not None
-        constant = robot.platform.n_steered == 0  # then S, hence M_bar, are constant
-        key = self.torque_weight.tobytes()
-        if constant and terms.actuation is not None and terms.actuation[0] == key:
-            return terms.actuation[1], terms.actuation[2]
-        if M_bar.shape[0] == M_bar.shape[1]:  # not over-actuated: M* = M_bar^-1
-            M_star = np.linalg.inv(M_bar)
-            N = np.zeros((M_bar.shape[1], 0))
-        else:
-            M_star = weighted_inverse(M_bar, self.torque_weight)
-            N = null_space(M_bar)
-        if constant:
-            terms.actuation = (key, M_star, N)
-        return M_star, N
+        return actuation(terms, robot, M_bar, self.torque_weight)
 
     # ------------------------------------------------------------ rows
     def _all_task_rows(self, tasks: Sequence[Task]) -> list[TaskRows]:
@@ -477,6 +522,14 @@ class Formulation:
         state, nx = self.state, self.nx
         velocity = self.level == "velocity"
         out = []
+        if self._evaluated is not None:
+            for task, (J, b) in zip(tasks, self._evaluated.task_values, strict=True):
+                if type(J) is not np.ndarray or J.dtype != np.float64:
+                    J = np.asarray(J, dtype=float)
+                if type(b) is not np.ndarray or b.dtype != np.float64:
+                    b = np.asarray(b, dtype=float)
+                out.append(TaskRows(task, J, b, task.weight, nx))
+            return out
         for task in tasks:
             J = task.compute_jacobian(state)  # (k, nu)
             if type(J) is not np.ndarray or J.dtype != np.float64:
@@ -509,8 +562,14 @@ class Formulation:
         C_list, lower_list, upper_list = [], [], []
         owners: list[Constraint] = []
         starts = [0]
-        for constraint in constraints:
-            bounds = constraint.compute_bounds(state, dt)
+        given = None if self._evaluated is None else self._evaluated.bounds
+        self.all_bounds = every = [] if given is None else given
+        for i, constraint in enumerate(constraints):
+            if given is None:
+                bounds = constraint.compute_bounds(state, dt)
+                every.append(bounds)
+            else:
+                bounds = given[i]
             if bounds is None or bounds.C.shape[0] == 0:
                 continue
             C, lower, upper, var = bounds
@@ -619,9 +678,8 @@ class Formulation:
 
     def residuals(self, x: np.ndarray) -> dict[str, float]:
         r"""Task name -> :math:`\|A x - b\|` (unweighted)."""
-        out: dict[str, float] = {}
         if not self.tasks:
-            return out
+            return {}
         J, b, _, starts = self.stacked_tasks
         r = J.dot(x[: self.nu]) - b
         if len(set(starts)) == len(starts):  # no task without rows
@@ -631,15 +689,7 @@ class Formulation:
                 float(np.sqrt(r[i:j] @ r[i:j]))
                 for i, j in zip(starts[:-1], starts[1:], strict=True)
             ]
-        for rows, value in zip(self.tasks, norms, strict=True):
-            name = rows.task.name
-            if name in out:
-                k = 2
-                while f"{name}#{k}" in out:
-                    k += 1
-                name = f"{name}#{k}"
-            out[name] = value
-        return out
+        return residual_mapping([rows.task for rows in self.tasks], norms)
 
     def violations(self, x: np.ndarray) -> dict[str, float]:
         """Constraint name -> largest :math:`(Gx - h)_i`."""

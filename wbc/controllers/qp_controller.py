@@ -151,6 +151,10 @@ class QPController(Controller):
         dt: float,
     ) -> tuple[Command, Status]:
         f = Formulation(state, tasks, constraints, dt, self.level, self.torque_weight)
+        return self._compute_formulation(f)
+
+    def _compute_formulation(self, f: Formulation) -> tuple[Command, Status]:
+        """:meth:`_compute` on the formulation of the tick (the reference path)."""
         rows = f.rows
         problem = self._prepare(f)
         nz = f.nz

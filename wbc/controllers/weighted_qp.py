@@ -29,10 +29,13 @@ too ill-conditioned for the normal equations (condition bound above
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy.linalg import lapack
 
+from wbc.constraints.constraint import Constraint
+from wbc.controllers.command import Command, Status
 from wbc.controllers.formulation import Formulation, scaled_identity
 from wbc.controllers.least_squares import (
     QP_REGULARIZATION,
@@ -42,6 +45,8 @@ from wbc.controllers.least_squares import (
     solve_bounded,
 )
 from wbc.controllers.qp_controller import QPController
+from wbc.model.robot_state import RobotState
+from wbc.tasks.task import Task
 
 CONDITION_LIMIT = 1e9  # above this bound on cond(P), solve by SVD
 _PROBE_THRESHOLD = 0.02  # sigma_0 used to bound cond(P) when damping is off
@@ -65,11 +70,77 @@ class _WeightedProblem:
         self.z_free = z_free  # -P^-1 q
 
 
+def _fast_module() -> Any:
+    """:mod:`wbc.controllers._weighted_fast` (numba), or None if numba is missing.
+
+    Imported on the first controller made, not with :mod:`wbc`: numba and
+    the compiled kernel (from its on-disk cache) take ~0.3 s to load.
+    """
+    global _FAST
+    if _FAST is None:
+        try:
+            from wbc.controllers import _weighted_fast
+        except ImportError:  # pragma: no cover - numba is a dependency
+            _FAST = False
+        else:
+            _FAST = _weighted_fast
+    return _FAST or None
+
+
+_FAST: Any = None
+
+
 class WeightedQPController(QPController):
     """Weighted least squares on the tasks under hard inequalities.
 
     See :class:`~wbc.controllers.qp_controller.QPController` for the arguments.
+
+    Steady ticks (the same task and constraint objects as the last tick, the
+    last active set still optimal) take a fused path
+    (:mod:`wbc.controllers._weighted_fast`): the same command as the
+    reference path, to rounding, in a fraction of the time. Set
+    ``fast_path = False`` to send every tick through the reference path.
     """
+
+    fast_path: bool = True
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._fast: Any = None  # the workspace of the fast tick
+        self._fast_module = _fast_module()
+
+    def _compute(
+        self,
+        state: RobotState,
+        tasks: list[Task],
+        constraints: list[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status]:
+        module = self.__dict__.get("_fast_module")
+        fast = self.__dict__.get("_fast")
+        use = module is not None and self.fast_path
+        evaluated = None
+        if use and fast is not None and fast.matches(state, tasks, constraints):
+            if fast.supported:
+                result = fast.tick(self, state, tasks, constraints, dt)
+                if type(result) is tuple:  # (command, status)
+                    return result
+                evaluated = result  # what the reference path needs not call again
+        else:
+            fast = None
+        f = Formulation(
+            state,
+            tasks,
+            constraints,
+            dt,
+            self.level,
+            self.torque_weight,
+            evaluated=evaluated,
+        )
+        out = self._compute_formulation(f)
+        if module is not None and self.fast_path and (fast is None or fast.stale):
+            self._fast = module.FastTick(f, tasks, constraints)
+        return out
 
     def _task_matrix(self, f: Formulation) -> tuple[np.ndarray, np.ndarray]:
         r"""Stacked rows :math:`W^{1/2}\bar J` (k, nu) and :math:`W^{1/2}b` (k,)."""

@@ -1,0 +1,598 @@
+r"""The numeric part of the weighted QP's steady tick, in one compiled call (numba).
+
+:func:`weighted_tick` does what
+:class:`~wbc.controllers.weighted_qp.WeightedQPController` does on a tick
+whose last active set still holds (the reference path, which this module is
+tested against, is ``_prepare`` + ``solve_bounded`` + the tail of
+:meth:`~wbc.controllers.qp_controller.QPController._compute_formulation`):
+
+1. rows on z from the constraints' bounds (the substitutions of
+   :meth:`~wbc.controllers.formulation.Formulation._constraint_rows`);
+   at torque level :math:`\Gamma = \Gamma_0 + T\dot u` with
+   :math:`T = \bar M^{-1}\bar A`, :math:`\Gamma_0 = \bar M^{-1}\bar n`;
+2. :math:`A = W^{1/2}\bar J`, :math:`r = W^{1/2}b`, the damping probe
+   (:math:`A^TA - \sigma_0^2 I` positive definite, else the smallest
+   eigenvalue gives :math:`\lambda^2`, Nakamura–Chiaverini),
+   :math:`P = A^TA (+ T^T\epsilon W T) + (\epsilon + \lambda^2)I`, its
+   Cholesky factor L and :math:`z_f = -P^{-1}q`;
+3. the KKT point of the last active set (range-space form of
+   :func:`~wbc.controllers.qp_backend.kkt_point_factored`), or :math:`z_f`
+   when it keeps every row;
+4. per constraint block its largest excess, whether a bound has the wrong
+   sign (a joint past its limit), :math:`\alpha_s` and the task residuals.
+
+It returns a code: >= 0 when the tick is solved, < 0 when the reference path
+must take it (a QP to solve, an SVD to take, a row broken, NaN).
+
+Everything is written with loops on small dense arrays (n ~ 10–30): a numpy
+call costs 0.5–1 µs here, the whole kernel a few µs. Compiled once per
+machine (``cache=True``); the signature is fixed (C-contiguous float64 and
+int64 arrays), so no call compiles again.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, types
+
+from wbc.controllers.least_squares import FEASIBILITY_TOLERANCE, QP_REGULARIZATION
+from wbc.controllers.qp_backend import (
+    _FACTOR_RATIO,
+    KKT_TOLERANCE,
+    MULTIPLIER_TOLERANCE,
+    ROUNDING,
+)
+
+CONDITION_LIMIT = 1e9  # = weighted_qp.CONDITION_LIMIT (checked by a test)
+PROBE_THRESHOLD = 0.02  # = weighted_qp._PROBE_THRESHOLD
+
+# codes
+HOT = 0  # the last active set gave the KKT point
+FREE_FORGET = 1  # it did not, the unconstrained optimum holds: forget it
+FREE = 2  # no active set was kept, the unconstrained optimum holds
+NEEDS_QP = -1  # the QP must be solved (reference path)
+NEEDS_SVD = -2  # P too ill-conditioned for the normal equations
+NOT_FINITE = -3
+BROKEN = -4  # a row exceeded by more than the solution tolerance
+
+# kinds of constraint blocks (rows l <= C z <= u from bounds on one variable)
+AS_IS = 0  # rows on z already
+U_DOT_AT_VELOCITY = 1  # (u - u_prev)/dt
+U_AT_TORQUE = 2  # u_prev + dt u_dot
+TORQUE_ALL = 3  # the torque identity: rows T, shift Gamma_0
+TORQUE_ROWS = 4  # C Gamma: rows C T, shift C Gamma_0
+
+# params
+P_DAMPING, P_THRESHOLD, P_REGULARIZATION, P_DT, P_EPS_TORQUE, P_SOLUTION_TOL = range(6)
+P_ACTIVE_TOL = 6
+N_PARAMS = 7
+
+
+@njit(cache=True)
+def _cholesky(a: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """Lower Cholesky factor of a (n, n) in place (lower triangle); False if not PD."""
+    n = a.shape[0]
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        a[j, j] = d
+        for i in range(j + 1, n):
+            t = a[i, j]
+            for k in range(j):
+                t -= a[i, k] * a[j, k]
+            a[i, j] = t / d
+    return True
+
+
+@njit(cache=True)
+def _forward(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """out = L^-1 b."""
+    n = L.shape[0]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def _backward(
+    L: np.ndarray, b: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover
+    """out = L^-T b."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def _adaptive_damping(
+    sigma: float, damping: float, threshold: float
+) -> float:  # pragma: no cover
+    if damping <= 0.0 or threshold <= 0.0 or sigma >= threshold:
+        return 0.0
+    return damping**2 * (1.0 - (sigma / threshold) ** 2)
+
+
+@njit(cache=True)
+def _within(
+    value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float
+) -> bool:  # pragma: no cover
+    """qp_backend._within: every row within tol (+ ROUNDING |bound| if need be)."""
+    m = value.shape[0]
+    worst = -np.inf
+    for i in range(m):
+        e = max(value[i] - upper[i], lower[i] - value[i])
+        if not e <= worst:
+            worst = e  # NaN sticks
+            if e != e:
+                break
+    if worst <= tol:
+        return True
+    for i in range(m):
+        v = value[i]
+        if not v <= upper[i] + (tol + ROUNDING * abs(upper[i])):
+            return False
+        if not v >= lower[i] - (tol + ROUNDING * abs(lower[i])):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _holds(
+    value: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> bool:  # pragma: no cover
+    """least_squares.holds on C z already computed."""
+    m = value.shape[0]
+    if m == 0:
+        return True
+    worst = -np.inf
+    for i in range(m):
+        e = max(value[i] - upper[i], lower[i] - value[i])
+        if not e <= worst:
+            worst = e
+            if e != e:
+                break
+    if worst <= 0.0:
+        return True
+    for i in range(m):
+        v = value[i]
+        if not v <= upper[i] + FEASIBILITY_TOLERANCE * (1.0 + abs(upper[i])):
+            return False
+        if not v >= lower[i] - FEASIBILITY_TOLERANCE * (1.0 + abs(lower[i])):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _matvec(C: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    m, n = C.shape
+    for i in range(m):
+        s = 0.0
+        for j in range(n):
+            s += C[i, j] * z[j]
+        out[i] = s
+
+
+@njit(cache=True)
+def _hot_start(
+    L: np.ndarray,
+    z_free: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    active: np.ndarray,
+    side: np.ndarray,
+    z: np.ndarray,
+) -> bool:  # pragma: no cover
+    """qp_backend.kkt_point_factored into z: True if it is the optimum."""
+    n = z_free.shape[0]
+    a = active.shape[0]
+    for i in range(n):
+        z[i] = z_free[i]
+    if a == 1:
+        row = active[0]
+        at_upper = side[0] != 0
+        y = np.empty(n)
+        _forward(L, C[row], y)
+        g = 0.0
+        for i in range(n):
+            g += y[i] * y[i]
+        if not g > 0.0:
+            return False
+        cz = 0.0
+        for i in range(n):
+            cz += C[row, i] * z_free[i]
+        mu = (cz - (upper[row] if at_upper else lower[row])) / g
+        if (mu if at_upper else -mu) < -MULTIPLIER_TOLERANCE * (1.0 + abs(mu)):
+            return False
+        w = np.empty(n)
+        _backward(L, y, w)  # P^-1 c
+        for i in range(n):
+            z[i] = z_free[i] - mu * w[i]
+    elif a > 1:
+        Y = np.empty((a, n))  # rows: L^-1 c_j
+        for j in range(a):
+            _forward(L, C[active[j]], Y[j])
+        G = np.empty((a, a))
+        for i in range(a):
+            for j in range(i + 1):
+                s = 0.0
+                for k in range(n):
+                    s += Y[i, k] * Y[j, k]
+                G[i, j] = s
+                G[j, i] = s
+        if not _cholesky(G):
+            return False  # dependent active rows
+        lo, hi = np.inf, 0.0
+        for i in range(a):
+            d = abs(G[i, i])
+            lo = min(lo, d)
+            hi = max(hi, d)
+        if lo < _FACTOR_RATIO * hi:
+            return False  # near-dependent active rows
+        residual = np.empty(a)
+        for j in range(a):
+            row = active[j]
+            s = 0.0
+            for k in range(n):
+                s += C[row, k] * z_free[k]
+            residual[j] = s - (upper[row] if side[j] != 0 else lower[row])
+        t = np.empty(a)
+        mu = np.empty(a)
+        _forward(G, residual, t)
+        _backward(G, t, mu)
+        lowest, largest = np.inf, 0.0
+        for j in range(a):
+            signed = mu[j] if side[j] != 0 else -mu[j]
+            lowest = min(lowest, signed)
+            largest = max(largest, abs(mu[j]))
+        if lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + largest):
+            return False
+        v = np.zeros(n)  # C_a^T mu
+        for j in range(a):
+            row = active[j]
+            for k in range(n):
+                v[k] += C[row, k] * mu[j]
+        t2 = np.empty(n)
+        w = np.empty(n)
+        _forward(L, v, t2)
+        _backward(L, t2, w)
+        for i in range(n):
+            z[i] = z_free[i] - w[i]
+    total = 0.0
+    for i in range(n):
+        total += z[i] * z[i]
+    if not math.isfinite(total):
+        return False
+    value = np.empty(C.shape[0])
+    _matvec(C, z, value)
+    return _within(value, lower, upper, KKT_TOLERANCE)
+
+
+_F2 = types.Array(types.float64, 2, "C", readonly=True)  # writeable ones convert
+_F1 = types.Array(types.float64, 1, "C", readonly=True)
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
+SIGNATURE = (
+    _F2,
+    _F1,
+    _F1,
+    _I1,
+    _F2,
+    _F1,
+    _F1,
+    _I1,
+    _I1,
+    _F1,
+    _F2,
+    _F2,
+    _F1,
+    _F1,
+    _F1,
+    _I1,
+    _I1,
+)
+
+
+@njit(SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
+def weighted_tick(
+    J: np.ndarray,
+    b: np.ndarray,
+    sqrt_w: np.ndarray,
+    task_starts: np.ndarray,
+    C_raw: np.ndarray,
+    lower_raw: np.ndarray,
+    upper_raw: np.ndarray,
+    kinds: np.ndarray,
+    starts: np.ndarray,
+    u: np.ndarray,
+    M_star: np.ndarray,
+    A_bar: np.ndarray,
+    n_bar: np.ndarray,
+    torque_weight: np.ndarray,
+    params: np.ndarray,
+    active: np.ndarray,
+    side: np.ndarray,
+) -> tuple[  # pragma: no cover
+    int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, int
+]:
+    r"""One steady tick (see the module docstring); z is u or u_dot (nz = nu).
+
+    Args:
+        J: Stacked task rows on u, shape (k, nu).
+        b: Their targets, shape (k,).
+        sqrt_w: Square roots of their weights, shape (k,).
+        task_starts: First row of each task, shape (n_tasks + 1,).
+        C_raw: The constraints' rows as given, shape (m, max(nu, n_m)); rows
+            ``starts[i]:starts[i + 1]`` form block i (a torque block uses
+            the first n_m columns).
+        lower_raw: Their lower bounds, shape (m,).
+        upper_raw: Their upper bounds, shape (m,).
+        kinds: Kind of each block (``AS_IS`` ...), shape (n_blocks,).
+        starts: First row of each block, shape (n_blocks + 1,).
+        u: The state's reduced velocity, shape (nu,).
+        M_star: Torque level: :math:`\bar M^{-1}`, shape (n_m, nu); (0, 0)
+            at velocity level.
+        A_bar: Torque level: :math:`\bar A`, shape (nu, nu).
+        n_bar: Torque level: :math:`\bar n (+\bar B^Tf_c)`, shape (nu,).
+        torque_weight: Torque level: W, shape (n_m,).
+        params: See ``P_*``.
+        active: The rows of the last active set, or ``[-1]`` for none.
+        side: 1 where such a row is at its upper bound, else 0.
+
+    Returns:
+        (code, z, excess per block, wrong-sign flag per block, residual
+        norm per task, alpha_s, torque (n_m,) or empty, number of blocks with
+        an active row).
+    """
+    k, nu = J.shape
+    nz = nu
+    m = lower_raw.shape[0]
+    nb = kinds.shape[0]
+    n_m = M_star.shape[0]
+    torque_level = n_m > 0
+    dt = params[P_DT]
+    empty = np.empty(0)
+    # ---- torque level: T = M* A_bar, Gamma_0 = M* n_bar
+    T = np.empty((n_m, nu))
+    offset = np.empty(n_m)
+    if torque_level:
+        for i in range(n_m):
+            s = 0.0
+            for j in range(nu):
+                s += M_star[i, j] * n_bar[j]
+            offset[i] = s
+            for c in range(nu):
+                s = 0.0
+                for j in range(nu):
+                    s += M_star[i, j] * A_bar[j, c]
+                T[i, c] = s
+    # ---- rows on z
+    C = np.empty((m, nz))
+    lower = np.empty(m)
+    upper = np.empty(m)
+    for blk in range(nb):
+        kind = kinds[blk]
+        for r in range(starts[blk], starts[blk + 1]):
+            if kind == AS_IS:
+                for c in range(nz):
+                    C[r, c] = C_raw[r, c]
+                lower[r] = lower_raw[r]
+                upper[r] = upper_raw[r]
+            elif kind == U_DOT_AT_VELOCITY:
+                s = 0.0
+                for c in range(nu):
+                    s += C_raw[r, c] * u[c]
+                    C[r, c] = C_raw[r, c] / dt
+                s = s / dt
+                lower[r] = lower_raw[r] + s
+                upper[r] = upper_raw[r] + s
+            elif kind == U_AT_TORQUE:
+                s = 0.0
+                for c in range(nu):
+                    s += C_raw[r, c] * u[c]
+                    C[r, c] = dt * C_raw[r, c]
+                lower[r] = lower_raw[r] - s
+                upper[r] = upper_raw[r] - s
+            elif kind == TORQUE_ALL:
+                i = r - starts[blk]
+                for c in range(nz):
+                    C[r, c] = T[i, c]
+                lower[r] = lower_raw[r] - offset[i]
+                upper[r] = upper_raw[r] - offset[i]
+            else:  # TORQUE_ROWS
+                s = 0.0
+                for i in range(n_m):
+                    s += C_raw[r, i] * offset[i]
+                for c in range(nz):
+                    t = 0.0
+                    for i in range(n_m):
+                        t += C_raw[r, i] * T[i, c]
+                    C[r, c] = t
+                lower[r] = lower_raw[r] - s
+                upper[r] = upper_raw[r] - s
+    for r in range(m):  # NaN anywhere in the rows: the reference path says why
+        if lower[r] != lower[r] or upper[r] != upper[r]:
+            return NOT_FINITE, empty, empty, empty, empty, 1.0, empty, 0
+        for c in range(nz):
+            if C[r, c] != C[r, c]:
+                return NOT_FINITE, empty, empty, empty, empty, 1.0, empty, 0
+    # ---- A = W^1/2 J, r = W^1/2 b, gram = A^T A
+    A = np.empty((k, nu))
+    rhs = np.empty(k)
+    for i in range(k):
+        w = sqrt_w[i]
+        rhs[i] = b[i] * w
+        for c in range(nu):
+            A[i, c] = J[i, c] * w
+    P = np.zeros((nz, nz))
+    for i in range(nu):
+        for j in range(i + 1):
+            s = 0.0
+            for r in range(k):
+                s += A[r, i] * A[r, j]
+            P[i, j] = s
+            P[j, i] = s
+    # ---- damping (WeightedQPController._damping)
+    damping, threshold = params[P_DAMPING], params[P_THRESHOLD]
+    damped = damping > 0.0 and threshold > 0.0
+    mm = min(k, nz)
+    lam2, lowest = 0.0, 0.0
+    if mm == 0:
+        lam2 = _adaptive_damping(1.0, damping, threshold)
+    else:
+        if mm == nu:
+            gram = P.copy()
+        else:  # k < nu: A A^T (k, k), the same nonzero eigenvalues
+            gram = np.empty((mm, mm))
+            for i in range(mm):
+                for j in range(i + 1):
+                    s = 0.0
+                    for c in range(nu):
+                        s += A[i, c] * A[j, c]
+                    gram[i, j] = s
+                    gram[j, i] = s
+        probe = threshold if damped else PROBE_THRESHOLD
+        shifted = gram.copy()
+        for i in range(mm):
+            shifted[i, i] -= probe * probe
+        if _cholesky(shifted):
+            lam2 = 0.0
+            lowest = probe * probe if mm == nu else 0.0
+        elif damped:
+            eigenvalues = np.linalg.eigvalsh(gram)
+            low = max(eigenvalues[0], 0.0)
+            lam2 = _adaptive_damping(math.sqrt(low), damping, threshold)
+            lowest = low if mm == nu else 0.0
+    weight = lam2 + params[P_REGULARIZATION] + QP_REGULARIZATION
+    # ---- q = -A^T r (+ torque rows)
+    q = np.empty(nz)
+    for c in range(nu):
+        s = 0.0
+        for r in range(k):
+            s += A[r, c] * rhs[r]
+        q[c] = -s
+    eps = params[P_EPS_TORQUE]
+    if torque_level and eps > 0.0:
+        s2 = np.empty(n_m)
+        for i in range(n_m):
+            s2[i] = eps * torque_weight[i]
+        for a_ in range(nz):
+            s = 0.0
+            for i in range(n_m):
+                s += T[i, a_] * (s2[i] * offset[i])
+            q[a_] += s
+            for c in range(a_ + 1):
+                s = 0.0
+                for i in range(n_m):
+                    s += T[i, a_] * (s2[i] * T[i, c])
+                P[a_, c] += s
+                if c != a_:
+                    P[c, a_] += s
+    trace = 0.0
+    for i in range(nz):
+        trace += P[i, i]
+    bound = (trace + nz * weight) / (lowest + weight)
+    for i in range(nz):
+        P[i, i] += weight
+    if not bound <= CONDITION_LIMIT:
+        return NEEDS_SVD, empty, empty, empty, empty, 1.0, empty, 0
+    L = P.copy()
+    if not _cholesky(L):
+        return NEEDS_SVD, empty, empty, empty, empty, 1.0, empty, 0
+    half = np.empty(nz)
+    z_free = np.empty(nz)
+    _forward(L, q, half)
+    _backward(L, half, z_free)
+    for i in range(nz):
+        z_free[i] = -z_free[i]
+    # ---- the last active set, else the unconstrained optimum
+    z = np.empty(nz)
+    code = NEEDS_QP
+    has_guess = active.shape[0] == 0 or active[0] >= 0
+    if has_guess and _hot_start(L, z_free, C, lower, upper, active, side, z):
+        code = HOT
+    else:
+        value = np.empty(m)
+        _matvec(C, z_free, value)
+        if _holds(value, lower, upper):
+            for i in range(nz):
+                z[i] = z_free[i]
+            code = FREE_FORGET if has_guess else FREE
+    if code < 0:
+        return code, empty, empty, empty, empty, 1.0, empty, 0
+    total = 0.0
+    for i in range(nz):
+        total += z[i] * z[i]
+    if not math.isfinite(total):
+        return NOT_FINITE, empty, empty, empty, empty, 1.0, empty, 0
+    # ---- per block: largest excess, wrong-sign bounds
+    excess = np.empty(nb)
+    flags = np.zeros(nb)
+    n_active = 0
+    tolerance, active_tolerance = params[P_SOLUTION_TOL], params[P_ACTIVE_TOL]
+    for blk in range(nb):
+        worst = -np.inf
+        for r in range(starts[blk], starts[blk + 1]):
+            s = 0.0
+            for c in range(nz):
+                s += C[r, c] * z[c]
+            e = max(s - upper[r], lower[r] - s)
+            if e > worst:
+                worst = e
+            if not (upper_raw[r] >= 0.0 and lower_raw[r] <= 0.0):
+                flags[blk] = 1.0  # as given: a joint damper past its limit
+        if worst > tolerance:
+            return BROKEN, empty, empty, empty, empty, 1.0, empty, 0
+        excess[blk] = worst
+        if worst > -active_tolerance:
+            n_active += 1
+    # ---- alpha_s (least_squares.largest_fraction_within from 0 to z_free)
+    alpha = 1.0
+    if n_active > 0 and m > 0:
+        lo_max, up_min = -np.inf, np.inf
+        for r in range(m):
+            lo_max = max(lo_max, lower[r])
+            up_min = min(up_min, upper[r])
+        if up_min < -1e-9 or lo_max > 1e-9:
+            alpha = 0.0
+        else:
+            limit = np.inf
+            for r in range(m):
+                s = 0.0
+                for c in range(nz):
+                    s += C[r, c] * z_free[c]
+                if s > 1e-15:
+                    limit = min(limit, upper[r] / s)
+                elif s < -1e-15:
+                    limit = min(limit, lower[r] / s)
+            alpha = min(max(limit, 0.0), 1.0)
+    # ---- task residuals |J_i u - b_i| (unweighted), on u or u_dot
+    n_tasks = task_starts.shape[0] - 1
+    norms = np.empty(n_tasks)
+    for i in range(n_tasks):
+        s = 0.0
+        for r in range(task_starts[i], task_starts[i + 1]):
+            e = -b[r]
+            for c in range(nu):
+                e += J[r, c] * z[c]
+            s += e * e
+        norms[i] = math.sqrt(s)
+    torque = empty
+    if torque_level:
+        torque = np.empty(n_m)
+        for i in range(n_m):
+            s = offset[i]
+            for c in range(nz):
+                s += T[i, c] * z[c]
+            torque[i] = s
+    return code, z, excess, flags, norms, alpha, torque, n_active

@@ -1,0 +1,388 @@
+r"""The weighted QP's fast steady tick: one workspace, one compiled call.
+
+:class:`FastTick` holds what the ticks of one
+:class:`~wbc.controllers.weighted_qp.WeightedQPController` share while its
+problem keeps its structure: the same task and constraint objects, the same
+task weights (read-only arrays), the same row counts and variables, the same
+robot. A tick then
+
+1. calls the tasks and constraints exactly as
+   :class:`~wbc.controllers.formulation.Formulation` does (same calls, same
+   order: dynamics and wrenches first at torque level);
+2. copies their rows into preallocated arrays (a constraint's C only when it
+   is another array than last tick, or a writeable one);
+3. hands them to :func:`~wbc.controllers._fast_kernel.weighted_tick`, which
+   forms and solves the problem and checks the answer in one call;
+4. builds the Command and Status (messages only when a joint starts past
+   its limit).
+
+Whenever the kernel cannot finish the tick by itself (the last active set
+no longer gives the optimum and the unconstrained one breaks a row, so a QP
+must be solved; near-singular rows that need the SVD; a row broken; NaN) or
+the structure changed, the tick goes to the reference path
+(:meth:`~wbc.controllers.qp_controller.QPController._compute_formulation`)
+with the values already computed (:class:`~wbc.controllers.formulation.Evaluated`),
+so no task is called twice. The reference path also keeps the backend's
+active set up to date, which the next fast tick reads.
+
+Not covered (always the reference path): over-actuated bases at torque
+level (z holds the torque distribution), writeable task weights.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
+from wbc.constraints.joint_position_limit import JointPositionLimit
+from wbc.controllers import _fast_kernel as kernel
+from wbc.controllers.command import Command, Status
+from wbc.controllers.formulation import (
+    Evaluated,
+    Formulation,
+    _robot_terms,
+    actuation,
+    fast_reduced_dynamics,
+    residual_mapping,
+)
+from wbc.controllers.qp_controller import ACTIVE_TOLERANCE as _ACTIVE_TOLERANCE
+from wbc.controllers.qp_controller import SOLUTION_TOLERANCE as _SOLUTION_TOLERANCE
+from wbc.model.dynamics import ExternalWrench, generalized_wrench_force
+from wbc.model.robot import MobileManipulator
+from wbc.model.robot_state import RobotState
+from wbc.tasks.task import Task
+
+if TYPE_CHECKING:
+    from wbc.controllers.weighted_qp import WeightedQPController
+
+KEY = "weighted"  # the backend key of the weighted QP (solve_bounded)
+_EMPTY_1 = np.zeros(0)
+_EMPTY_2 = np.zeros((0, 0))
+_NO_GUESS = np.array([-1], dtype=np.int64)
+_SKIP = -1  # a constraint block that does not apply (torque rows at velocity level)
+_ABSENT = -2  # a constraint that gave no rows when the workspace was made
+
+
+def _residuals(tasks: tuple[Task, ...], norms: np.ndarray) -> Any:
+    return lambda: residual_mapping(tasks, norms.tolist())
+
+
+class FastTick:
+    """Workspace of the steady tick, made from a tick's reference formulation.
+
+    ``supported`` is False for a problem the fast tick does not cover (see
+    the module docstring): the controller then keeps the reference path
+    while the tasks and constraints stay the same (:meth:`matches`).
+    ``stale`` becomes True when a tick finds another structure (rows,
+    variables, weights): the controller makes a new workspace.
+    """
+
+    def __init__(
+        self,
+        f: Formulation,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+    ) -> None:
+        robot = f.state.robot
+        self.robot: MobileManipulator = robot
+        self.tasks = tuple(tasks)
+        self.constraints = tuple(constraints)
+        self.stale = False
+        self.solved = [0, 0, 0]  # ticks solved here, by code (HOT, FREE_FORGET, FREE)
+        self.handed_over = 0  # ticks the kernel handed to the reference path
+        self.weights = tuple(rows.weight for rows in f.tasks)
+        self.supported = not f.n_null and not any(
+            w.flags.writeable for w in self.weights
+        )
+        if self.supported:
+            self._make(f)
+
+    def _make(self, f: Formulation) -> None:
+        self.level = f.level
+        self.torque = f.level == "torque"
+        self.task_rows = tuple(rows.b.shape[0] for rows in f.tasks)
+        nu = self.nu = f.nu
+        self.n_motors = f.n_motors
+        k = sum(self.task_rows)
+        self.J = np.zeros((k, nu))
+        self.b = np.zeros(k)
+        self.sqrt_w = np.sqrt(np.concatenate(self.weights)) if k else np.zeros(0)
+        self.task_starts = np.cumsum((0,) + self.task_rows, dtype=np.int64)
+        # constraint blocks: per constraint its kind (or _SKIP/_ABSENT), rows, var
+        width = max(nu, f.n_motors)
+        kinds: list[int] = []
+        starts = [0]
+        expected: list[tuple[int, int, str]] = []
+        self.jpl_blocks: list[int] = []
+        self.owners: list[Constraint] = []
+        for constraint, bounds in zip(self.constraints, f.all_bounds, strict=True):
+            if bounds is None or bounds.C.shape[0] == 0:
+                expected.append((_ABSENT, 0, ""))
+                continue
+            C, _, _, var = bounds
+            kind = self._kind(var, C)
+            expected.append((kind, C.shape[0], var))
+            if kind == _SKIP:
+                continue
+            if isinstance(constraint, JointPositionLimit):
+                self.jpl_blocks.append(len(kinds))
+            kinds.append(kind)
+            starts.append(starts[-1] + C.shape[0])
+            self.owners.append(constraint)
+        self.expected = tuple(expected)
+        m = starts[-1]
+        self.m = m
+        self.kinds = np.array(kinds, dtype=np.int64)
+        self.starts = np.array(starts, dtype=np.int64)
+        self.C_raw = np.zeros((m, width))
+        self.lower_raw = np.zeros(m)
+        self.upper_raw = np.zeros(m)
+        self.C_sources: list[np.ndarray | None] = [None] * len(kinds)
+        self.params = np.zeros(kernel.N_PARAMS)
+        self.guess: object = None
+        self.guess_arrays = (_NO_GUESS, _NO_GUESS)
+
+    def _kind(self, var: str, C: np.ndarray) -> int:
+        if not self.torque:
+            if var == "u":
+                return kernel.AS_IS
+            if var == "u_dot":
+                return kernel.U_DOT_AT_VELOCITY
+            return _SKIP  # torque rows do not apply at velocity level
+        if var == "u":
+            return kernel.U_AT_TORQUE
+        if var == "u_dot":
+            return kernel.AS_IS
+        return kernel.TORQUE_ALL if is_identity_rows(C) else kernel.TORQUE_ROWS
+
+    def matches(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+    ) -> bool:
+        """The same robot, task and constraint objects as the workspace's."""
+        return (
+            state.robot is self.robot
+            and len(tasks) == len(self.tasks)
+            and len(constraints) == len(self.constraints)
+            and all(map(operator.is_, tasks, self.tasks))
+            and all(map(operator.is_, constraints, self.constraints))
+        )
+
+    def tick(
+        self,
+        controller: WeightedQPController,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status] | Evaluated | None:
+        """The tick, or what was evaluated when the reference path must take it.
+
+        Returns None (nothing evaluated yet) if the torque weight is not one the
+        workspace covers.
+        """
+        torque = self.torque
+        wrenches: tuple[ExternalWrench, ...] | None = None
+        if torque:
+            terms = _robot_terms(self.robot)
+            given = controller.torque_weight
+            weight = terms.default_weight if given is None else given
+            if weight.ndim != 1 or not weight.flags.c_contiguous:
+                return None
+            dyn = fast_reduced_dynamics(state)
+            found: list[ExternalWrench] = []
+            for task in tasks:
+                more = task.external_wrenches(state)
+                if more:
+                    found.extend(more)
+            wrenches = tuple(found)
+            values = []
+            for task in tasks:
+                J = task.compute_jacobian(state)
+                b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+                values.append((J, b))
+        else:
+            values = [
+                (task.compute_jacobian(state), task.compute_desired_velocity(state))
+                for task in tasks
+            ]
+        bounds = [c.compute_bounds(state, dt) for c in constraints]
+        evaluated = Evaluated(wrenches, values, bounds)
+        if not self._pack(tasks, values, bounds):
+            self.stale = True
+            return evaluated
+        u = state.u
+        params = self.params
+        params[kernel.P_DAMPING] = controller.damping
+        params[kernel.P_THRESHOLD] = controller.singular_threshold
+        params[kernel.P_REGULARIZATION] = controller.regularization
+        params[kernel.P_DT] = dt
+        params[kernel.P_EPS_TORQUE] = controller.torque_regularization
+        params[kernel.P_SOLUTION_TOL] = _SOLUTION_TOLERANCE
+        params[kernel.P_ACTIVE_TOL] = _ACTIVE_TOLERANCE
+        if torque:
+            M_bar = dyn.M_bar
+            if M_bar.shape[0] != M_bar.shape[1]:
+                return evaluated
+            M_star = actuation(terms, self.robot, M_bar, weight)[0]
+            n_bar = dyn.n_bar
+            if wrenches:
+                n_bar = n_bar + state.S.T @ generalized_wrench_force(state, wrenches)
+            torque_args = (M_star, dyn.A_bar, n_bar, weight)
+        else:
+            torque_args = (_EMPTY_2, _EMPTY_2, _EMPTY_1, _EMPTY_1)
+        backend = controller.backend
+        nz, m = self.nu, self.m
+        guess = backend._active_sets.get((KEY, nz, m))
+        if guess is not self.guess:
+            self.guess = guess
+            self.guess_arrays = (
+                (_NO_GUESS, _NO_GUESS)
+                if guess is None
+                else (
+                    np.ascontiguousarray(guess[0], dtype=np.int64),
+                    np.ascontiguousarray(guess[1], dtype=np.int64),
+                )
+            )
+        try:
+            result = kernel.weighted_tick(
+                self.J,
+                self.b,
+                self.sqrt_w,
+                self.task_starts,
+                self.C_raw,
+                self.lower_raw,
+                self.upper_raw,
+                self.kinds,
+                self.starts,
+                u,
+                *torque_args,
+                params,
+                *self.guess_arrays,
+            )
+        except TypeError:  # an array of another layout: the reference path
+            return evaluated
+        code, z, excess, flags, norms, alpha, torques, n_active = result
+        if code < 0:
+            self.handed_over += 1
+            return evaluated
+        self.solved[code] += 1
+        if code == kernel.HOT:
+            backend.calls += 1
+            backend.hot_starts += 1
+            backend._warm[KEY] = z
+        else:
+            backend.forget_active_set(KEY, nz, m)
+        active: tuple[str, ...] = ()
+        if n_active:
+            active = self._active(excess)
+        messages = []
+        for block in self.jpl_blocks:
+            if flags[block]:
+                owner = self.owners[block]
+                assert isinstance(owner, JointPositionLimit)
+                past = owner.past_limits(state)
+                if past:
+                    messages.append(past)
+        if torque:
+            command = Command(u=u + dt * z, level="torque", u_dot=z, torque=torques)
+        else:
+            command = Command(u=z, level="velocity")
+        status = Status(
+            ok=not messages,
+            message="; ".join(messages),
+            alpha_s=alpha if active else 1.0,
+            active_constraints=active,
+            task_residuals=_residuals(self.tasks, norms),
+        )
+        return command, status
+
+    def _active(self, excess: np.ndarray) -> tuple[str, ...]:
+        """Names of the constraints with an active row, in the reference's order."""
+        worst: dict[str, float] = {}
+        for owner, value in zip(self.owners, excess.tolist(), strict=True):
+            name = owner.name
+            previous = worst.get(name)
+            worst[name] = value if previous is None or value > previous else previous
+        return tuple(n for n, v in worst.items() if v > -_ACTIVE_TOLERANCE)
+
+    def _pack(
+        self,
+        tasks: Sequence[Task],
+        values: list[tuple[np.ndarray, np.ndarray]],
+        bounds: list[Bounds | None],
+    ) -> bool:
+        """Copy the rows into the workspace; False if the structure changed."""
+        nu = self.nu
+        for task, weight, rows, (J, b) in zip(
+            tasks, self.weights, self.task_rows, values, strict=True
+        ):
+            if (
+                task.weight is not weight
+                or type(J) is not np.ndarray
+                or type(b) is not np.ndarray
+                or J.shape != (rows, nu)
+                or b.shape != (rows,)
+            ):
+                return False
+        try:
+            if len(values) == 1:
+                self.J[...] = values[0][0]
+                self.b[...] = values[0][1]
+            elif values:
+                np.concatenate([v[0] for v in values], out=self.J)
+                np.concatenate([v[1] for v in values], out=self.b)
+        except (TypeError, ValueError):  # e.g. complex rows: the reference says
+            return False
+        lowers, uppers = [], []
+        block = 0
+        starts = self.starts
+        for found, (kind, rows, var) in zip(bounds, self.expected, strict=True):
+            if found is None or found.C.shape[0] == 0:
+                if kind != _ABSENT:
+                    return False
+                continue
+            C, lower, upper, variable = found
+            if kind == _ABSENT or variable != var or C.shape[0] != rows:
+                return False
+            if kind == _SKIP:
+                continue
+            if (
+                type(C) is not np.ndarray
+                or type(lower) is not np.ndarray
+                or type(upper) is not np.ndarray
+                or lower.shape != (rows,)
+                or upper.shape != (rows,)
+            ):
+                return False
+            if kind == kernel.TORQUE_ALL:
+                if not is_identity_rows(C):
+                    return False
+            elif C is not self.C_sources[block] or C.flags.writeable:
+                width = self.n_motors if kind == kernel.TORQUE_ROWS else nu
+                if C.shape[1] != width:
+                    return False
+                try:
+                    self.C_raw[starts[block] : starts[block + 1], :width] = C
+                except (TypeError, ValueError):
+                    return False
+                self.C_sources[block] = C
+            lowers.append(lower)
+            uppers.append(upper)
+            block += 1
+        try:
+            if len(lowers) == 1:
+                self.lower_raw[...] = lowers[0]
+                self.upper_raw[...] = uppers[0]
+            elif lowers:
+                np.concatenate(lowers, out=self.lower_raw)
+                np.concatenate(uppers, out=self.upper_raw)
+        except (TypeError, ValueError):
+            return False
+        return True
