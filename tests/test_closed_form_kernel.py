@@ -27,6 +27,7 @@ from wbc.tasks.potential import Potential
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
 DT = 0.01
+OUT, GRAM, N_PROJECT = 19, 20, 23  # arguments of kernel.velocity_tick
 
 
 def _soak():
@@ -74,8 +75,8 @@ def test_the_compiled_tick_gives_the_reference_command_and_status(
 ) -> None:
     """800 ticks of a random mission: same command (1e-9) and same status.
 
-    The kernel must run on the ticks without potentials, and ticks with the
-    task term scaled must occur.
+    The kernel must run on nearly every tick (not in the SVD branch), and
+    ticks with the task term scaled must occur.
     """
     soak = _soak()
     robot = wbc.robots.load(preset)
@@ -88,7 +89,7 @@ def test_the_compiled_tick_gives_the_reference_command_and_status(
     def counted(*args):  # type: ignore[no-untyped-def]
         code = compiled(*args)
         calls["kernel"] += code == kernel.SOLVED
-        out = args[-3]
+        out = args[OUT]
         calls["scaled"] += out[0] == 0.0
         return code
 
@@ -106,7 +107,7 @@ def test_the_compiled_tick_gives_the_reference_command_and_status(
             )
             tasks = list(mission.tasks)
             mode = tick // 100
-            if mode % 2 == 0:  # no potentials: the kernel's ticks
+            if mode % 2 == 0:  # no potentials
                 tasks = [t for t in tasks if not isinstance(t, Potential)]
             if mode % 4 == 0:  # the arm driven past its limits: clamped
                 tasks = [PostureTask(robot, beyond, gain=10.0)]
@@ -115,7 +116,7 @@ def test_the_compiled_tick_gives_the_reference_command_and_status(
         _same(a, b)
         u = a[0].u
         q = kinematic_step(robot, q, u, DT)
-    assert calls["kernel"] >= 350, calls
+    assert calls["kernel"] >= 700, calls
     assert calls["scaled"] > 0, calls
 
 
@@ -135,7 +136,7 @@ def test_joints_at_their_limits_are_clamped_alike(
 
     def spy(*args):  # type: ignore[no-untyped-def]
         code = compiled(*args)
-        clamped.append(args[-3][1] > -1e-9)  # a joint row at its bound
+        clamped.append(args[OUT][1] > -1e-9)  # a joint row at its bound
         return code
 
     monkeypatch.setattr(kernel, "velocity_tick", spy)
@@ -163,24 +164,25 @@ def test_joints_at_their_limits_are_clamped_alike(
 def test_a_singular_arm_takes_the_damped_branch_in_both(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """A stretched arm (σ_min → 0): λ² > 0 in the kernel, the same command."""
+    """Rank-deficient rows (σ_min = 0): λ² > 0 in the kernel, the same command.
+
+    The same position task twice: its rows are dependent, as at an arm's
+    singularity, and the Gram matrix is singular.
+    """
     from wbc.tasks import FrameTask
 
     robot = wbc.robots.load("tiago")
     q = home_configuration(robot, "tiago")
-    arm = robot.arm_positions(q).copy()
-    arm[1:] = 0.0  # torso up, every arm joint at zero: the arm stretched
-    q = _with_arm(robot, q, arm)
     state = RobotState(robot, q, np.zeros(robot.nu))
     frame = PRESETS["tiago"].end_effector
     far = state.frame_placement(frame).translation + np.array([2.0, 0.0, 0.5])
-    tasks = [FrameTask(robot, frame, far, axes="position", gain=5.0)]
+    tasks = [FrameTask(robot, frame, far, axes="position", gain=5.0) for _ in "ab"]
     gram_lowest = []
     compiled = kernel.velocity_tick
 
     def spy(*args):  # type: ignore[no-untyped-def]
         code = compiled(*args)
-        gram_lowest.append(float(np.linalg.eigvalsh(args[-2])[0]))
+        gram_lowest.append(float(np.linalg.eigvalsh(args[GRAM])[0]))
         return code
 
     monkeypatch.setattr(kernel, "velocity_tick", spy)
@@ -190,22 +192,43 @@ def test_a_singular_arm_takes_the_damped_branch_in_both(
         reference.compute_command(state, tasks, [], DT),
     )
     assert gram_lowest, "the kernel did not run"
+    assert gram_lowest[0] < 0.02**2  # sigma_min below the threshold: damped
 
 
-def test_potentials_take_the_reference_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The kernel has no null-space stage: a potential in the set skips it."""
-    from wbc.tasks import JointLimitPotential
+@pytest.mark.parametrize("project_gradient", (True, False))
+def test_the_potentials_term_is_the_reference_one(
+    project_gradient: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """c_red = P c_0 and α_s (§IV.B) in the kernel: the reference's, 30 states."""
+    from wbc.constraints import JointPositionLimit, MotorVelocityLimit
+    from wbc.tasks import FrameTask, JointLimitPotential
 
     robot = wbc.robots.load("tiago")
-    q = home_configuration(robot, "tiago")
-    state = RobotState(robot, q, np.zeros(robot.nu))
-    tasks = [
-        PostureTask(robot, robot.arm_positions(q) + 0.1, gain=1.0),
-        JointLimitPotential(robot, gain=1.0),
-    ]
+    frame = PRESETS["tiago"].end_effector
+    rng = np.random.default_rng(2)
     ran = []
-    monkeypatch.setattr(kernel, "velocity_tick", lambda *a: ran.append(1) or 0)
-    command, status = ClosedFormController(level="velocity").compute_command(
-        state, tasks, [], DT
-    )
-    assert not ran and status.ok and math.isfinite(float(command.u.sum()))
+    compiled = kernel.velocity_tick
+
+    def spy(*args):  # type: ignore[no-untyped-def]
+        ran.append(args[N_PROJECT])
+        return compiled(*args)
+
+    monkeypatch.setattr(kernel, "velocity_tick", spy)
+    alphas = []
+    for _ in range(30):
+        q = robot.random_configuration(rng)
+        state = RobotState(robot, q, 0.2 * rng.normal(size=robot.nu))
+        goal = state.frame_placement(frame).translation + 0.1 * rng.normal(size=3)
+        tasks = [
+            FrameTask(robot, frame, goal, axes="position", gain=2.0),
+            JointLimitPotential(robot, gain=float(rng.uniform(1.0, 30.0))),
+        ]
+        constraints = [MotorVelocityLimit(robot, scale=0.5), JointPositionLimit(robot)]
+        fast = ClosedFormController(project_gradient=project_gradient)
+        reference = ClosedFormController(project_gradient=project_gradient)
+        reference._fast = False
+        a = fast.compute_command(state, tasks, constraints, DT)
+        _same(a, reference.compute_command(state, tasks, constraints, DT))
+        alphas.append(a[1].alpha_s)
+    assert ran == [2 if project_gradient else 1] * 30
+    assert any(0.0 < x < 1.0 for x in alphas), alphas  # α_s bound by a row

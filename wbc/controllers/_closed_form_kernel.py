@@ -2,19 +2,22 @@ r"""The numeric part of the closed form's velocity-level tick, in one compiled c
 
 :func:`velocity_tick` does what
 :meth:`~wbc.controllers.closed_form.ClosedFormController._compute` does at
-velocity level with the identity metric and no potentials (the reference
-path, which this module is tested against):
+velocity level with the identity metric (the reference path, which this
+module is tested against):
 
 1. :math:`\bar B = W^{1/2}J`, :math:`z = W^{1/2}b` (the task rows scaled by
    the square roots of their weights);
-2. :math:`c_{op} = \bar B^\star z` (eq. 18), the damped pseudo-inverse of
+2. :math:`c_{op} = \bar B^\star z` and :math:`c_{red} = (I - \bar B^\star\bar
+   B)c_0` (eq. 18; :math:`c_0` the potentials' gradient term), the damped
+   pseudo-inverse of
    :class:`~wbc.controllers.closed_form._DampedInverse`: undamped when a
    Cholesky factorisation of the Gram matrix shifted by :math:`\sigma_0^2`
    proves :math:`\sigma_{min} \ge \sigma_0`, else :math:`\lambda^2` from the
    smallest eigenvalue (Nakamura–Chiaverini);
 3. stage 1 (§IV.B, eq. 27): the task term keeps the fraction
    :math:`s = \min(1, \min_i c_{max,i}/|Mc_{op}|_i)`, and what the rows
-   after the motor rows allow (end-of-tick and pivot rows);
+   after the motor rows allow (end-of-tick and pivot rows); with s = 1,
+   :math:`u = c_{op} + \alpha_s c_{red}`, :math:`\alpha_s` of §IV.B;
 4. stage 2: the arm joint rates clamped into the joint dampers, then the
    motor rows (motors win);
 5. for the status: the largest excess of the joint and motor rows at the
@@ -68,6 +71,9 @@ SIGNATURE = types.int64(
     _F1,  # out: [alpha_s, joint excess, motor excess, joint wrong sign]
     _F2,  # work (m, m): the Gram matrix, m = min(k, nu)
     _F2,  # work (m, m): its factor
+    _R1,  # g (nu,): sum of the potentials' gains times reduced gradients
+    types.int64,  # 0: no potential; 1: c_red = P(-g); 2: c_red = P(-P^T g)
+    types.float64,  # alpha_s_max
 )
 
 
@@ -107,6 +113,90 @@ def _solve(L: np.ndarray, b: np.ndarray) -> None:  # pragma: no cover
         for p in range(i + 1, n):
             s -= L[p, i] * b[p]
         b[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def _apply(  # pragma: no cover - compiled
+    B: np.ndarray, factor: np.ndarray, wide: bool, y: np.ndarray, out: np.ndarray
+) -> None:
+    r"""out <- :math:`B^\star y`, with the factor of the (damped) Gram matrix.
+
+    :math:`B^T(BB^T + \lambda^2)^{-1}y` (wide) or
+    :math:`(B^TB + \lambda^2)^{-1}B^Ty` (tall).
+    """
+    k, nu = B.shape
+    if wide:
+        w = y.copy()
+        _solve(factor, w)
+        for j in range(nu):
+            s = 0.0
+            for r in range(k):
+                s += B[r, j] * w[r]
+            out[j] = s
+    else:
+        for j in range(nu):
+            s = 0.0
+            for r in range(k):
+                s += B[r, j] * y[r]
+            out[j] = s
+        _solve(factor, out)
+
+
+@njit(cache=True)
+def _project(  # pragma: no cover - compiled
+    B: np.ndarray, factor: np.ndarray, wide: bool, x: np.ndarray
+) -> None:
+    r"""x <- :math:`(I - B^\star B)x` in place (symmetric: also its transpose)."""
+    k, nu = B.shape
+    Bx = np.zeros(k)
+    for r in range(k):
+        s = 0.0
+        for j in range(nu):
+            s += B[r, j] * x[j]
+        Bx[r] = s
+    back = np.zeros(nu)
+    _apply(B, factor, wide, Bx, back)
+    for j in range(nu):
+        x[j] -= back[j]
+
+
+@njit(cache=True)
+def _alpha(  # pragma: no cover - compiled
+    M: np.ndarray,
+    c_op: np.ndarray,
+    c_red: np.ndarray,
+    rating: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    n_m: int,
+) -> float:
+    r"""§IV.B: the largest α ≥ 0 keeping the rows at :math:`c_{op} + αc_{red}`.
+
+    Motor rows as :func:`~wbc.controllers.closed_form.redundancy_scaling`
+    (|.| within the tightest of rating and bounds), the rows after them as
+    two-sided rows; a row already broken that moves further out gives 0.
+    """
+    nu = c_op.shape[0]
+    alpha = np.inf
+    for i in range(M.shape[0]):
+        a = 0.0
+        d = 0.0
+        for j in range(nu):
+            a += M[i, j] * c_op[j]
+            d += M[i, j] * c_red[j]
+        if abs(d) <= 1e-15:
+            continue
+        if i < n_m:
+            c = min(rating[i], -lower[i], upper[i])
+            if not math.isfinite(c):
+                continue
+            t = ((c if d > 0.0 else -c) - a) / d
+        else:
+            t = ((upper[i] if d > 0.0 else lower[i]) - a) / d
+            if not math.isfinite(t):
+                continue
+        alpha = min(alpha, t)
+    return max(alpha, 0.0)
 
 
 @njit(cache=True)
@@ -162,6 +252,9 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     out: np.ndarray,
     gram: np.ndarray,
     factor: np.ndarray,
+    g: np.ndarray,
+    n_project: int,
+    alpha_max: float,
 ) -> int:
     """The closed form's velocity tick (see the module docstring); u and out filled."""
     k, nu = B.shape
@@ -201,22 +294,14 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
             top = max(top, gram[i, i])
         if not lam2 > 1e-12 * top or not _cholesky(gram, factor, lam2):
             return NEEDS_SVD
-    # c_op = B* z into u
-    if wide:
-        y = z.copy()
-        _solve(factor, y)
+    _apply(B, factor, wide, z, u)  # c_op = B* z into u
+    # the potentials' term, c_red = P c_0 (eq. 18), P = I - B* B
+    c_red = np.zeros(nu)
+    if n_project:
         for j in range(nu):
-            s = 0.0
-            for r in range(k):
-                s += B[r, j] * y[r]
-            u[j] = s
-    else:
-        for j in range(nu):
-            s = 0.0
-            for r in range(k):
-                s += B[r, j] * z[r]
-            u[j] = s
-        _solve(factor, u)
+            c_red[j] = -g[j]
+        for _ in range(n_project):
+            _project(B, factor, wide, c_red)
     # stage 1: the task term within the motor rates
     if n_m:
         fit = np.inf
@@ -234,18 +319,27 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
                 fit = min(fit, max(motor_upper[i] / s, 0.0))
             elif s < -1e-15:
                 fit = min(fit, max(motor_lower[i] / s, 0.0))
-        if fit < 1.0:
+        if fit < 1.0:  # eq. 27 fails: the task term slows down, no redundancy
             for j in range(nu):
                 u[j] *= fit
             out[0] = 0.0
+        elif n_project:  # alpha_s (§IV.B) on the motor rows and the others
+            alpha = _alpha(M, u, c_red, rating, motor_lower, motor_upper, n_m)
+            alpha = min(alpha, alpha_max)
+            for j in range(nu):
+                u[j] += alpha * c_red[j]
+            out[0] = alpha
+    elif n_project:
+        for j in range(nu):
+            u[j] += alpha_max * c_red[j]
     # stage 2: joint dampers, then the motors' one-joint rows
     _clamp(u, joint_rows, joint_columns, joint_entries, joint_lower, joint_upper)
     _clamp(u, motor_rows, motor_columns, motor_entries, motor_lower, motor_upper)
     # the status: excess of the rows at u, dampers of the wrong sign
     joint_excess, wrong = -np.inf, -np.inf
     for p in range(joint_rows.shape[0]):
-        r, j, g = joint_rows[p], joint_columns[p], joint_entries[p]
-        value = g * u[j]
+        r, j, e = joint_rows[p], joint_columns[p], joint_entries[p]
+        value = e * u[j]
         joint_excess = max(joint_excess, value - joint_upper[r], joint_lower[r] - value)
         wrong = max(wrong, -joint_upper[r], joint_lower[r])
     motor_excess = -np.inf

@@ -615,6 +615,8 @@ class _VelocityPlan:
     __slots__ = (
         "key",
         "rows",
+        "potentials",
+        "gradient",
         "B",
         "z",
         "u",
@@ -631,6 +633,7 @@ class _VelocityPlan:
         self,
         key: tuple[tuple[int, ...], tuple[int, ...]],
         rows: list[tuple[Task, int, int]],
+        potentials: list[Potential],
         nu: int,
         joint: int,
         motor: int,
@@ -638,6 +641,8 @@ class _VelocityPlan:
     ) -> None:
         self.key = key
         self.rows = rows  # (task, first row, end row) in B
+        self.potentials = potentials
+        self.gradient = np.zeros(nu)  # sum of gain x reduced gradient
         k = rows[-1][2] if rows else 0
         self.B, self.z = np.zeros((k, nu)), np.zeros(k)
         self.u, self.out = np.zeros(nu), np.zeros(4)
@@ -1028,17 +1033,17 @@ class ClosedFormController(Controller):
         """The plan of the compiled tick, or None where it does not apply.
 
         It applies at velocity level with the identity metric and the task
-        term scaled, without potentials, with at most one joint damper and
-        one motor velocity limit (others are only checked for the status).
+        term scaled, with at most one joint damper and one motor velocity
+        limit (others are only checked for the status).
         """
         key = (tuple(map(id, tasks)), tuple(map(id, constraints)))
         plan = self._plan
         if plan is not None and plan.key == key:
             return plan
-        if any(isinstance(t, Potential) for t in tasks):
-            return None
         rows, start = [], 0
         for task in tasks:
+            if isinstance(task, Potential):
+                continue
             k = int(np.shape(task.compute_jacobian(state))[0])
             rows.append((task, start, start + k))
             start += k
@@ -1048,7 +1053,10 @@ class ClosedFormController(Controller):
         joint = kinds.index(_JOINT) if _JOINT in kinds else -1
         motor = kinds.index(_MOTOR_VELOCITY) if _MOTOR_VELOCITY in kinds else -1
         robot = state.robot
-        plan = _VelocityPlan(key, rows, robot.nu, joint, motor, robot.n_motors)
+        potentials = [t for t in tasks if isinstance(t, Potential)]
+        plan = _VelocityPlan(
+            key, rows, potentials, robot.nu, joint, motor, robot.n_motors
+        )
         self._plan = plan
         return plan
 
@@ -1082,6 +1090,12 @@ class ClosedFormController(Controller):
             named.append((task, J, b))
             weights.append(task.weight)
         root, _, _ = self._sqrt_weights(weights)
+        gradient, n_project = plan.gradient, 0
+        if plan.potentials:
+            gradient[:] = 0.0
+            for p in plan.potentials:
+                gradient += p.gain * p.compute_reduced_gradient(state)
+            n_project = 2 if self.project_gradient else 1
         blocks: list[tuple[Constraint, Bounds]] = []
         joint_bounds = motor_bounds = None
         for index, constraint in enumerate(constraints):
@@ -1149,6 +1163,9 @@ class ClosedFormController(Controller):
                 out,
                 plan.gram,
                 plan.factor,
+                gradient,
+                n_project,
+                self.alpha_s_max,
             )
         except (TypeError, ValueError):  # arrays numba does not take: reference
             pass
@@ -1180,6 +1197,10 @@ class ClosedFormController(Controller):
         if joint_bounds is not None and out[3] > 0.0:
             broken += _joints_past_their_limits(blocks, dt, worst)
         rows = [(t.name, J, b) for t, J, b in named]
+        for p in plan.potentials:
+            rows.append(
+                (p.name, p.compute_jacobian(state), p.compute_desired_velocity(state))
+            )
         return command, Status(
             ok=not broken,
             message="; ".join(broken),
