@@ -284,10 +284,12 @@ def raw_proxsuite_floor(ticks: int, dt: float = 1e-3) -> dict:
         return original(self, f, problem, C, lower, upper)
 
     weighted_qp.WeightedQPController._solve_z = spy  # type: ignore[method-assign]
+    weighted_qp.WeightedQPController.fast_path = False  # every QP through _solve_z
     try:
         row = controller_row("tiago", "weighted_qp", "velocity", ticks, dt=dt)
     finally:
         weighted_qp.WeightedQPController._solve_z = original  # type: ignore[method-assign]
+        weighted_qp.WeightedQPController.fast_path = True
     sequence = recorded[200:]
     n, m = sequence[0][1].shape[0], sequence[0][2].shape[0]
     qp = proxsuite.proxqp.dense.QP(n, 0, m)
@@ -314,7 +316,7 @@ def raw_proxsuite_floor(ticks: int, dt: float = 1e-3) -> dict:
         "p95_us": float(np.percentile(samples, 95)),
         "ticks": len(sequence),
         "rows": m,
-        "tick_median_us": row["median_us"],
+        "tick_median_us": row["median_us"],  # the reference path's tick
     }
 
 

@@ -112,6 +112,15 @@ class FastTick:
         self.b = np.zeros(k)
         self.sqrt_w = np.sqrt(np.concatenate(self.weights)) if k else np.zeros(0)
         self.task_starts = np.cumsum((0,) + self.task_rows, dtype=np.int64)
+        self.task_slots = tuple(
+            (w, (k_i, nu), (k_i,))
+            for w, k_i in zip(self.weights, self.task_rows, strict=True)
+        )
+        self.task_slices = tuple(
+            slice(int(a), int(b))
+            for a, b in zip(self.task_starts[:-1], self.task_starts[1:], strict=True)
+        )
+        self.J_sources: list[object] = [None] * len(self.task_rows)
         # constraint blocks: per constraint its kind (or _SKIP/_ABSENT), rows, var
         width = max(nu, f.n_motors)
         kinds: list[int] = []
@@ -141,7 +150,15 @@ class FastTick:
         self.C_raw = np.zeros((m, width))
         self.lower_raw = np.zeros(m)
         self.upper_raw = np.zeros(m)
-        self.C_sources: list[np.ndarray | None] = [None] * len(kinds)
+        self.block_slices = tuple(
+            slice(a, b) for a, b in zip(starts[:-1], starts[1:], strict=True)
+        )
+        self.bound_sources: list[tuple[object, object, object]] = [
+            (None, None, None)
+        ] * len(kinds)
+        names = [owner.name for owner in self.owners]
+        self.unique_names = len(set(names)) == len(names)
+        self.settings: tuple[float, ...] = ()
         self.params = np.zeros(kernel.N_PARAMS)
         self.guess: object = None
         self.guess_arrays = (_NO_GUESS, _NO_GUESS)
@@ -219,13 +236,22 @@ class FastTick:
             return evaluated
         u = state.u
         params = self.params
-        params[kernel.P_DAMPING] = controller.damping
-        params[kernel.P_THRESHOLD] = controller.singular_threshold
-        params[kernel.P_REGULARIZATION] = controller.regularization
-        params[kernel.P_DT] = dt
-        params[kernel.P_EPS_TORQUE] = controller.torque_regularization
-        params[kernel.P_SOLUTION_TOL] = _SOLUTION_TOLERANCE
-        params[kernel.P_ACTIVE_TOL] = _ACTIVE_TOLERANCE
+        settings = (
+            controller.damping,
+            controller.singular_threshold,
+            controller.regularization,
+            dt,
+            controller.torque_regularization,
+        )
+        if settings != self.settings:
+            self.settings = settings
+            params[kernel.P_DAMPING] = controller.damping
+            params[kernel.P_THRESHOLD] = controller.singular_threshold
+            params[kernel.P_REGULARIZATION] = controller.regularization
+            params[kernel.P_DT] = dt
+            params[kernel.P_EPS_TORQUE] = controller.torque_regularization
+            params[kernel.P_SOLUTION_TOL] = _SOLUTION_TOLERANCE
+            params[kernel.P_ACTIVE_TOL] = _ACTIVE_TOLERANCE
         if torque:
             M_bar = dyn.M_bar
             if M_bar.shape[0] != M_bar.shape[1]:
@@ -305,6 +331,14 @@ class FastTick:
 
     def _active(self, excess: np.ndarray) -> tuple[str, ...]:
         """Names of the constraints with an active row, in the reference's order."""
+        if self.unique_names:  # the common case: a name per block
+            return tuple(
+                [
+                    owner.name
+                    for owner, value in zip(self.owners, excess.tolist(), strict=True)
+                    if value > -_ACTIVE_TOLERANCE
+                ]
+            )
         worst: dict[str, float] = {}
         for owner, value in zip(self.owners, excess.tolist(), strict=True):
             name = owner.name
@@ -318,71 +352,54 @@ class FastTick:
         values: list[tuple[np.ndarray, np.ndarray]],
         bounds: list[Bounds | None],
     ) -> bool:
-        """Copy the rows into the workspace; False if the structure changed."""
-        nu = self.nu
-        for task, weight, rows, (J, b) in zip(
-            tasks, self.weights, self.task_rows, values, strict=True
-        ):
-            if (
-                task.weight is not weight
-                or type(J) is not np.ndarray
-                or type(b) is not np.ndarray
-                or J.shape != (rows, nu)
-                or b.shape != (rows,)
-            ):
-                return False
+        """Copy the rows into the workspace; False if the structure changed.
+
+        A task's J, a constraint's C, lower or upper is not copied when it is
+        the same read-only array as last tick.
+        """
+        J_all, b_all, J_sources = self.J, self.b, self.J_sources
         try:
+            for i, (task, (J, b)) in enumerate(zip(tasks, values, strict=True)):
+                weight, shape, length = self.task_slots[i]
+                if task.weight is not weight or J.shape != shape or b.shape != length:
+                    return False
+                if J is not J_sources[i] or J.flags.writeable:
+                    J_all[self.task_slices[i]] = J
+                    J_sources[i] = J
             if len(values) == 1:
-                self.J[...] = values[0][0]
-                self.b[...] = values[0][1]
+                b_all[...] = values[0][1]
             elif values:
-                np.concatenate([v[0] for v in values], out=self.J)
-                np.concatenate([v[1] for v in values], out=self.b)
-        except (TypeError, ValueError):  # e.g. complex rows: the reference says
-            return False
-        lowers, uppers = [], []
-        block = 0
-        starts = self.starts
-        for found, (kind, rows, var) in zip(bounds, self.expected, strict=True):
-            if found is None or found.C.shape[0] == 0:
-                if kind != _ABSENT:
+                np.concatenate([v[1] for v in values], out=b_all)
+            block = 0
+            sources = self.bound_sources
+            for found, (kind, rows, var) in zip(bounds, self.expected, strict=True):
+                if found is None or found.C.shape[0] == 0:
+                    if kind != _ABSENT:
+                        return False
+                    continue
+                C, lower, upper, variable = found
+                if kind == _ABSENT or variable != var or C.shape[0] != rows:
                     return False
-                continue
-            C, lower, upper, variable = found
-            if kind == _ABSENT or variable != var or C.shape[0] != rows:
-                return False
-            if kind == _SKIP:
-                continue
-            if (
-                type(C) is not np.ndarray
-                or type(lower) is not np.ndarray
-                or type(upper) is not np.ndarray
-                or lower.shape != (rows,)
-                or upper.shape != (rows,)
-            ):
-                return False
-            if kind == kernel.TORQUE_ALL:
-                if not is_identity_rows(C):
+                if kind == _SKIP:
+                    continue
+                if lower.shape != (rows,) or upper.shape != (rows,):
                     return False
-            elif C is not self.C_sources[block] or C.flags.writeable:
-                width = self.n_motors if kind == kernel.TORQUE_ROWS else nu
-                if C.shape[1] != width:
-                    return False
-                try:
-                    self.C_raw[starts[block] : starts[block + 1], :width] = C
-                except (TypeError, ValueError):
-                    return False
-                self.C_sources[block] = C
-            lowers.append(lower)
-            uppers.append(upper)
-            block += 1
-        try:
-            if len(lowers) == 1:
-                self.lower_raw[...] = lowers[0]
-                self.upper_raw[...] = uppers[0]
-            elif lowers:
-                np.concatenate(lowers, out=self.lower_raw)
-                np.concatenate(uppers, out=self.upper_raw)
-        except (TypeError, ValueError):
+                where = self.block_slices[block]
+                last = sources[block]
+                if kind == kernel.TORQUE_ALL:
+                    if not is_identity_rows(C):
+                        return False
+                elif C is not last[0] or C.flags.writeable:
+                    width = self.n_motors if kind == kernel.TORQUE_ROWS else self.nu
+                    if C.shape[1] != width:
+                        return False
+                    self.C_raw[where, :width] = C
+                if lower is not last[1] or lower.flags.writeable:
+                    self.lower_raw[where] = lower
+                if upper is not last[2] or upper.flags.writeable:
+                    self.upper_raw[where] = upper
+                sources[block] = (C, lower, upper)
+                block += 1
+        except (AttributeError, TypeError, ValueError):  # the reference path says
             return False
         return True
