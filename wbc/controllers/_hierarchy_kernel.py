@@ -203,6 +203,21 @@ def polish(
 
 
 @_compiled
+def _advance(
+    z: np.ndarray, basis: np.ndarray, step: np.ndarray
+) -> np.ndarray:  # pragma: no cover - compiled
+    """z + basis step."""
+    nz, n = basis.shape
+    out = z.copy()
+    for j in range(nz):
+        acc = 0.0
+        for a in range(n):
+            acc += basis[j, a] * step[a]
+        out[j] += acc
+    return out
+
+
+@_compiled
 def level_step(
     z: np.ndarray,
     basis: np.ndarray,
@@ -220,14 +235,15 @@ def level_step(
     guess: np.ndarray,
     guess_rows: int,
 ) -> tuple[np.ndarray, int]:  # pragma: no cover - compiled
-    r"""The step of a level below the first, in its basis (n_k,), and a code.
+    r"""z after a level below the first (z + basis step), and a code.
 
     As ``_solve_z`` (level index > 0) and ``_level_qp``: the damped free
     step if it holds the rows (code 0); else, on the rows not fixed by the
     higher levels, the whitened QP's optimum on the last working set
     ``guess`` (indices into the one-sided rows, of which there were
     ``guess_rows``) if it satisfies the KKT conditions, polished and kept
-    within the rows (code 1). Code -1: neither; the numpy code solves it.
+    within the rows (code 1). Code -1: neither; the numpy code solves it
+    (the array returned is then meaningless).
     """
     nz, n = basis.shape
     m = A.shape[0]
@@ -288,7 +304,7 @@ def level_step(
             held = False
             break
     if held:
-        return free, 0
+        return _advance(z, basis, free), 0
     if guess.shape[0] == 0 or guess.shape[0] > n:
         return free, -1
     # rows fixed by the higher levels: zero, unbounded (_free_rows)
@@ -479,7 +495,7 @@ def level_step(
         t = max(t, 0.0)
         for a in range(n):
             s[a] *= t
-    return s, 1
+    return _advance(z, basis, s), 1
 
 
 @_compiled

@@ -581,13 +581,13 @@ class HierarchicalQPController(QPController):
                         last0[1],
                     )
                     if code >= 0:
-                        z = z + step
+                        z = step  # (z = 0 before the first level)
                         continue
             elif compiled and basis is not None:
                 # the whole level compiled, if its free step holds or its
                 # last working set still gives its optimum
                 last = self._working.get((index, basis.shape[1]))
-                step, code = _hierarchy_kernel.level_step(
+                z_next, code = _hierarchy_kernel.level_step(
                     z,
                     basis,
                     level.A_z,
@@ -605,7 +605,7 @@ class HierarchicalQPController(QPController):
                     -1 if last is None else last[0],
                 )
                 if code >= 0:
-                    z = z + basis @ step
+                    z = z_next
                     continue
             c = -z if basis is None else -(basis.T @ z)  # damping acts on x
             A = level.A
