@@ -687,17 +687,30 @@ def first_level_step(
 
 @_compiled
 def level_factors(
-    A_z: np.ndarray,
+    J: np.ndarray,
+    b_raw: np.ndarray,
+    scale: np.ndarray,
+    nz: int,
     basis: np.ndarray,
     has_basis: bool,
     damping: float,
     singular_threshold: float,
     extra_damping: float,
 ) -> tuple[
-    np.ndarray, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    float,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
 ]:  # pragma: no cover - compiled
-    r"""A level of ``_prepare``: A, lambda^2, step map, V, sigma^2, null, next basis.
+    r"""A level of ``_prepare``: A_z, b, A, lambda^2, step map, V, sigma^2, null, Z_k.
 
+    The rows on z, :math:`A_z = \mathrm{diag}(s)[J, 0]` (``scale`` s, zero
+    columns up to nz) and :math:`b = s\,b_{raw}`;
     :math:`A = A_z Z_{k-1}` (``basis``; A_z itself without one), its SVD
     :math:`U\Sigma V^T`, the damping :math:`\lambda^2` of its smallest
     singular value (``least_squares.adaptive_damping``) plus
@@ -707,6 +720,13 @@ def level_factors(
     the orthonormal basis of ker A (singular values below RANK_TOLERANCE
     sigma_max) and :math:`Z_k = Z_{k-1}\,\mathrm{null}`. Needs m, n_k > 0.
     """
+    rows, width = J.shape
+    A_z = np.zeros((rows, nz))
+    b = np.empty(rows)
+    for i in range(rows):
+        b[i] = b_raw[i] * scale[i]
+        for j in range(width):
+            A_z[i, j] = J[i, j] * scale[i]
     if has_basis:
         A = np.dot(A_z, basis)
     else:
@@ -747,4 +767,4 @@ def level_factors(
         next_basis = np.dot(basis, null)
     else:
         next_basis = null.copy()
-    return A, lam2, step_map, V, sigma2, null, next_basis
+    return A_z, b, A, lam2, step_map, V, sigma2, null, next_basis

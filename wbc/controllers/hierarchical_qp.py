@@ -415,13 +415,14 @@ class HierarchicalQPController(QPController):
 
     def _level_rows(
         self, f: Formulation
-    ) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
-        """(name, A on z, b - A x0) per level, rows already scaled by sqrt(weight).
+    ) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+        """(name, J, b, sqrt(weight)) per level: the rows on z are sqrt(w) J.
 
-        A generator: the levels after the one that leaves no freedom are
+        J may have fewer columns than z (nu of nz): the rest are zero. A
+        generator: the levels after the one that leaves no freedom are
         never built.
         """
-        nu, nz = f.nu, f.nz
+        nu = f.nu
         for priority in sorted({t.task.priority for t in f.tasks}):
             group = [t for t in f.tasks if t.task.priority == priority]
             if len(group) == 1:
@@ -430,21 +431,15 @@ class HierarchicalQPController(QPController):
                 J = np.concatenate([t.jacobian for t in group])
                 b = np.concatenate([t.b for t in group])
                 w = np.concatenate([t.weight for t in group])
-            s = np.sqrt(w)
-            A = J * s[:, None]
-            if nz != nu:
-                A = np.hstack([A, np.zeros((A.shape[0], nz - nu))])
-            yield (f"priority {priority}", A, b * s)
+            yield (f"priority {priority}", J, b, np.sqrt(w))
         if f.level == "torque":
-            scale = np.sqrt(f.torque_weight)
             yield (
                 "torque distribution",
-                scale[:, None] * f.torque_map,
-                -scale * f.torque_offset,
+                f.torque_map,
+                -f.torque_offset,
+                np.sqrt(f.torque_weight),
             )
-        A = np.zeros((nu, nz))
-        A.flat[:: nz + 1] = 1.0  # [I, 0]
-        yield ("minimum norm", A, np.zeros(nu))
+        yield ("minimum norm", np.eye(nu), np.zeros(nu), np.ones(nu))
 
     def _prepare(self, f: Formulation) -> _Hierarchy:
         nz0 = f.nz
@@ -455,15 +450,18 @@ class HierarchicalQPController(QPController):
             item = next(rows, None)  # (none after the level that leaves no freedom)
             if item is None:
                 break
-            name, A_z, b = item
+            name, J, b_raw, scale = item
             n_k = nz0 if basis is None else basis.shape[1]
             if n_k == 0:
                 break
             extra = self.regularization if name == "minimum norm" else 0.0
-            if _hierarchy_kernel.AVAILABLE and A_z.shape[0]:  # the same, compiled
-                A, lam2, step_map, V, sigma2, null, next_basis = (
+            if _hierarchy_kernel.AVAILABLE and J.shape[0]:  # the same, compiled
+                A_z, b, A, lam2, step_map, V, sigma2, null, next_basis = (
                     _hierarchy_kernel.level_factors(
-                        A_z,
+                        J,
+                        b_raw,
+                        scale,
+                        nz0,
                         _NO_BASIS if basis is None else basis,
                         basis is not None,
                         self.damping,
@@ -476,6 +474,10 @@ class HierarchicalQPController(QPController):
                 )
                 basis = next_basis
                 continue
+            A_z = J * scale[:, None]
+            if J.shape[1] != nz0:
+                A_z = np.hstack([A_z, np.zeros((A_z.shape[0], nz0 - J.shape[1]))])
+            b = b_raw * scale
             A = A_z if basis is None else A_z @ basis
             U, sigma, Vt = _svd(A)
             k = sigma.shape[0]  # min(A.shape)
