@@ -52,6 +52,13 @@ How a tick is solved (issues 6 and 7):
 - Each QP level's solution is polished to the exact optimum of its own cost
   on its active rows (no bias from the regularisation), and every step is
   checked against all rows.
+- Compiled (numba, :mod:`wbc.controllers._hierarchy_kernel`): each level's
+  factors, and every level whose free step holds or whose last active set
+  (the first level: the rows active at its last optimum; below it: the last
+  working set) still gives its optimum, the KKT conditions checked; any
+  other level runs the numpy code. Both paths are tested against a frozen
+  copy of the pre-compiled controller and a nested lexicographic solve
+  (tests/test_hierarchy_reference.py).
 """
 
 from __future__ import annotations
