@@ -10,8 +10,8 @@ a kinematic step of q̇ = S(q) u at velocity level, one semi-implicit Euler
 step of :func:`wbc.model.dynamics.forward_dynamics` at torque level.
 
 The constraints are a user's (``constraints_for``): motor velocity limits
-(at torque level at 90 % of the ratings, with castor pivot rows and the
-wheel rates at the end of the tick), joint
+(at torque level at 90 % of the ratings, with castor pivot rows, and for the
+closed form the wheel rates at the end of the tick), joint
 dampers braking within the acceleration limits and, at torque level, within
 half of what the torque ratings give (``torque_braking_deceleration``),
 torque limits, a mobility bound on (1,2) bases, the obstacle damper and the
@@ -318,9 +318,23 @@ def _torque_deceleration(robot: MobileManipulator) -> np.ndarray:
 
 
 def constraints_for(
-    robot: MobileManipulator, level: str, obstacle: Obstacle | None, frame: str
+    robot: MobileManipulator,
+    level: str,
+    obstacle: Obstacle | None,
+    frame: str,
+    end_of_tick: bool = False,
 ) -> list[Constraint]:
-    """Motor, joint and obstacle limits; relaxed last-first at equal priority."""
+    """Motor, joint and obstacle limits; relaxed last-first at equal priority.
+
+    ``end_of_tick``: the wheel rates at the end of the tick too
+    (``MotorVelocityLimit(end_of_tick=True)``), which the soak gives the
+    closed form at torque level: it cannot re-plan a tick as the QPs do
+    (car_panda: steering at its rated rate while the drive wheels sped up
+    ended ticks 0.02 rad/s past the bound, and no torque took that back; 81
+    crossing ticks in 10⁵ without the rows, none with them). The QPs keep
+    their ratings without them, and the nearly parallel rows make their
+    active sets degenerate (proxqp's result then depends on memory layout).
+    """
     a_max = ACCELERATION_FACTOR * DAMPER_GAIN * robot.motor_velocity_limit
     # the dampers brake within the arm motors' acceleration limits (below) and,
     # at torque level, within what the torque ratings give in the worst case
@@ -329,14 +343,11 @@ def constraints_for(
         deceleration = np.minimum(deceleration, _torque_deceleration(robot))
     constraints: list[Constraint] = [
         # at torque level the castors' pivots too: a castor that turns into a
-        # fast pivot velocity spins past its rating faster than torques brake;
-        # and the wheel rates at the end of the tick (car_panda, closed form:
-        # steering at its rated rate while the drive wheels sped up ended
-        # ticks 0.02 rad/s past the bound, and no torque took that back)
+        # fast pivot velocity spins past its rating faster than torques brake
         MotorVelocityLimit(
             robot,
             pivot_rows=level == "torque",
-            end_of_tick=level == "torque",
+            end_of_tick=end_of_tick,
             scale=TORQUE_LEVEL_RATE_SHARE if level == "torque" else 1.0,
         ),
         JointPositionLimit(robot, gain=DAMPER_GAIN, deceleration=deceleration),
@@ -407,7 +418,13 @@ def soak(
         state = RobotState(robot, q, u)
         if tick == next_switch:
             mission.switch(state)
-            constraints = constraints_for(robot, level, mission.obstacle, frame)
+            constraints = constraints_for(
+                robot,
+                level,
+                mission.obstacle,
+                frame,
+                end_of_tick=level == "torque" and controller_name == "closed_form",
+            )
             next_switch = tick + int(rng.integers(*SWITCH_EVERY))
             result.switches += 1
         result.ticks += 1

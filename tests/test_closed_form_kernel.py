@@ -232,3 +232,65 @@ def test_the_potentials_term_is_the_reference_one(
         alphas.append(a[1].alpha_s)
     assert ran == [2 if project_gradient else 1] * 30
     assert any(0.0 < x < 1.0 for x in alphas), alphas  # α_s bound by a row
+
+
+@pytest.mark.parametrize("preset", wbc.robots.names())
+def test_the_compiled_torque_tick_gives_the_reference_command_and_status(
+    preset: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """600 torque-level ticks of a random mission: same torques, same status.
+
+    The soak's torque-level constraints (torque, velocity with pivot and
+    end-of-tick rows, dampers, accelerations, obstacles, the mobility bound);
+    the kernel takes the ticks where stage 1 keeps every row, the numpy path
+    the others (stages 2 and 3; on most presets both occur).
+    """
+    import pinocchio as pin
+
+    from wbc.model.dynamics import forward_dynamics
+
+    soak = _soak()
+    robot = wbc.robots.load(preset)
+    rng = np.random.default_rng(4)
+    frame = PRESETS[preset].end_effector
+    mission = soak.RandomMission(robot, frame, rng)
+    fast, reference = (
+        ClosedFormController(level="torque"),
+        ClosedFormController(level="torque"),
+    )
+    reference._fast_torque = False
+    codes: list[int] = []
+    compiled = kernel.torque_tick
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        code = compiled(*args)
+        codes.append(code)
+        return code
+
+    monkeypatch.setattr(kernel, "torque_tick", counted)
+    q, u = home_configuration(robot, preset), np.zeros(robot.nu)
+    constraints: list = []
+    for tick in range(600):
+        state = RobotState(robot, q, u)
+        if tick % 100 == 0:
+            mission.switch(state)
+            constraints = soak.constraints_for(
+                robot, "torque", mission.obstacle, frame, end_of_tick=True
+            )
+        (c1, s1), (c2, s2) = (
+            fast.compute_command(state, mission.tasks, constraints, DT),
+            reference.compute_command(state, mission.tasks, constraints, DT),
+        )
+        scale = 1.0 + float(np.abs(c2.torque).max())
+        np.testing.assert_allclose(c1.torque, c2.torque, rtol=0.0, atol=1e-9 * scale)
+        np.testing.assert_allclose(c1.u_dot, c2.u_dot, rtol=0.0, atol=1e-7 * scale)
+        assert (s1.ok, s1.active_constraints) == (s2.ok, s2.active_constraints)
+        assert s1.message.split(" by ")[0] == s2.message.split(" by ")[0]
+        assert s1.alpha_s == pytest.approx(s2.alpha_s, abs=1e-9)
+        r1, r2 = s1.task_residuals, s2.task_residuals
+        assert r1.keys() == r2.keys()
+        for name in r1:
+            assert r1[name] == pytest.approx(r2[name], rel=1e-6, abs=1e-8)
+        u = u + DT * forward_dynamics(state, c1.torque)
+        q = pin.integrate(robot.model, q, state.S @ u * DT)
+    assert codes.count(kernel.SOLVED) >= 200, codes

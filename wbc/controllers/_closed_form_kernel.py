@@ -354,3 +354,357 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
         if not math.isfinite(u[j]):
             return NOT_FINITE
     return SOLVED
+
+
+# ---------------------------------------------------------------- torque level
+NEEDS_REFERENCE = -3  # stage 2 (a row broken) or stage 3 (torques clipped): numpy
+
+
+@njit(cache=True)
+def _broken(
+    value: float, lower: float, upper: float, hold: float
+) -> bool:  # pragma: no cover
+    """A row out of its bounds by more than the hold tolerance (relative)."""
+    scale = 1.0 + min(abs(upper), abs(lower))
+    if not math.isfinite(scale):
+        scale = 1.0
+    return value > upper + hold * scale or value < lower - hold * scale
+
+
+@njit(cache=True)
+def _back(L: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover - compiled
+    """x <- L^-T x in place (back substitution)."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for p in range(i + 1, n):
+            s -= L[p, i] * x[p]
+        x[i] = s / L[i, i]
+
+
+TORQUE_SIGNATURE = types.int64(
+    _F2,  # B (k, nu): the task Jacobians stacked, scaled in place
+    _F1,  # z (k,): desired accelerations less drifts, scaled in place
+    _R1,  # root (k,)
+    types.float64,  # damping
+    types.float64,  # singular threshold
+    types.float64,  # alpha_s_max
+    _R2,  # A_bar (nu, nu)
+    _R1,  # n_bar (nu,), with the external wrenches
+    _R2,  # M_star (n_m, nu): Gamma = M* (A_bar u_dot + n_bar)
+    _R1,  # u (nu,): the state's
+    types.float64,  # dt [s]
+    types.float64,  # braking time [s] of the start point
+    types.float64,  # hold tolerance
+    _R1,  # c_0 (nu,): the potentials' accelerations
+    types.int64,  # 1 if there are potentials
+    _R1,  # torque lower bounds (n_m,)
+    _R1,  # torque upper bounds (n_m,)
+    _R1,  # torque_max (n_m,), inf without a MotorTorqueLimit
+    _R2,  # velocity rows C_v (r_v, nu) on u, the motor rows first
+    _R1,  # their lower bounds
+    _R1,  # their upper bounds
+    _R1,  # rating (n_m,): rate_max of the MotorVelocityLimit, inf without
+    _R2,  # joint rows C_j (r_j, nu) on u
+    _R1,  # their lower bounds
+    _R1,  # their upper bounds
+    _R2,  # acceleration rows C_a (r_a, nu) on u_dot
+    _R1,  # their lower bounds
+    _R1,  # their upper bounds
+    _F1,  # out: u_dot (nu,)
+    _F1,  # out: torque (n_m,)
+    _F1,  # out: [alpha_s, torque, velocity, joint, acceleration excess, wrong]
+)
+
+
+@njit(cache=True)
+def _fraction(  # pragma: no cover - compiled
+    value: np.ndarray, rate: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> float:
+    r"""Largest t in [0, 1] with :math:`l \le value + t\,rate \le h` (moving rows)."""
+    t = np.inf
+    for i in range(value.shape[0]):
+        r = rate[i]
+        if abs(r) > 1e-15:
+            t = min(t, ((upper[i] if r > 0.0 else lower[i]) - value[i]) / r)
+    if not t < np.inf:
+        return 1.0
+    return max(min(1.0, t), 0.0)
+
+
+@njit(cache=True)
+def _rows_value(  # pragma: no cover - compiled
+    a: np.ndarray, G: np.ndarray, v: np.ndarray, out: np.ndarray
+) -> None:
+    """out <- a + G v."""
+    for i in range(G.shape[0]):
+        s = a[i]
+        for j in range(G.shape[1]):
+            s += G[i, j] * v[j]
+        out[i] = s
+
+
+@njit(TORQUE_SIGNATURE, cache=True)
+def torque_tick(  # pragma: no cover - compiled; tested against the reference
+    B: np.ndarray,
+    z: np.ndarray,
+    root: np.ndarray,
+    damping: float,
+    threshold: float,
+    alpha_max: float,
+    A_bar: np.ndarray,
+    n_bar: np.ndarray,
+    M_star: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    braking_time: float,
+    hold: float,
+    c_0: np.ndarray,
+    has_red: int,
+    tau_lower: np.ndarray,
+    tau_upper: np.ndarray,
+    tau_max: np.ndarray,
+    C_v: np.ndarray,
+    v_lower: np.ndarray,
+    v_upper: np.ndarray,
+    rating: np.ndarray,
+    C_j: np.ndarray,
+    j_lower: np.ndarray,
+    j_upper: np.ndarray,
+    C_a: np.ndarray,
+    a_lower: np.ndarray,
+    a_upper: np.ndarray,
+    u_dot: np.ndarray,
+    torque: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    r"""The closed form's torque-level tick (eq. 26) without stages 2 and 3.
+
+    The inertia metric :math:`W = \bar A = LL^T`: :math:`c_{op} = L^{-T}
+    (\bar BL^{-T})^\star z`, :math:`c_{red} = L^{-T}(I - \tilde B^\star\tilde B)
+    L^Tc_0`; :math:`\Gamma = \Gamma_0 + T\dot u` with :math:`\Gamma_0 = \bar
+    M^\star\bar n`, :math:`T = \bar M^\star\bar A`; the start point
+    :math:`v_s` brings u within the velocity rows in one tick and brakes
+    (:meth:`~wbc.controllers.closed_form.ClosedFormController._into_velocity_limits`);
+    stage 1 scales the task term within the motor rows relaxed at
+    :math:`v_s` and :math:`\alpha_s` on the torques
+    (:meth:`~wbc.controllers.closed_form.ClosedFormController._scaled`).
+    Returns NEEDS_REFERENCE when a row breaks at the result (stage 2), or the
+    torques or the rates after the tick break a rating (stage 3): the numpy
+    path then takes the tick.
+    """
+    k, nu = B.shape
+    n_m = M_star.shape[0]
+    for r in range(k):
+        w = root[r]
+        z[r] *= w
+        for j in range(nu):
+            B[r, j] *= w
+    # the metric's factor and the task rows in it, B~ = B L^-T
+    L = np.zeros((nu, nu))
+    if not _cholesky(A_bar, L, 0.0):
+        return NEEDS_REFERENCE
+    Bt = np.empty((k, nu))
+    for r in range(k):  # row r of B L^-T: L^-1 B_r^T, forward substitution
+        for i in range(nu):
+            s = B[r, i]
+            for p in range(i):
+                s -= L[i, p] * Bt[r, p]
+            Bt[r, i] = s / L[i, i]
+    wide = k <= nu
+    m = k if wide else nu
+    gram = np.empty((m, m))
+    factor = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = 0.0
+            if wide:
+                for p in range(nu):
+                    s += Bt[i, p] * Bt[j, p]
+            else:
+                for p in range(k):
+                    s += Bt[p, i] * Bt[p, j]
+            gram[i, j] = s
+            gram[j, i] = s
+    probe = threshold if threshold > 0.0 else 1e-6
+    solved = False
+    if _cholesky(gram, factor, -probe * probe):
+        solved = _cholesky(gram, factor, 0.0)
+    if not solved:
+        if not (damping > 0.0 and threshold > 0.0):
+            return NEEDS_SVD
+        lowest = np.linalg.eigvalsh(gram)[0]
+        sigma = math.sqrt(max(lowest, 0.0))
+        lam2 = 0.0
+        if sigma < threshold:
+            lam2 = damping * damping * (1.0 - (sigma / threshold) ** 2)
+        top = 1.0
+        for i in range(m):
+            top = max(top, gram[i, i])
+        if not lam2 > 1e-12 * top or not _cholesky(gram, factor, lam2):
+            return NEEDS_SVD
+    c_op = np.empty(nu)
+    _apply(Bt, factor, wide, z, c_op)
+    _back(L, c_op)  # L^-T
+    c_red = np.zeros(nu)
+    if has_red:
+        for i in range(nu):  # w = L^T c_0
+            s = 0.0
+            for p in range(i, nu):
+                s += L[p, i] * c_0[p]
+            c_red[i] = s
+        _project(Bt, factor, wide, c_red)
+        _back(L, c_red)
+    # the torque map
+    gamma_0 = np.empty(n_m)
+    T = np.empty((n_m, nu))
+    for i in range(n_m):
+        s = 0.0
+        for p in range(nu):
+            s += M_star[i, p] * n_bar[p]
+        gamma_0[i] = s
+        for j in range(nu):
+            s = 0.0
+            for p in range(nu):
+                s += M_star[i, p] * A_bar[p, j]
+            T[i, j] = s
+    # the start point v_s: u scaled into the velocity rows, and braked
+    v_s = np.zeros(nu)
+    moving = False
+    for j in range(nu):
+        if u[j] != 0.0:
+            moving = True
+    if moving:
+        fit = 1.0
+        for i in range(C_v.shape[0]):
+            s = 0.0
+            for j in range(nu):
+                s += C_v[i, j] * u[j]
+            rate, c = abs(s), min(-v_lower[i], v_upper[i])
+            if rate > c:
+                fit = min(fit, c / rate)
+        brake = max(0.0, 1.0 - dt / braking_time)
+        for j in range(nu):
+            v_s[j] = (fit * brake - 1.0) * u[j] / dt
+    # the motor rows on u_dot (torques, velocities), relaxed at v_s
+    r_v = C_v.shape[0]
+    n_rows = n_m + r_v
+    a = np.empty(n_rows)
+    G = np.empty((n_rows, nu))
+    lo = np.empty(n_rows)
+    hi = np.empty(n_rows)
+    for i in range(n_m):
+        a[i] = gamma_0[i]
+        G[i] = T[i]
+        lo[i], hi[i] = tau_lower[i], tau_upper[i]
+    for i in range(r_v):
+        s = 0.0
+        for j in range(nu):
+            s += C_v[i, j] * u[j]
+            G[n_m + i, j] = dt * C_v[i, j]
+        a[n_m + i] = s
+        lo[n_m + i], hi[n_m + i] = v_lower[i], v_upper[i]
+    at_s = np.empty(n_rows)
+    _rows_value(a, G, v_s, at_s)
+    lo_r, hi_r = lo.copy(), hi.copy()
+    for i in range(n_rows):
+        lo_r[i] = min(lo[i], at_s[i])
+        hi_r[i] = max(hi[i], at_s[i])
+    for i in range(n_m, n_rows):  # the velocity rows stay relaxed at v_s
+        lo[i], hi[i] = lo_r[i], hi_r[i]
+    # stage 1: alpha_s on the torques (§IV.B), the task term within the rows
+    alpha = alpha_max
+    if has_red:
+        alpha = np.inf
+        for i in range(n_m):
+            if not math.isfinite(tau_max[i]):
+                continue
+            d = 0.0
+            s = gamma_0[i]
+            for j in range(nu):
+                d += T[i, j] * c_red[j]
+                s += T[i, j] * c_op[j]
+            if abs(d) > 1e-15:
+                alpha = min(alpha, ((tau_max[i] if d > 0.0 else -tau_max[i]) - s) / d)
+        alpha = min(max(alpha, 0.0), alpha_max) if alpha < np.inf else alpha_max
+    v = np.empty(nu)
+    if n_rows == 0:
+        for j in range(nu):
+            v[j] = c_op[j] + (alpha * c_red[j] if has_red else 0.0)
+    else:
+        rate = np.empty(n_rows)
+        step = np.empty(nu)
+        for j in range(nu):
+            step[j] = c_op[j] - v_s[j]
+        _rows_value(np.zeros(n_rows), G, step, rate)
+        fit = _fraction(at_s, rate, lo_r, hi_r)
+        if fit < 1.0:
+            for j in range(nu):
+                v[j] = v_s[j] + fit * step[j]
+            alpha = 0.0
+        elif not has_red or alpha <= 0.0:
+            for j in range(nu):
+                v[j] = c_op[j]
+        else:
+            at_op = np.empty(n_rows)
+            _rows_value(a, G, c_op, at_op)
+            for j in range(nu):
+                step[j] = alpha * c_red[j]
+            _rows_value(np.zeros(n_rows), G, step, rate)
+            alpha *= _fraction(at_op, rate, lo_r, hi_r)
+            for j in range(nu):
+                v[j] = c_op[j] + alpha * c_red[j]
+    # stage 2 would move v: any row (torques, relaxed velocities, dampers,
+    # accelerations) broken at v
+    value = np.empty(n_rows)
+    _rows_value(a, G, v, value)
+    for i in range(n_rows):
+        if _broken(value[i], lo[i], hi[i], hold):
+            return NEEDS_REFERENCE
+    u_new = np.empty(nu)
+    for j in range(nu):
+        u_new[j] = u[j] + dt * v[j]
+    joint_excess, wrong = -np.inf, -np.inf
+    for i in range(C_j.shape[0]):
+        s, g = 0.0, 0.0
+        for j in range(nu):
+            s += C_j[i, j] * u[j]
+            g += C_j[i, j] * v[j]
+        x = s + dt * g
+        if _broken(x, j_lower[i], j_upper[i], hold):
+            return NEEDS_REFERENCE
+        joint_excess = max(joint_excess, x - j_upper[i], j_lower[i] - x)
+        wrong = max(wrong, -j_upper[i], j_lower[i])
+    acc_excess = -np.inf
+    for i in range(C_a.shape[0]):
+        s = 0.0
+        for j in range(nu):
+            s += C_a[i, j] * v[j]
+        if _broken(s, a_lower[i], a_upper[i], hold):
+            return NEEDS_REFERENCE
+        acc_excess = max(acc_excess, s - a_upper[i], a_lower[i] - s)
+    # stage 3 would clip: torques past their maxima, rates after the tick
+    tau_excess = -np.inf
+    for i in range(n_m):
+        s = gamma_0[i]
+        for j in range(nu):
+            s += T[i, j] * v[j]
+        torque[i] = s
+        if abs(s) - tau_max[i] > hold:
+            return NEEDS_REFERENCE
+        tau_excess = max(tau_excess, s - tau_upper[i], tau_lower[i] - s)
+    vel_excess = -np.inf
+    for i in range(r_v):
+        s = 0.0
+        for j in range(nu):
+            s += C_v[i, j] * u_new[j]
+        if i < n_m and abs(s) > rating[i] + hold:
+            return NEEDS_REFERENCE
+        vel_excess = max(vel_excess, s - v_upper[i], v_lower[i] - s)
+    for j in range(nu):
+        u_dot[j] = v[j]
+        if not math.isfinite(v[j]):
+            return NOT_FINITE
+    out[0], out[1], out[2] = alpha, tau_excess, vel_excess
+    out[3], out[4], out[5] = joint_excess, acc_excess, wrong
+    return SOLVED

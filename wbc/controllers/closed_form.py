@@ -542,6 +542,8 @@ class _TorqueLevelRows:
 _OTHER, _TORQUE, _MOTOR_VELOCITY, _JOINT, _ACCELERATION = range(5)
 _ROW_KIND = (-1, 0, 1, 2, 3)  # kind of the torque level's rows (-1: none)
 _KINDS: dict[type, int] = {}
+_LIMIT_KINDS = (_TORQUE, _MOTOR_VELOCITY, _JOINT, _ACCELERATION)
+_EXCESS_SLOT = {_TORQUE: 1, _MOTOR_VELOCITY: 2, _JOINT: 3, _ACCELERATION: 4}
 
 
 def _kind(constraint: Constraint) -> int:
@@ -680,6 +682,26 @@ class _VelocityPlan:
 
 
 _NO_ROWS = np.zeros(0, dtype=np.int64)
+_EMPTY_ROWS: dict[int, np.ndarray] = {}
+_INFINITE: dict[tuple[int, float], np.ndarray] = {}
+
+
+def _empty_rows(nu: int) -> np.ndarray:
+    """An empty (0, nu) matrix, shared."""
+    found = _EMPTY_ROWS.get(nu)
+    if found is None:
+        found = _EMPTY_ROWS[nu] = np.zeros((0, nu))
+    return found
+
+
+def _infinite(n: int, sign: float) -> np.ndarray:
+    """A shared (n,) array of sign * inf."""
+    found = _INFINITE.get((n, sign))
+    if found is None:
+        found = _INFINITE[(n, sign)] = np.full(n, sign * np.inf)
+    return found
+
+
 _NO_VALUES = np.zeros(0)
 _NO_MATRIX = np.zeros((0, 0))
 
@@ -741,6 +763,14 @@ class ClosedFormController(Controller):
         ] = {}  # their rows and columns, as slices where they are ranges
         self._qp: QPBackend | None = None  # stage 2 at torque level
         self._plan: _VelocityPlan | None = None  # the compiled velocity tick's
+        self._fast_torque = (
+            kernel is not None
+            and self.scale_task_term
+            and (metric is None or (isinstance(metric, str) and metric == "inertia"))
+        )
+        self._torque_plan: (
+            tuple[tuple[tuple[int, ...], tuple[int, ...]], list[int]] | None
+        ) = None
         self._fast = (
             kernel is not None
             and self.scale_task_term
@@ -809,6 +839,10 @@ class ClosedFormController(Controller):
     ) -> tuple[Command, Status]:
         if self._fast and self.level == "velocity":
             compiled = self._velocity_tick(state, tasks, constraints, dt)
+            if compiled is not None:
+                return compiled
+        elif self._fast_torque and self.level == "torque":
+            compiled = self._torque_tick(state, tasks, constraints, dt)
             if compiled is not None:
                 return compiled
         robot = state.robot
@@ -1207,6 +1241,198 @@ class ClosedFormController(Controller):
             alpha_s=float(out[0]),
             active_constraints=tuple(active),
             task_residuals=lambda: _residuals(rows, u_new),
+        )
+
+    def _torque_tick(
+        self,
+        state: RobotState,
+        tasks: list[Task],
+        constraints: list[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status] | None:
+        r"""The torque-level tick by :func:`~._closed_form_kernel.torque_tick`.
+
+        The inertia metric, at most one motor torque (identity rows), motor
+        velocity, joint damper and motor acceleration limit (others only for
+        the status); the ticks where stage 1 leaves every row and rating
+        kept. The same command and status as the reference path (the rest of
+        :meth:`_compute`), tested against it; None otherwise (the reference
+        path then runs, stages 2 and 3 included).
+        """
+        key = (tuple(map(id, tasks)), tuple(map(id, constraints)))
+        plan = self._torque_plan
+        if plan is None or plan[0] != key:
+            kinds = [_kind(c) for c in constraints]
+            if any(kinds.count(k) > 1 for k in _LIMIT_KINDS):
+                return None
+            plan = (key, kinds)
+            self._torque_plan = plan
+        kinds = plan[1]
+        robot = state.robot
+        nu, n_m = robot.nu, robot.n_motors
+        jacobians, targets, weights = [], [], []
+        named: list[tuple[Task, np.ndarray, np.ndarray]] = []
+        potentials: list[Potential] = []
+        for task in tasks:
+            if isinstance(task, Potential):
+                potentials.append(task)
+                continue
+            J = task.compute_jacobian(state)
+            b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+            jacobians.append(J)
+            targets.append(b)
+            weights.append(task.weight)
+            named.append((task, J, b))
+        if jacobians:
+            B = np.concatenate(jacobians).astype(float, copy=False)
+            z = np.concatenate(targets).astype(float, copy=False)
+        else:
+            B, z = np.zeros((0, nu)), np.zeros(0)
+        root, _, _ = self._sqrt_weights(weights)
+        dyn = fast_reduced_dynamics(state)
+        n_bar_c = dyn.n_bar
+        wrenches = tuple(w for t in tasks for w in t.external_wrenches(state))
+        if wrenches:
+            n_bar_c = n_bar_c + state.S.T @ generalized_wrench_force(state, wrenches)
+        weight = (
+            self.torque_weight
+            if self.torque_weight is not None
+            else _robot_terms(robot).default_weight
+        )
+        M_star = _actuation_inverse(robot, dyn.M_bar, weight)
+        c_0 = _NO_VALUES
+        if potentials:
+            c_0 = np.zeros(nu)
+            for p in potentials:
+                c_0 = c_0 + p.compute_desired_acceleration(state)
+        blocks: list[tuple[Constraint, Bounds]] = []
+        found: dict[int, Bounds] = {}
+        for constraint, kind in zip(constraints, kinds, strict=True):
+            bounds = constraint.compute_bounds(state, dt)
+            if bounds is None or bounds.C.shape[0] == 0:
+                continue
+            blocks.append((constraint, bounds))
+            if kind != _OTHER:
+                found[kind] = bounds
+        empty = _empty_rows(nu)
+        C_v, C_j, C_a = empty, empty, empty
+        v_lower = v_upper = j_lower = j_upper = a_lower = a_upper = _NO_VALUES
+        b = found.get(_TORQUE)
+        if b is not None:
+            if b.variable != "torque" or not (
+                is_identity_rows(b.C) or _is_identity(b.C)
+            ):
+                return None
+            tau_lower, tau_upper = b.lower, b.upper
+            limit = constraints[kinds.index(_TORQUE)]
+            assert isinstance(limit, MotorTorqueLimit)
+            tau_max = limit.torque_max
+        else:
+            tau_lower, tau_upper = _infinite(n_m, -1.0), _infinite(n_m, 1.0)
+            tau_max = tau_upper
+        b = found.get(_MOTOR_VELOCITY)
+        if b is not None:
+            if b.variable != "u":
+                return None
+            C_v, v_lower, v_upper = b.C, b.lower, b.upper
+            velocity = constraints[kinds.index(_MOTOR_VELOCITY)]
+            assert isinstance(velocity, MotorVelocityLimit)
+            rating = velocity.rate_max
+        else:
+            rating = _infinite(n_m, 1.0)
+        b = found.get(_JOINT)
+        if b is not None:
+            if b.variable != "u":
+                return None
+            C_j, j_lower, j_upper = b.C, b.lower, b.upper
+        b = found.get(_ACCELERATION)
+        if b is not None:
+            if b.variable != "u_dot":
+                return None
+            C_a, a_lower, a_upper = b.C, b.lower, b.upper
+        u_dot, torque, out = np.empty(nu), np.empty(n_m), np.empty(6)
+        code = kernel.NOT_FINITE
+        try:
+            code = kernel.torque_tick(
+                B if B.flags.writeable else B.copy(),
+                z if z.flags.writeable else z.copy(),
+                root,
+                self.damping,
+                self.singular_threshold,
+                self.alpha_s_max,
+                dyn.A_bar,
+                n_bar_c,
+                M_star,
+                state.u,
+                dt,
+                BRAKING_TIME,
+                HOLD_TOLERANCE,
+                c_0,
+                int(bool(potentials)),
+                tau_lower,
+                tau_upper,
+                tau_max,
+                C_v,
+                v_lower,
+                v_upper,
+                rating,
+                C_j,
+                j_lower,
+                j_upper,
+                C_a,
+                a_lower,
+                a_upper,
+                u_dot,
+                torque,
+                out,
+            )
+        except (TypeError, ValueError):  # arrays numba does not take: reference
+            pass
+        if code != kernel.SOLVED:
+            return None
+        u_new = state.u + dt * u_dot
+        command = Command(u=u_new, level="torque", u_dot=u_dot, torque=torque)
+        broken: list[str] = []
+        active: list[str] = []
+        worst: dict[str, float] = {}
+        for constraint, bounds in blocks:
+            kind = _kind(constraint)
+            slot = _EXCESS_SLOT.get(kind)
+            if slot is not None and found.get(kind) is bounds:
+                excess = float(out[slot])
+            else:
+                C, lower, upper, var = bounds
+                if var == "u":
+                    value = C.dot(u_new)
+                else:
+                    value = C @ (u_dot if var == "u_dot" else torque)
+                excess = float(np.maximum(value - upper, lower - value).max())
+            name = constraint.name
+            if name not in worst or excess > worst[name]:
+                worst[name] = excess
+        for name, excess in worst.items():
+            if excess > -VIOLATION_TOLERANCE:
+                active.append(name)
+            if excess > VIOLATION_TOLERANCE:
+                broken.append(f"closed form violates {name!r} by {excess:.3g}")
+        if _JOINT in found and out[5] > 0.0:
+            broken += _joints_past_their_limits(blocks, dt, worst)
+        rows = [(t.name, J, b) for t, J, b in named]
+        for p in potentials:
+            drift = p.compute_drift(state)
+            rows.append(
+                (
+                    p.name,
+                    p.compute_jacobian(state),
+                    p.compute_desired_acceleration(state) - drift,
+                )
+            )
+        return command, Status(
+            ok=not broken,
+            message="; ".join(broken),
+            alpha_s=float(out[0]),
+            active_constraints=tuple(active),
+            task_residuals=lambda: _residuals(rows, u_dot),
         )
 
     # ------------------------------------------------------------ limits
