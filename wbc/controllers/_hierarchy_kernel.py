@@ -689,7 +689,7 @@ def first_level_step(
 def level_factors(
     J: np.ndarray,
     b_raw: np.ndarray,
-    scale: np.ndarray,
+    weight: np.ndarray,
     nz: int,
     basis: np.ndarray,
     has_basis: bool,
@@ -709,8 +709,8 @@ def level_factors(
 ]:  # pragma: no cover - compiled
     r"""A level of ``_prepare``: A_z, b, A, lambda^2, step map, V, sigma^2, null, Z_k.
 
-    The rows on z, :math:`A_z = \mathrm{diag}(s)[J, 0]` (``scale`` s, zero
-    columns up to nz) and :math:`b = s\,b_{raw}`;
+    The rows on z, :math:`A_z = \mathrm{diag}(s)[J, 0]` (s the square roots
+    of ``weight``, zero columns up to nz) and :math:`b = s\,b_{raw}`;
     :math:`A = A_z Z_{k-1}` (``basis``; A_z itself without one), its SVD
     :math:`U\Sigma V^T`, the damping :math:`\lambda^2` of its smallest
     singular value (``least_squares.adaptive_damping``) plus
@@ -724,9 +724,10 @@ def level_factors(
     A_z = np.zeros((rows, nz))
     b = np.empty(rows)
     for i in range(rows):
-        b[i] = b_raw[i] * scale[i]
+        scale = np.sqrt(weight[i])
+        b[i] = b_raw[i] * scale
         for j in range(width):
-            A_z[i, j] = J[i, j] * scale[i]
+            A_z[i, j] = J[i, j] * scale
     if has_basis:
         A = np.dot(A_z, basis)
     else:

@@ -159,11 +159,13 @@ class _Level:
 
 
 class _Hierarchy:
-    __slots__ = ("levels", "nz")
+    __slots__ = ("levels", "nz", "damped_above_last")
 
     def __init__(self, levels: list[_Level], nz: int) -> None:
         self.levels = levels
         self.nz = nz
+        # a level above the last is damped (then level by level, always)
+        self.damped_above_last = any(level.lam2 != 0.0 for level in levels[:-1])
 
 
 def _free_rows(
@@ -423,28 +425,37 @@ class HierarchicalQPController(QPController):
     def _level_rows(
         self, f: Formulation
     ) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
-        """(name, J, b, sqrt(weight)) per level: the rows on z are sqrt(w) J.
+        """(name, J, b, weight) per level: the rows on z are sqrt(weight) J.
 
         J may have fewer columns than z (nu of nz): the rest are zero. A
         generator: the levels after the one that leaves no freedom are
         never built.
         """
         nu = f.nu
-        for priority in sorted({t.task.priority for t in f.tasks}):
-            group = [t for t in f.tasks if t.task.priority == priority]
-            if len(group) == 1:
-                J, b, w = group[0].jacobian, group[0].b, group[0].weight
-            else:
-                J = np.concatenate([t.jacobian for t in group])
-                b = np.concatenate([t.b for t in group])
-                w = np.concatenate([t.weight for t in group])
-            yield (f"priority {priority}", J, b, np.sqrt(w))
+        tasks = f.tasks
+        priorities = [t.task.priority for t in tasks]
+        if all(a < b for a, b in zip(priorities, priorities[1:], strict=False)):
+            # the common case: one task per priority, in order
+            for t, priority in zip(tasks, priorities, strict=True):
+                yield (f"priority {priority}", t.jacobian, t.b, t.weight)
+        else:
+            for priority in sorted(set(priorities)):
+                group = [
+                    t for t, p in zip(tasks, priorities, strict=True) if p == priority
+                ]
+                if len(group) == 1:
+                    J, b, w = group[0].jacobian, group[0].b, group[0].weight
+                else:
+                    J = np.concatenate([t.jacobian for t in group])
+                    b = np.concatenate([t.b for t in group])
+                    w = np.concatenate([t.weight for t in group])
+                yield (f"priority {priority}", J, b, w)
         if f.level == "torque":
             yield (
                 "torque distribution",
                 f.torque_map,
                 -f.torque_offset,
-                np.sqrt(f.torque_weight),
+                f.torque_weight,
             )
         yield ("minimum norm", np.eye(nu), np.zeros(nu), np.ones(nu))
 
@@ -457,7 +468,7 @@ class HierarchicalQPController(QPController):
             item = next(rows, None)  # (none after the level that leaves no freedom)
             if item is None:
                 break
-            name, J, b_raw, scale = item
+            name, J, b_raw, weight = item
             n_k = nz0 if basis is None else basis.shape[1]
             if n_k == 0:
                 break
@@ -467,7 +478,7 @@ class HierarchicalQPController(QPController):
                     _hierarchy_kernel.level_factors(
                         J,
                         b_raw,
-                        scale,
+                        weight,
                         nz0,
                         _NO_BASIS if basis is None else basis,
                         basis is not None,
@@ -481,6 +492,7 @@ class HierarchicalQPController(QPController):
                 )
                 basis = next_basis
                 continue
+            scale = np.sqrt(weight)
             A_z = J * scale[:, None]
             if J.shape[1] != nz0:
                 A_z = np.hstack([A_z, np.zeros((A_z.shape[0], nz0 - J.shape[1]))])
@@ -554,7 +566,7 @@ class HierarchicalQPController(QPController):
     ) -> tuple[np.ndarray, list[str]]:
         assert isinstance(problem, _Hierarchy)
         levels = problem.levels
-        if all(level.lam2 == 0.0 for level in levels[:-1]):
+        if not problem.damped_above_last:
             # no inequality active at the unconstrained hierarchy: it is the
             # answer (each level reaches its unconstrained optimum and, with no
             # damping above the last level, the optimum of every level is the
