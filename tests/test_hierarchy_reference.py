@@ -162,6 +162,28 @@ def test_aggressive_random_cases_match_the_reference(robot, rng, level, kernel):
     assert active > 10
 
 
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_shared_and_unordered_priorities_match_the_reference(robot, rng, level, kernel):
+    """Tasks listed out of priority order, two of them on one level."""
+    controller = HierarchicalQPController(level=level)
+    reference = ReferenceHierarchicalQPController(level=level)
+    constraints = [MotorVelocityLimit(robot), JointPositionLimit(robot)]
+    if level == "torque":
+        constraints = [MotorTorqueLimit(robot, scale=0.5), MotorVelocityLimit(robot)]
+    for _ in range(20):
+        state, (task, posture, potential) = aggressive_case(robot, rng)
+        potential.priority = 1  # shares the posture's level
+        tasks = [potential, task, posture]
+        command, status = controller.compute_command(state, tasks, constraints, DT)
+        expected, expected_status = reference.compute_command(
+            state, tasks, constraints, DT
+        )
+        assert status.ok == expected_status.ok
+        assert close(command.u, expected.u)
+        if level == "torque":
+            assert close(command.torque, expected.torque)
+
+
 def test_torque_loop_matches_the_reference(robot, kernel):
     """Closed loop at torque level: the warm starts see a sequence of ticks."""
     controller = HierarchicalQPController(level="torque")
