@@ -230,10 +230,9 @@ class FastTick:
                 for task in tasks
             ]
         bounds = [c.compute_bounds(state, dt) for c in constraints]
-        evaluated = Evaluated(wrenches, values, bounds)
         if not self._pack(tasks, values, bounds):
             self.stale = True
-            return evaluated
+            return Evaluated(wrenches, values, bounds)
         u = state.u
         params = self.params
         settings = (
@@ -255,7 +254,7 @@ class FastTick:
         if torque:
             M_bar = dyn.M_bar
             if M_bar.shape[0] != M_bar.shape[1]:
-                return evaluated
+                return Evaluated(wrenches, values, bounds)
             M_star = actuation(terms, self.robot, M_bar, weight)[0]
             n_bar = dyn.n_bar
             if wrenches:
@@ -293,11 +292,11 @@ class FastTick:
                 *self.guess_arrays,
             )
         except TypeError:  # an array of another layout: the reference path
-            return evaluated
+            return Evaluated(wrenches, values, bounds)
         code, z, excess, flags, norms, alpha, torques, n_active = result
         if code < 0:
             self.handed_over += 1
-            return evaluated
+            return Evaluated(wrenches, values, bounds)
         self.solved[code] += 1
         if code == kernel.HOT:
             backend.calls += 1
