@@ -279,32 +279,8 @@ def _hot_start(
     return _within(value, lower, upper, KKT_TOLERANCE)
 
 
-_F2 = types.Array(types.float64, 2, "C", readonly=True)  # writeable ones convert
-_F1 = types.Array(types.float64, 1, "C", readonly=True)
-_I1 = types.Array(types.int64, 1, "C", readonly=True)
-SIGNATURE = (
-    _F2,
-    _F1,
-    _F1,
-    _I1,
-    _F2,
-    _F1,
-    _F1,
-    _I1,
-    _I1,
-    _F1,
-    _F2,
-    _F2,
-    _F1,
-    _F1,
-    _F1,
-    _I1,
-    _I1,
-)
-
-
-@njit(SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
-def weighted_tick(
+@njit(cache=True)
+def _weighted_tick(
     J: np.ndarray,
     b: np.ndarray,
     sqrt_w: np.ndarray,
@@ -326,6 +302,8 @@ def weighted_tick(
     int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, int
 ]:
     r"""One steady tick (see the module docstring); z is u or u_dot (nz = nu).
+
+    Called through :func:`weighted_tick` (packed arguments).
 
     Args:
         J: Stacked task rows on u, shape (k, nu).
@@ -596,3 +574,99 @@ def weighted_tick(
                 s += T[i, c] * z[c]
             torque[i] = s
     return code, z, excess, flags, norms, alpha, torque, n_active
+
+
+# The entry point: few arguments and no arrays returned (a numba call costs
+# ~0.1 us per argument and ~0.2 us per array it returns).
+_F2 = types.Array(types.float64, 2, "C", readonly=True)  # writeable ones convert
+_F1 = types.Array(types.float64, 1, "C", readonly=True)
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
+_W1 = types.Array(types.float64, 1, "C")
+SIGNATURE = (_F2, _F2, _F1, _I1, _F1, _F2, _F2, _F1, _F1, _W1, _W1, _W1)
+
+
+@njit(SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
+def weighted_tick(
+    J: np.ndarray,
+    C_raw: np.ndarray,
+    floats: np.ndarray,
+    ints: np.ndarray,
+    u: np.ndarray,
+    M_star: np.ndarray,
+    A_bar: np.ndarray,
+    n_bar: np.ndarray,
+    torque_weight: np.ndarray,
+    z_out: np.ndarray,
+    torque_out: np.ndarray,
+    out: np.ndarray,
+) -> tuple[int, float, int]:  # pragma: no cover
+    """:func:`_weighted_tick` on packed arguments.
+
+    Args:
+        J: Stacked task rows on u, shape (k, nu).
+        C_raw: The constraints' rows as given (see :func:`_weighted_tick`).
+        floats: ``[b (k), sqrt_w (k), lower_raw (m), upper_raw (m), params]``.
+        ints: ``[n_blocks, n_tasks, task_starts, kinds, starts, a, active (a),
+            side (a)]``; ``a = 1, active = side = [-1]`` for no active set.
+        u: The state's reduced velocity, shape (nu,).
+        M_star: Torque level, else (0, 0) (see :func:`_weighted_tick`).
+        A_bar: Torque level, else (0, 0).
+        n_bar: Torque level, else (0,).
+        torque_weight: Torque level, else (0,).
+        z_out: Receives z, shape (nu,).
+        torque_out: Receives the torques, shape (n_m,) ((0,) at velocity level).
+        out: Receives ``[excess (n_blocks), flags (n_blocks), norms (n_tasks)]``.
+
+    Returns:
+        (code, alpha_s, number of blocks with an active row); z_out,
+        torque_out and out are written when code >= 0.
+    """
+    k = J.shape[0]
+    m = C_raw.shape[0]
+    nb, n_tasks = ints[0], ints[1]
+    o = 2
+    task_starts = ints[o : o + n_tasks + 1]
+    o += n_tasks + 1
+    kinds = ints[o : o + nb]
+    o += nb
+    starts = ints[o : o + nb + 1]
+    o += nb + 1
+    a = ints[o]
+    o += 1
+    active = ints[o : o + a]
+    side = ints[o + a : o + 2 * a]
+    b = floats[0:k]
+    sqrt_w = floats[k : 2 * k]
+    lower_raw = floats[2 * k : 2 * k + m]
+    upper_raw = floats[2 * k + m : 2 * k + 2 * m]
+    params = floats[2 * k + 2 * m :]
+    code, z, excess, flags, norms, alpha, torque, n_active = _weighted_tick(
+        J,
+        b,
+        sqrt_w,
+        task_starts,
+        C_raw,
+        lower_raw,
+        upper_raw,
+        kinds,
+        starts,
+        u,
+        M_star,
+        A_bar,
+        n_bar,
+        torque_weight,
+        params,
+        active,
+        side,
+    )
+    if code >= 0:
+        for i in range(z.shape[0]):
+            z_out[i] = z[i]
+        for i in range(torque.shape[0]):
+            torque_out[i] = torque[i]
+        for i in range(nb):
+            out[i] = excess[i]
+            out[nb + i] = flags[i]
+        for i in range(n_tasks):
+            out[2 * nb + i] = norms[i]
+    return code, alpha, n_active

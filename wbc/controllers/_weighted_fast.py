@@ -62,13 +62,13 @@ if TYPE_CHECKING:
 KEY = "weighted"  # the backend key of the weighted QP (solve_bounded)
 _EMPTY_1 = np.zeros(0)
 _EMPTY_2 = np.zeros((0, 0))
-_NO_GUESS = np.array([-1], dtype=np.int64)
+_NO_GUESS_INTS = np.array([1, -1, -1], dtype=np.int64)  # a = 1, active = side = -1
 _SKIP = -1  # a constraint block that does not apply (torque rows at velocity level)
 _ABSENT = -2  # a constraint that gave no rows when the workspace was made
 
 
-def _residuals(tasks: tuple[Task, ...], norms: np.ndarray) -> Any:
-    return lambda: residual_mapping(tasks, norms.tolist())
+def _residuals(tasks: tuple[Task, ...], norms: list[float]) -> Any:
+    return lambda: residual_mapping(tasks, norms)
 
 
 class FastTick:
@@ -109,8 +109,6 @@ class FastTick:
         self.n_motors = f.n_motors
         k = sum(self.task_rows)
         self.J = np.zeros((k, nu))
-        self.b = np.zeros(k)
-        self.sqrt_w = np.sqrt(np.concatenate(self.weights)) if k else np.zeros(0)
         self.task_starts = np.cumsum((0,) + self.task_rows, dtype=np.int64)
         self.task_slots = tuple(
             (w, (k_i, nu), (k_i,))
@@ -145,11 +143,22 @@ class FastTick:
         self.expected = tuple(expected)
         m = starts[-1]
         self.m = m
-        self.kinds = np.array(kinds, dtype=np.int64)
-        self.starts = np.array(starts, dtype=np.int64)
+        nb = len(kinds)
         self.C_raw = np.zeros((m, width))
-        self.lower_raw = np.zeros(m)
-        self.upper_raw = np.zeros(m)
+        # the kernel's packed arguments (see _fast_kernel.weighted_tick)
+        self.floats = floats = np.zeros(2 * k + 2 * m + kernel.N_PARAMS)
+        self.b = floats[:k]
+        if k:
+            floats[k : 2 * k] = np.sqrt(np.concatenate(self.weights))
+        self.lower_raw = floats[2 * k : 2 * k + m]
+        self.upper_raw = floats[2 * k + m : 2 * k + 2 * m]
+        self.params = floats[2 * k + 2 * m :]
+        self.ints_static = np.concatenate(
+            [[nb, len(self.task_rows)], self.task_starts, kinds, starts]
+        ).astype(np.int64)
+        self.ints = np.concatenate([self.ints_static, _NO_GUESS_INTS])
+        self.out = np.zeros(2 * nb + len(self.task_rows))
+        self.nb = nb
         self.block_slices = tuple(
             slice(a, b) for a, b in zip(starts[:-1], starts[1:], strict=True)
         )
@@ -159,9 +168,7 @@ class FastTick:
         names = [owner.name for owner in self.owners]
         self.unique_names = len(set(names)) == len(names)
         self.settings: tuple[float, ...] = ()
-        self.params = np.zeros(kernel.N_PARAMS)
         self.guess: object = None
-        self.guess_arrays = (_NO_GUESS, _NO_GUESS)
 
     def _kind(self, var: str, C: np.ndarray) -> int:
         if not self.torque:
@@ -260,40 +267,36 @@ class FastTick:
             if wrenches:
                 n_bar = n_bar + state.S.T @ generalized_wrench_force(state, wrenches)
             torque_args = (M_star, dyn.A_bar, n_bar, weight)
+            torques = np.empty(M_star.shape[0])
         else:
             torque_args = (_EMPTY_2, _EMPTY_2, _EMPTY_1, _EMPTY_1)
+            torques = _EMPTY_1
         backend = controller.backend
         nz, m = self.nu, self.m
         guess = backend._active_sets.get((KEY, nz, m))
         if guess is not self.guess:
             self.guess = guess
-            self.guess_arrays = (
-                (_NO_GUESS, _NO_GUESS)
+            self.ints = np.concatenate(
+                [self.ints_static, _NO_GUESS_INTS]
                 if guess is None
-                else (
-                    np.ascontiguousarray(guess[0], dtype=np.int64),
-                    np.ascontiguousarray(guess[1], dtype=np.int64),
-                )
-            )
+                else [self.ints_static, [len(guess[0])], guess[0], guess[1]]
+            ).astype(np.int64)
+        z = np.empty(nz)
+        out = self.out
         try:
-            result = kernel.weighted_tick(
+            code, alpha, n_active = kernel.weighted_tick(
                 self.J,
-                self.b,
-                self.sqrt_w,
-                self.task_starts,
                 self.C_raw,
-                self.lower_raw,
-                self.upper_raw,
-                self.kinds,
-                self.starts,
+                self.floats,
+                self.ints,
                 u,
                 *torque_args,
-                params,
-                *self.guess_arrays,
+                z,
+                torques,
+                out,
             )
         except TypeError:  # an array of another layout: the reference path
             return Evaluated(wrenches, values, bounds)
-        code, z, excess, flags, norms, alpha, torques, n_active = result
         if code < 0:
             self.handed_over += 1
             return Evaluated(wrenches, values, bounds)
@@ -304,12 +307,13 @@ class FastTick:
             backend._warm[KEY] = z
         else:
             backend.forget_active_set(KEY, nz, m)
+        nb = self.nb
         active: tuple[str, ...] = ()
         if n_active:
-            active = self._active(excess)
+            active = self._active(out[:nb])
         messages = []
         for block in self.jpl_blocks:
-            if flags[block]:
+            if out[nb + block]:
                 owner = self.owners[block]
                 assert isinstance(owner, JointPositionLimit)
                 past = owner.past_limits(state)
@@ -324,7 +328,7 @@ class FastTick:
             message="; ".join(messages),
             alpha_s=alpha if active else 1.0,
             active_constraints=active,
-            task_residuals=_residuals(self.tasks, norms),
+            task_residuals=_residuals(self.tasks, out[2 * nb :].tolist()),
         )
         return command, status
 
