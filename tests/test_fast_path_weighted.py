@@ -303,3 +303,24 @@ def test_a_closed_loop_runs_the_same(rng):
 def test_kernel_constants_are_the_controllers():
     assert kernel.CONDITION_LIMIT == weighted_qp.CONDITION_LIMIT
     assert kernel.PROBE_THRESHOLD == weighted_qp._PROBE_THRESHOLD
+
+
+def test_a_controller_with_a_workspace_copies_and_pickles(rng):
+    """deepcopy and pickle drop the workspace; the copy makes its own, same commands."""
+    import copy
+    import pickle
+
+    robot = wbc.robots.load("tiago")
+    controller = WeightedQPController()
+    home = robot.arm_positions(home_configuration(robot))
+    frame, tasks, constraints = problem(robot, "velocity", rng, posture=home)
+    state = RobotState(robot, home_configuration(robot))
+    frame.set_target(state.frame_placement(frame.frame_index))
+    for _ in range(3):
+        first, _ = controller.compute_command(state, tasks, constraints, DT)
+    assert controller._fast is not None
+    for twin in (copy.deepcopy(controller), pickle.loads(pickle.dumps(controller))):
+        assert twin._fast is None
+        command, status = twin.compute_command(state, tasks, constraints, DT)
+        assert status.ok
+        np.testing.assert_allclose(command.u, first.u, rtol=0, atol=1e-12)

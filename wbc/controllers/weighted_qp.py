@@ -107,7 +107,13 @@ class WeightedQPController(QPController):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._fast: Any = None  # the workspace of the fast tick
-        self._fast_module = _fast_module()
+        _fast_module()  # numba and the kernel loaded here, not on the first tick
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Without the fast tick's workspace (made again on the next tick)."""
+        state = self.__dict__.copy()
+        state["_fast"] = None
+        return state
 
     def _compute(
         self,
@@ -116,7 +122,7 @@ class WeightedQPController(QPController):
         constraints: list[Constraint],
         dt: float,
     ) -> tuple[Command, Status]:
-        module = self.__dict__.get("_fast_module")
+        module = _FAST or None
         fast = self.__dict__.get("_fast")
         use = module is not None and self.fast_path
         evaluated = None
