@@ -27,7 +27,7 @@ from wbc.tasks.potential import Potential
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
 DT = 0.01
-OUT, GRAM, N_PROJECT = 19, 20, 23  # arguments of kernel.velocity_tick
+OUT, GRAM, N_PROJECT = 16, 17, 20  # arguments of kernel.velocity_tick
 
 
 def _soak():

@@ -64,9 +64,6 @@ SIGNATURE = types.int64(
     _R1,  # joint box: entries
     _R1,  # joint lower bounds (all rows)
     _R1,  # joint upper bounds
-    _I1,  # motor box: rows of the motor bounds (one-joint rows)
-    _I1,  # motor box: columns of u
-    _R1,  # motor box: entries
     _F1,  # out: u (nu,)
     _F1,  # out: [alpha_s, joint excess, motor excess, joint wrong sign]
     _F2,  # work (m, m): the Gram matrix, m = min(k, nu)
@@ -200,6 +197,30 @@ def _alpha(  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _one_entry_rows(  # pragma: no cover - compiled
+    C: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows of C with one nonzero entry: rows, columns, entries (as OneJointRows)."""
+    rows_n, n = C.shape
+    rows = np.empty(rows_n, dtype=np.int64)
+    columns = np.empty(rows_n, dtype=np.int64)
+    entries = np.empty(rows_n)
+    found = 0
+    for i in range(rows_n):
+        count, column = 0, -1
+        for j in range(n):
+            if C[i, j] != 0.0:
+                count += 1
+                column = j
+                if count > 1:
+                    break
+        if count == 1:
+            rows[found], columns[found], entries[found] = i, column, C[i, column]
+            found += 1
+    return rows[:found], columns[:found], entries[:found]
+
+
+@njit(cache=True)
 def _clamp(  # pragma: no cover - compiled
     u: np.ndarray,
     rows: np.ndarray,
@@ -245,9 +266,6 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     joint_entries: np.ndarray,
     joint_lower: np.ndarray,
     joint_upper: np.ndarray,
-    motor_rows: np.ndarray,
-    motor_columns: np.ndarray,
-    motor_entries: np.ndarray,
     u: np.ndarray,
     out: np.ndarray,
     gram: np.ndarray,
@@ -334,7 +352,9 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
             u[j] += alpha_max * c_red[j]
     # stage 2: joint dampers, then the motors' one-joint rows
     _clamp(u, joint_rows, joint_columns, joint_entries, joint_lower, joint_upper)
-    _clamp(u, motor_rows, motor_columns, motor_entries, motor_lower, motor_upper)
+    if n_m:  # the motor rows with one entry (arm motors; wheels where one is 0)
+        motor_rows, motor_columns, motor_entries = _one_entry_rows(M)
+        _clamp(u, motor_rows, motor_columns, motor_entries, motor_lower, motor_upper)
     # the status: excess of the rows at u, dampers of the wrong sign
     joint_excess, wrong = -np.inf, -np.inf
     for p in range(joint_rows.shape[0]):

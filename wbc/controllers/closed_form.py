@@ -1143,8 +1143,8 @@ class ClosedFormController(Controller):
             elif index == plan.motor:
                 motor_bounds = bounds
             blocks.append((constraint, bounds))
-        j_rows = j_columns = m_rows = m_columns = _NO_ROWS
-        j_entries = j_lower = j_upper = m_entries = _NO_VALUES
+        j_rows = j_columns = _NO_ROWS
+        j_entries = j_lower = j_upper = _NO_VALUES
         if joint_bounds is not None:
             if joint_bounds.variable != "u":
                 return None
@@ -1164,7 +1164,6 @@ class ClosedFormController(Controller):
         if motor_bounds is not None:
             if motor_bounds.variable != "u":
                 return None
-            m_rows, m_columns, m_entries, _ = plan.box(motor_bounds.C, self._structure)
             C_motor = motor_bounds.C
             motor = constraints[plan.motor]
             assert isinstance(motor, MotorVelocityLimit)
@@ -1190,9 +1189,6 @@ class ClosedFormController(Controller):
                 j_entries,
                 j_lower,
                 j_upper,
-                m_rows,
-                m_columns,
-                m_entries,
                 u,
                 out,
                 plan.gram,
