@@ -57,16 +57,24 @@ def _reference() -> ClosedFormController:
 
 
 def _same(fast, reference) -> None:
+    """Same command (velocity: u; torque: Γ and u̇) and the same status."""
     (c1, s1), (c2, s2) = fast, reference
-    scale = 1.0 + float(np.abs(c2.u).max())
-    np.testing.assert_allclose(c1.u, c2.u, rtol=0.0, atol=1e-9 * scale)
+    if c2.torque is None:
+        scale = 1.0 + float(np.abs(c2.u).max())
+        np.testing.assert_allclose(c1.u, c2.u, rtol=0.0, atol=1e-9 * scale)
+        rel, abs_ = 1e-7, 1e-9  # of the residuals
+    else:
+        scale = 1.0 + float(np.abs(c2.torque).max())
+        np.testing.assert_allclose(c1.torque, c2.torque, rtol=0.0, atol=1e-9 * scale)
+        np.testing.assert_allclose(c1.u_dot, c2.u_dot, rtol=0.0, atol=1e-7 * scale)
+        rel, abs_ = 1e-6, 1e-8
     assert (s1.ok, s1.active_constraints) == (s2.ok, s2.active_constraints)
     assert s1.message.split(" by ")[0] == s2.message.split(" by ")[0]
     assert s1.alpha_s == pytest.approx(s2.alpha_s, abs=1e-9)
     r1, r2 = s1.task_residuals, s2.task_residuals
     assert r1.keys() == r2.keys()
     for name in r1:
-        assert r1[name] == pytest.approx(r2[name], rel=1e-7, abs=1e-9)
+        assert r1[name] == pytest.approx(r2[name], rel=rel, abs=abs_)
 
 
 @pytest.mark.parametrize("preset", wbc.robots.names())
@@ -281,16 +289,7 @@ def test_the_compiled_torque_tick_gives_the_reference_command_and_status(
             fast.compute_command(state, mission.tasks, constraints, DT),
             reference.compute_command(state, mission.tasks, constraints, DT),
         )
-        scale = 1.0 + float(np.abs(c2.torque).max())
-        np.testing.assert_allclose(c1.torque, c2.torque, rtol=0.0, atol=1e-9 * scale)
-        np.testing.assert_allclose(c1.u_dot, c2.u_dot, rtol=0.0, atol=1e-7 * scale)
-        assert (s1.ok, s1.active_constraints) == (s2.ok, s2.active_constraints)
-        assert s1.message.split(" by ")[0] == s2.message.split(" by ")[0]
-        assert s1.alpha_s == pytest.approx(s2.alpha_s, abs=1e-9)
-        r1, r2 = s1.task_residuals, s2.task_residuals
-        assert r1.keys() == r2.keys()
-        for name in r1:
-            assert r1[name] == pytest.approx(r2[name], rel=1e-6, abs=1e-8)
+        _same((c1, s1), (c2, s2))
         u = u + DT * forward_dynamics(state, c1.torque)
         q = pin.integrate(robot.model, q, state.S @ u * DT)
     assert codes.count(kernel.SOLVED) >= 200, codes

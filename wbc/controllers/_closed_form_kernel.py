@@ -39,6 +39,8 @@ import math
 import numpy as np
 from numba import njit, types
 
+from wbc.controllers._kernel_linalg import adaptive_damping, backward, cholesky, forward
+
 SOLVED = 0
 NEEDS_SVD = -1  # undamped and singular, or the damped Gram not SPD
 NOT_FINITE = -2
@@ -75,41 +77,78 @@ SIGNATURE = types.int64(
 
 
 @njit(cache=True)
-def _cholesky(a: np.ndarray, out: np.ndarray, shift: float) -> bool:  # pragma: no cover
-    """Lower factor of a + shift I into ``out``; False if not positive definite."""
-    n = a.shape[0]
-    for j in range(n):
-        s = a[j, j] + shift
-        for p in range(j):
-            s -= out[j, p] * out[j, p]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        out[j, j] = d
-        for i in range(j + 1, n):
-            t = a[i, j]
-            for p in range(j):
-                t -= out[i, p] * out[j, p]
-            out[i, j] = t / d
-        for i in range(j):
-            out[i, j] = 0.0
-    return True
+def _solve(L: np.ndarray, b: np.ndarray) -> None:  # pragma: no cover - compiled
+    """b <- (L L^T)^-1 b in place."""
+    forward(L, b, b)
+    backward(L, b, b)
 
 
 @njit(cache=True)
-def _solve(L: np.ndarray, b: np.ndarray) -> None:  # pragma: no cover
-    """b <- (L L^T)^-1 b in place."""
-    n = L.shape[0]
-    for i in range(n):
-        s = b[i]
-        for p in range(i):
-            s -= L[i, p] * b[p]
-        b[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for p in range(i + 1, n):
-            s -= L[p, i] * b[p]
-        b[i] = s / L[i, i]
+def _factor(
+    gram: np.ndarray, factor: np.ndarray, shift: float
+) -> bool:  # pragma: no cover
+    """factor <- the lower Cholesky factor of gram + shift I; False if not PD."""
+    m = gram.shape[0]
+    for i in range(m):
+        for j in range(i + 1):
+            factor[i, j] = gram[i, j]
+        factor[i, i] += shift
+    return cholesky(factor)
+
+
+@njit(cache=True)
+def _scale_rows(
+    B: np.ndarray, z: np.ndarray, root: np.ndarray
+) -> None:  # pragma: no cover
+    """B, z <- the task rows scaled by the square roots of their weights."""
+    for r in range(B.shape[0]):
+        w = root[r]
+        z[r] *= w
+        for j in range(B.shape[1]):
+            B[r, j] *= w
+
+
+@njit(cache=True)
+def _damped_factor(  # pragma: no cover - compiled
+    B: np.ndarray,
+    gram: np.ndarray,
+    factor: np.ndarray,
+    damping: float,
+    threshold: float,
+) -> bool:
+    r"""The Gram matrix of B into ``gram`` (m = min(k, n)) and the factor of B*.
+
+    :class:`~wbc.controllers.closed_form._DampedInverse`: undamped when a
+    Cholesky factorisation of the Gram matrix shifted by :math:`-\sigma_0^2`
+    proves :math:`\sigma_{min} \ge \sigma_0`, else :math:`\lambda^2` from
+    its smallest eigenvalue (Nakamura–Chiaverini). False where the reference
+    takes its SVD (undamped and singular, or the damped matrix not SPD).
+    """
+    k, nu = B.shape
+    wide = k <= nu
+    m = k if wide else nu
+    for i in range(m):
+        for j in range(i + 1):
+            s = 0.0
+            if wide:
+                for p in range(nu):
+                    s += B[i, p] * B[j, p]
+            else:
+                for p in range(k):
+                    s += B[p, i] * B[p, j]
+            gram[i, j] = s
+            gram[j, i] = s
+    probe = threshold if threshold > 0.0 else 1e-6
+    if _factor(gram, factor, -probe * probe) and _factor(gram, factor, 0.0):
+        return True  # sigma_min >= sigma_0: undamped
+    if not (damping > 0.0 and threshold > 0.0):
+        return False
+    lowest = np.linalg.eigvalsh(gram)[0]
+    lam2 = adaptive_damping(math.sqrt(max(lowest, 0.0)), damping, threshold)
+    top = 1.0
+    for i in range(m):
+        top = max(top, gram[i, i])
+    return lam2 > 1e-12 * top and _factor(gram, factor, lam2)
 
 
 @njit(cache=True)
@@ -276,42 +315,10 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
 ) -> int:
     """The closed form's velocity tick (see the module docstring); u and out filled."""
     k, nu = B.shape
-    for r in range(k):
-        w = root[r]
-        z[r] *= w
-        for j in range(nu):
-            B[r, j] *= w
     wide = k <= nu
-    m = k if wide else nu
-    # the Gram matrix
-    for i in range(m):
-        for j in range(i + 1):
-            s = 0.0
-            if wide:
-                for p in range(nu):
-                    s += B[i, p] * B[j, p]
-            else:
-                for p in range(k):
-                    s += B[p, i] * B[p, j]
-            gram[i, j] = s
-            gram[j, i] = s
-    probe = threshold if threshold > 0.0 else 1e-6
-    solved = False
-    if _cholesky(gram, factor, -probe * probe):
-        solved = _cholesky(gram, factor, 0.0)  # sigma_min >= sigma_0: undamped
-    if not solved:
-        if not (damping > 0.0 and threshold > 0.0):
-            return NEEDS_SVD
-        lowest = np.linalg.eigvalsh(gram)[0]
-        sigma = math.sqrt(max(lowest, 0.0))
-        lam2 = 0.0
-        if sigma < threshold:
-            lam2 = damping * damping * (1.0 - (sigma / threshold) ** 2)
-        top = 1.0
-        for i in range(m):
-            top = max(top, gram[i, i])
-        if not lam2 > 1e-12 * top or not _cholesky(gram, factor, lam2):
-            return NEEDS_SVD
+    _scale_rows(B, z, root)
+    if not _damped_factor(B, gram, factor, damping, threshold):
+        return NEEDS_SVD
     _apply(B, factor, wide, z, u)  # c_op = B* z into u
     # the potentials' term, c_red = P c_0 (eq. 18), P = I - B* B
     c_red = np.zeros(nu)
@@ -389,17 +396,6 @@ def _broken(
     if not math.isfinite(scale):
         scale = 1.0
     return value > upper + hold * scale or value < lower - hold * scale
-
-
-@njit(cache=True)
-def _back(L: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover - compiled
-    """x <- L^-T x in place (back substitution)."""
-    n = L.shape[0]
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for p in range(i + 1, n):
-            s -= L[p, i] * x[p]
-        x[i] = s / L[i, i]
 
 
 TORQUE_SIGNATURE = types.int64(
@@ -515,57 +511,23 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
     """
     k, nu = B.shape
     n_m = M_star.shape[0]
-    for r in range(k):
-        w = root[r]
-        z[r] *= w
-        for j in range(nu):
-            B[r, j] *= w
+    _scale_rows(B, z, root)
     # the metric's factor and the task rows in it, B~ = B L^-T
-    L = np.zeros((nu, nu))
-    if not _cholesky(A_bar, L, 0.0):
+    L = A_bar.copy()
+    if not cholesky(L):
         return NEEDS_REFERENCE
     Bt = np.empty((k, nu))
-    for r in range(k):  # row r of B L^-T: L^-1 B_r^T, forward substitution
-        for i in range(nu):
-            s = B[r, i]
-            for p in range(i):
-                s -= L[i, p] * Bt[r, p]
-            Bt[r, i] = s / L[i, i]
+    for r in range(k):  # row r of B L^-T: L^-1 B_r^T
+        forward(L, B[r], Bt[r])
     wide = k <= nu
     m = k if wide else nu
     gram = np.empty((m, m))
     factor = np.zeros((m, m))
-    for i in range(m):
-        for j in range(i + 1):
-            s = 0.0
-            if wide:
-                for p in range(nu):
-                    s += Bt[i, p] * Bt[j, p]
-            else:
-                for p in range(k):
-                    s += Bt[p, i] * Bt[p, j]
-            gram[i, j] = s
-            gram[j, i] = s
-    probe = threshold if threshold > 0.0 else 1e-6
-    solved = False
-    if _cholesky(gram, factor, -probe * probe):
-        solved = _cholesky(gram, factor, 0.0)
-    if not solved:
-        if not (damping > 0.0 and threshold > 0.0):
-            return NEEDS_SVD
-        lowest = np.linalg.eigvalsh(gram)[0]
-        sigma = math.sqrt(max(lowest, 0.0))
-        lam2 = 0.0
-        if sigma < threshold:
-            lam2 = damping * damping * (1.0 - (sigma / threshold) ** 2)
-        top = 1.0
-        for i in range(m):
-            top = max(top, gram[i, i])
-        if not lam2 > 1e-12 * top or not _cholesky(gram, factor, lam2):
-            return NEEDS_SVD
+    if not _damped_factor(Bt, gram, factor, damping, threshold):
+        return NEEDS_SVD
     c_op = np.empty(nu)
     _apply(Bt, factor, wide, z, c_op)
-    _back(L, c_op)  # L^-T
+    backward(L, c_op, c_op)  # L^-T
     c_red = np.zeros(nu)
     if has_red:
         for i in range(nu):  # w = L^T c_0
@@ -574,7 +536,7 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
                 s += L[p, i] * c_0[p]
             c_red[i] = s
         _project(Bt, factor, wide, c_red)
-        _back(L, c_red)
+        backward(L, c_red, c_red)
     # the torque map
     gamma_0 = np.empty(n_m)
     T = np.empty((n_m, nu))
@@ -600,9 +562,9 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
             s = 0.0
             for j in range(nu):
                 s += C_v[i, j] * u[j]
-            rate, c = abs(s), min(-v_lower[i], v_upper[i])
-            if rate > c:
-                fit = min(fit, c / rate)
+            speed, c = abs(s), min(-v_lower[i], v_upper[i])
+            if speed > c:
+                fit = min(fit, c / speed)
         brake = max(0.0, 1.0 - dt / braking_time)
         for j in range(nu):
             v_s[j] = (fit * brake - 1.0) * u[j] / dt

@@ -37,6 +37,10 @@ import math
 import numpy as np
 from numba import njit, types
 
+from wbc.controllers._kernel_linalg import adaptive_damping as _adaptive_damping
+from wbc.controllers._kernel_linalg import backward as _backward
+from wbc.controllers._kernel_linalg import cholesky as _cholesky
+from wbc.controllers._kernel_linalg import forward as _forward
 from wbc.controllers.least_squares import FEASIBILITY_TOLERANCE, QP_REGULARIZATION
 from wbc.controllers.qp_backend import (
     _FACTOR_RATIO,
@@ -68,59 +72,6 @@ TORQUE_ROWS = 4  # C Gamma: rows C T, shift C Gamma_0
 P_DAMPING, P_THRESHOLD, P_REGULARIZATION, P_DT, P_EPS_TORQUE, P_SOLUTION_TOL = range(6)
 P_ACTIVE_TOL = 6
 N_PARAMS = 7
-
-
-@njit(cache=True)
-def _cholesky(a: np.ndarray) -> bool:  # pragma: no cover - compiled
-    """Lower Cholesky factor of a (n, n) in place (lower triangle); False if not PD."""
-    n = a.shape[0]
-    for j in range(n):
-        s = a[j, j]
-        for k in range(j):
-            s -= a[j, k] * a[j, k]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        a[j, j] = d
-        for i in range(j + 1, n):
-            t = a[i, j]
-            for k in range(j):
-                t -= a[i, k] * a[j, k]
-            a[i, j] = t / d
-    return True
-
-
-@njit(cache=True)
-def _forward(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
-    """out = L^-1 b."""
-    n = L.shape[0]
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * out[k]
-        out[i] = s / L[i, i]
-
-
-@njit(cache=True)
-def _backward(
-    L: np.ndarray, b: np.ndarray, out: np.ndarray
-) -> None:  # pragma: no cover
-    """out = L^-T b."""
-    n = L.shape[0]
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * out[k]
-        out[i] = s / L[i, i]
-
-
-@njit(cache=True)
-def _adaptive_damping(
-    sigma: float, damping: float, threshold: float
-) -> float:  # pragma: no cover
-    if damping <= 0.0 or threshold <= 0.0 or sigma >= threshold:
-        return 0.0
-    return damping**2 * (1.0 - (sigma / threshold) ** 2)
 
 
 @njit(cache=True)

@@ -607,6 +607,82 @@ def _residuals(
     return residuals
 
 
+def _task_rows(
+    named: list[tuple[Task, np.ndarray, np.ndarray]],
+    potentials: Sequence[Potential],
+    state: RobotState,
+    torque_level: bool,
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, J, b) of every task, potentials last, for the residuals."""
+    rows = [(t.name, J, b) for t, J, b in named]
+    for p in potentials:
+        b = (
+            p.compute_desired_acceleration(state) - p.compute_drift(state)
+            if torque_level
+            else p.compute_desired_velocity(state)
+        )
+        rows.append((p.name, p.compute_jacobian(state), b))
+    return rows
+
+
+def _status(
+    blocks: list[tuple[Constraint, Bounds]],
+    known: dict[int, float],
+    u: np.ndarray,
+    rate: np.ndarray | None,
+    torque: np.ndarray,
+    dt: float,
+    alpha: float,
+    rows: list[tuple[str, np.ndarray, np.ndarray]],
+    x: np.ndarray,
+    saturated: str = "",
+    past: bool = True,
+    u_prev: np.ndarray | None = None,
+) -> Status:
+    r"""The closed form's status: violated and active constraints, residuals.
+
+    Each block's largest excess at the command (u after the tick, the rate
+    :math:`\dot u` (None: :math:`(u - u_{prev})/\Delta t`, made if a block
+    needs it), the torques), or the one in ``known`` (by id of the bounds,
+    from a compiled tick); ``past``: look for joints past their limits
+    (False when the dampers' bounds all have the right sign).
+    """
+    broken: list[str] = [saturated] if saturated else []
+    active: list[str] = []
+    worst: dict[str, float] = {}
+    for constraint, bounds in blocks:
+        excess = known.get(id(bounds))
+        if excess is None:
+            C, lower, upper, var = bounds
+            if var == "u":
+                value = C.dot(u)
+            elif var == "u_dot":
+                if rate is None:
+                    assert u_prev is not None
+                    rate = (u - u_prev) / dt
+                value = C @ rate
+            else:
+                value = C @ torque
+            excess = float(np.maximum(value - upper, lower - value).max())
+        name = constraint.name
+        if name not in worst or excess > worst[name]:
+            worst[name] = excess
+    for name, excess in worst.items():
+        if excess > -VIOLATION_TOLERANCE:
+            active.append(name)
+        if excess > VIOLATION_TOLERANCE:
+            broken.append(f"closed form violates {name!r} by {excess:.3g}")
+    if past:
+        broken += _joints_past_their_limits(blocks, dt, worst)
+    return Status(
+        ok=not broken,
+        message="; ".join(broken),
+        alpha_s=alpha,
+        active_constraints=tuple(active),
+        task_residuals=lambda: _residuals(rows, x),  # computed when read
+    )
+
+
 class _VelocityPlan:
     """What the compiled velocity tick needs for one task and constraint list.
 
@@ -1020,43 +1096,21 @@ class ClosedFormController(Controller):
             command = Command(u=v, level="velocity")
 
         # the status: violations, active rows, residuals
-        broken: list[str] = [saturated] if saturated else []
-        active: list[str] = []
-        worst: dict[str, float] = {}
         u_new = command.u
-        for constraint, bounds in blocks:
-            C, lower, upper, var = bounds
-            if var == "u":
-                value = C.dot(u_new)
-            elif var == "u_dot":
-                value = C @ (u_dot if torque_level else (u_new - state.u) / dt)
-            else:
-                value = C @ torque
-            excess = float(np.maximum(value - upper, lower - value).max())
-            name = constraint.name
-            if name not in worst or excess > worst[name]:
-                worst[name] = excess
-        for name, excess in worst.items():
-            if excess > -VIOLATION_TOLERANCE:
-                active.append(name)
-            if excess > VIOLATION_TOLERANCE:
-                broken.append(f"closed form violates {name!r} by {excess:.3g}")
-        broken += _joints_past_their_limits(blocks, dt, worst)
+        rows = _task_rows(named, potentials, state, torque_level)
         x_u = u_dot if torque_level else u_new
-        rows = [(t.name, J, b) for t, J, b in named]
-        for p in potentials:
-            b = (
-                p.compute_desired_acceleration(state) - p.compute_drift(state)
-                if torque_level
-                else p.compute_desired_velocity(state)
-            )
-            rows.append((p.name, p.compute_jacobian(state), b))
-        status = Status(
-            ok=not broken,
-            message="; ".join(broken),
-            alpha_s=alpha,
-            active_constraints=tuple(active),
-            task_residuals=lambda: _residuals(rows, x_u),  # computed when read
+        status = _status(
+            blocks,
+            {},
+            u_new,
+            u_dot if torque_level else None,
+            torque,
+            dt,
+            alpha,
+            rows,
+            x_u,
+            saturated,
+            u_prev=state.u,
         )
         return command, status
 
@@ -1203,40 +1257,24 @@ class ClosedFormController(Controller):
             return None
         u_new = u.copy()
         command = Command(u=u_new, level="velocity")
-        # the status, as the reference path words it
-        broken: list[str] = []
-        active: list[str] = []
-        worst: dict[str, float] = {}
-        for constraint, bounds in blocks:
-            if bounds is joint_bounds:
-                excess = float(out[1])
-            elif bounds is motor_bounds:
-                excess = float(out[2])
-            else:
-                C, lower, upper, var = bounds
-                value = C.dot(u_new) if var == "u" else C @ ((u_new - state.u) / dt)
-                excess = float(np.maximum(value - upper, lower - value).max())
-            name = constraint.name
-            if name not in worst or excess > worst[name]:
-                worst[name] = excess
-        for name, excess in worst.items():
-            if excess > -VIOLATION_TOLERANCE:
-                active.append(name)
-            if excess > VIOLATION_TOLERANCE:
-                broken.append(f"closed form violates {name!r} by {excess:.3g}")
-        if joint_bounds is not None and out[3] > 0.0:
-            broken += _joints_past_their_limits(blocks, dt, worst)
-        rows = [(t.name, J, b) for t, J, b in named]
-        for p in plan.potentials:
-            rows.append(
-                (p.name, p.compute_jacobian(state), p.compute_desired_velocity(state))
-            )
-        return command, Status(
-            ok=not broken,
-            message="; ".join(broken),
-            alpha_s=float(out[0]),
-            active_constraints=tuple(active),
-            task_residuals=lambda: _residuals(rows, u_new),
+        known = {}
+        if joint_bounds is not None:
+            known[id(joint_bounds)] = float(out[1])
+        if motor_bounds is not None:
+            known[id(motor_bounds)] = float(out[2])
+        rows = _task_rows(named, plan.potentials, state, False)
+        return command, _status(
+            blocks,
+            known,
+            u_new,
+            None,
+            _NO_VALUES,
+            dt,
+            float(out[0]),
+            rows,
+            u_new,
+            past=out[3] > 0.0,
+            u_prev=state.u,
         )
 
     def _torque_tick(
@@ -1388,47 +1426,19 @@ class ClosedFormController(Controller):
             return None
         u_new = state.u + dt * u_dot
         command = Command(u=u_new, level="torque", u_dot=u_dot, torque=torque)
-        broken: list[str] = []
-        active: list[str] = []
-        worst: dict[str, float] = {}
-        for constraint, bounds in blocks:
-            kind = _kind(constraint)
-            slot = _EXCESS_SLOT.get(kind)
-            if slot is not None and found.get(kind) is bounds:
-                excess = float(out[slot])
-            else:
-                C, lower, upper, var = bounds
-                if var == "u":
-                    value = C.dot(u_new)
-                else:
-                    value = C @ (u_dot if var == "u_dot" else torque)
-                excess = float(np.maximum(value - upper, lower - value).max())
-            name = constraint.name
-            if name not in worst or excess > worst[name]:
-                worst[name] = excess
-        for name, excess in worst.items():
-            if excess > -VIOLATION_TOLERANCE:
-                active.append(name)
-            if excess > VIOLATION_TOLERANCE:
-                broken.append(f"closed form violates {name!r} by {excess:.3g}")
-        if _JOINT in found and out[5] > 0.0:
-            broken += _joints_past_their_limits(blocks, dt, worst)
-        rows = [(t.name, J, b) for t, J, b in named]
-        for p in potentials:
-            drift = p.compute_drift(state)
-            rows.append(
-                (
-                    p.name,
-                    p.compute_jacobian(state),
-                    p.compute_desired_acceleration(state) - drift,
-                )
-            )
-        return command, Status(
-            ok=not broken,
-            message="; ".join(broken),
-            alpha_s=float(out[0]),
-            active_constraints=tuple(active),
-            task_residuals=lambda: _residuals(rows, u_dot),
+        known = {id(b): float(out[_EXCESS_SLOT[kind]]) for kind, b in found.items()}
+        rows = _task_rows(named, potentials, state, True)
+        return command, _status(
+            blocks,
+            known,
+            u_new,
+            u_dot,
+            torque,
+            dt,
+            float(out[0]),
+            rows,
+            u_dot,
+            past=out[5] > 0.0,
         )
 
     # ------------------------------------------------------------ limits

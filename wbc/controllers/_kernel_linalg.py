@@ -1,0 +1,64 @@
+"""Small dense linear algebra for the compiled ticks (numba), shared by the kernels.
+
+Loops on arrays of n ~ 10–30, where a numpy or LAPACK call costs more than
+the arithmetic. Only the lower triangle of a factor is read or written.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def cholesky(a: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """Lower Cholesky factor of a (n, n) in place (lower triangle); False if not PD."""
+    n = a.shape[0]
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        a[j, j] = d
+        for i in range(j + 1, n):
+            t = a[i, j]
+            for k in range(j):
+                t -= a[i, k] * a[j, k]
+            a[i, j] = t / d
+    return True
+
+
+@njit(cache=True)
+def forward(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """out = L^-1 b (out may be b)."""
+    n = L.shape[0]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def backward(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """out = L^-T b (out may be b)."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def adaptive_damping(
+    sigma: float, damping: float, threshold: float
+) -> float:  # pragma: no cover
+    """λ² for the smallest singular value (least_squares.adaptive_damping)."""
+    if damping <= 0.0 or threshold <= 0.0 or sigma >= threshold:
+        return 0.0
+    return damping**2 * (1.0 - (sigma / threshold) ** 2)
