@@ -218,6 +218,73 @@ def _advance(
 
 
 @_compiled
+def _working_set_kkt(
+    G_w: np.ndarray, e_w: np.ndarray, q: np.ndarray, conditioned: bool
+) -> tuple[np.ndarray, bool]:  # pragma: no cover - compiled
+    r"""The KKT point of :math:`\min \tfrac12\|y\|^2 + q^Ty` on the working set.
+
+    Its rows :math:`G_w y = e_w` (unit rows) active: :math:`G_wG_w^T\mu =
+    -G_wq - e_w` by LU with partial pivoting (as LAPACK gesv), then
+    :math:`y = -q - G_w^T\mu`. ``(y, False)`` on an exact zero pivot, a
+    negative multiplier, or (``conditioned``) nearly dependent rows.
+    """
+    n_w, n = G_w.shape
+    M = np.empty((n_w, n_w))
+    rhs = np.empty(n_w)
+    for a in range(n_w):
+        acc = 0.0
+        for j in range(n):
+            acc += G_w[a, j] * q[j]
+        rhs[a] = -acc - e_w[a]
+        for c in range(n_w):
+            acc = 0.0
+            for j in range(n):
+                acc += G_w[a, j] * G_w[c, j]
+            M[a, c] = acc
+    largest = 0.0
+    smallest = np.inf
+    for col in range(n_w):
+        pivot = col
+        for a in range(col + 1, n_w):
+            if abs(M[a, col]) > abs(M[pivot, col]):
+                pivot = a
+        if pivot != col:
+            for c in range(n_w):
+                M[col, c], M[pivot, c] = M[pivot, c], M[col, c]
+            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        value = abs(M[col, col])
+        largest = max(largest, value)
+        smallest = min(smallest, value)
+        if value == 0.0:
+            return q, False
+        for a in range(col + 1, n_w):
+            factor = M[a, col] / M[col, col]
+            for c in range(col, n_w):
+                M[a, c] -= factor * M[col, c]
+            rhs[a] -= factor * rhs[col]
+    if conditioned and smallest < 1e-8 * largest:  # nearly dependent rows
+        return q, False
+    mu = np.empty(n_w)
+    for a in range(n_w - 1, -1, -1):
+        acc = rhs[a]
+        for c in range(a + 1, n_w):
+            acc -= M[a, c] * mu[c]
+        mu[a] = acc / M[a, a]
+    mu_min = np.inf
+    mu_max = 0.0
+    for a in range(n_w):
+        mu_min = min(mu_min, mu[a])
+        mu_max = max(mu_max, abs(mu[a]))
+    if not mu_min >= -MULTIPLIER_TOLERANCE * (1.0 + mu_max):
+        return q, False
+    y = -q
+    for a in range(n_w):
+        for j in range(n):
+            y[j] -= G_w[a, j] * mu[a]
+    return y, True
+
+
+@_compiled
 def level_step(
     z: np.ndarray,
     basis: np.ndarray,
@@ -404,55 +471,16 @@ def level_step(
     for a in range(n_w):
         if guess[a] < 0 or guess[a] >= rows or not keep[guess[a]]:
             return free, -1
-    M = np.empty((n_w, n_w))
-    rhs = np.empty(n_w)
+    G_w = np.empty((n_w, n))
+    e_w = np.empty(n_w)
     for a in range(n_w):
         ga = guess[a]
-        acc = 0.0
         for j in range(n):
-            acc += G[ga, j] * q[j]
-        rhs[a] = -acc - h[ga]
-        for e in range(n_w):
-            ge = guess[e]
-            acc = 0.0
-            for j in range(n):
-                acc += G[ga, j] * G[ge, j]
-            M[a, e] = acc
-    # LU with partial pivoting (as LAPACK gesv); an exact zero pivot: singular
-    for col in range(n_w):
-        pivot = col
-        for a in range(col + 1, n_w):
-            if abs(M[a, col]) > abs(M[pivot, col]):
-                pivot = a
-        if M[pivot, col] == 0.0:
-            return free, -1
-        if pivot != col:
-            for e in range(n_w):
-                M[col, e], M[pivot, e] = M[pivot, e], M[col, e]
-            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
-        for a in range(col + 1, n_w):
-            factor = M[a, col] / M[col, col]
-            for e in range(col, n_w):
-                M[a, e] -= factor * M[col, e]
-            rhs[a] -= factor * rhs[col]
-    mu = np.empty(n_w)
-    for a in range(n_w - 1, -1, -1):
-        acc = rhs[a]
-        for e in range(a + 1, n_w):
-            acc -= M[a, e] * mu[e]
-        mu[a] = acc / M[a, a]
-    mu_min = np.inf
-    mu_max = 0.0
-    for a in range(n_w):
-        mu_min = min(mu_min, mu[a])
-        mu_max = max(mu_max, abs(mu[a]))
-    if not mu_min >= -MULTIPLIER_TOLERANCE * (1.0 + mu_max):
+            G_w[a, j] = G[ga, j]
+        e_w[a] = h[ga]
+    y, held = _working_set_kkt(G_w, e_w, q, False)
+    if not held:
         return free, -1
-    y = -q
-    for a in range(n_w):
-        ga = guess[a]
-        for j in range(n):
-            y[j] -= G[ga, j] * mu[a]
     for i in range(rows):
         acc = 0.0
         for j in range(n):
@@ -598,58 +626,9 @@ def first_level_step(
         for j in range(n):
             G_w[a, j] = sign * C_y[i, j] / norm
         e_w[a] = sign * bound / norm
-    M = np.empty((n_w, n_w))
-    rhs = np.empty(n_w)
-    for a in range(n_w):
-        acc = 0.0
-        for j in range(n):
-            acc += G_w[a, j] * q[j]
-        rhs[a] = -acc - e_w[a]
-        for c in range(n_w):
-            acc = 0.0
-            for j in range(n):
-                acc += G_w[a, j] * G_w[c, j]
-            M[a, c] = acc
-    largest = 0.0
-    smallest = np.inf
-    for col in range(n_w):  # LU, partial pivoting
-        pivot = col
-        for a in range(col + 1, n_w):
-            if abs(M[a, col]) > abs(M[pivot, col]):
-                pivot = a
-        if pivot != col:
-            for c in range(n_w):
-                M[col, c], M[pivot, c] = M[pivot, c], M[col, c]
-            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
-        value = abs(M[col, col])
-        largest = max(largest, value)
-        smallest = min(smallest, value)
-        if value == 0.0:
-            return free, -1
-        for a in range(col + 1, n_w):
-            factor = M[a, col] / M[col, col]
-            for c in range(col, n_w):
-                M[a, c] -= factor * M[col, c]
-            rhs[a] -= factor * rhs[col]
-    if smallest < 1e-8 * largest:  # nearly dependent rows: not trusted
+    y, held = _working_set_kkt(G_w, e_w, q, True)
+    if not held:
         return free, -1
-    mu = np.empty(n_w)
-    for a in range(n_w - 1, -1, -1):
-        acc = rhs[a]
-        for c in range(a + 1, n_w):
-            acc -= M[a, c] * mu[c]
-        mu[a] = acc / M[a, a]
-    mu_min = np.inf
-    mu_max = 0.0
-    for a in range(n_w):
-        mu_min = min(mu_min, mu[a])
-        mu_max = max(mu_max, abs(mu[a]))
-    if not mu_min >= -MULTIPLIER_TOLERANCE * (1.0 + mu_max):
-        return free, -1
-    y = -q
-    for a in range(n_w):
-        for j in range(n):
-            y[j] -= G_w[a, j] * mu[a]
     s = np.zeros(n)
     for j in range(n):
         acc = 0.0
