@@ -1388,8 +1388,8 @@ class ClosedFormController(Controller):
         code = kernel.NOT_FINITE
         try:
             code = kernel.torque_tick(
-                B if B.flags.writeable else B.copy(),
-                z if z.flags.writeable else z.copy(),
+                B,  # fresh arrays (concatenated): the kernel scales them in place
+                z,
                 root,
                 self.damping,
                 self.singular_threshold,
