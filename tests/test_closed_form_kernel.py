@@ -27,7 +27,11 @@ from wbc.tasks.potential import Potential
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
 DT = 0.01
-OUT, GRAM, N_PROJECT = 16, 17, 20  # arguments of kernel.velocity_tick
+
+
+def _out(args: tuple) -> np.ndarray:
+    """The out slots of kernel.velocity_tick's workspace (its first argument)."""
+    return args[0][kernel.OUT : kernel.OUT + 4]
 
 
 def _soak():
@@ -97,8 +101,7 @@ def test_the_compiled_tick_gives_the_reference_command_and_status(
     def counted(*args):  # type: ignore[no-untyped-def]
         code = compiled(*args)
         calls["kernel"] += code == kernel.SOLVED
-        out = args[OUT]
-        calls["scaled"] += out[0] == 0.0
+        calls["scaled"] += _out(args)[0] == 0.0
         return code
 
     monkeypatch.setattr(kernel, "velocity_tick", counted)
@@ -144,7 +147,7 @@ def test_joints_at_their_limits_are_clamped_alike(
 
     def spy(*args):  # type: ignore[no-untyped-def]
         code = compiled(*args)
-        clamped.append(args[OUT][1] > -1e-9)  # a joint row at its bound
+        clamped.append(_out(args)[1] > -1e-9)  # a joint row at its bound
         return code
 
     monkeypatch.setattr(kernel, "velocity_tick", spy)
@@ -190,7 +193,7 @@ def test_a_singular_arm_takes_the_damped_branch_in_both(
 
     def spy(*args):  # type: ignore[no-untyped-def]
         code = compiled(*args)
-        gram_lowest.append(float(np.linalg.eigvalsh(args[GRAM])[0]))
+        gram_lowest.append(float(np.linalg.eigvalsh(fast._plan.gram)[0]))
         return code
 
     monkeypatch.setattr(kernel, "velocity_tick", spy)
@@ -218,7 +221,7 @@ def test_the_potentials_term_is_the_reference_one(
     compiled = kernel.velocity_tick
 
     def spy(*args):  # type: ignore[no-untyped-def]
-        ran.append(args[N_PROJECT])
+        ran.append(int(args[1][kernel.I_N_PROJECT]))
         return compiled(*args)
 
     monkeypatch.setattr(kernel, "velocity_tick", spy)

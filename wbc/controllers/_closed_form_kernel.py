@@ -50,29 +50,55 @@ _F2 = types.Array(types.float64, 2, "C")
 _R1 = types.Array(types.float64, 1, "C", readonly=True)  # read-only or not
 _R2 = types.Array(types.float64, 2, "C", readonly=True)
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
+# the velocity tick's arguments, packed (a numba call costs ~0.06-0.1 us per
+# argument): one float workspace, one int header, the damper box, and the
+# rows and bounds the constraints give each tick
+P_DAMPING, P_THRESHOLD, P_ALPHA_MAX = 0, 1, 2  # ws[0:3]: parameters
+OUT = 3  # ws[3:7]: [alpha_s, joint excess, motor excess, joint wrong sign]
+I_K, I_NU, I_N_M, I_N_PROJECT, I_N_MOTORS = range(5)  # the int header
+
+
+def velocity_layout(k: int, nu: int, n_motors: int) -> dict[str, slice]:
+    """Slices of the velocity tick's workspace ws (k task rows, nu, n_motors).
+
+    params (damping, threshold, alpha_s_max), out (4), u, g (the potentials'
+    gradient term), z, root (square roots of the weights), rating (the
+    motor velocity limit's rate_max), B (k * nu, row-major), gram and
+    factor (m * m each, m = min(k, nu)); the kernel cuts the same slices.
+    """
+    m = min(k, nu)
+    sizes = (
+        ("params", 3),
+        ("out", 4),
+        ("u", nu),
+        ("g", nu),
+        ("z", k),
+        ("root", k),
+        ("rating", n_motors),
+        ("B", k * nu),
+        ("gram", m * m),
+        ("factor", m * m),
+    )
+    out, start = {}, 0
+    for name, size in sizes:
+        out[name] = slice(start, start + size)
+        start += size
+    out["all"] = slice(0, start)
+    return out
+
+
 SIGNATURE = types.int64(
-    _F2,  # B (k, nu): the task Jacobians stacked, scaled in place
-    _F1,  # z (k,): the task velocities stacked, scaled in place
-    _R1,  # root (k,): square roots of the task weights
-    types.float64,  # damping (lambda_max)
-    types.float64,  # singular threshold sigma_0
-    _R2,  # C (rows, nu): the MotorVelocityLimit's rows, the n_m motor rows first
-    _R1,  # rating (n_m,): its rate_max (unused without the block)
+    _F1,  # ws: the workspace (velocity_layout), u and out written in place
+    _I1,  # ints: [k, nu, n_m (0 without a MotorVelocityLimit block), n_project,
+    #         n_motors]; n_project 0: no potential, 1: c_red = P(-g),
+    #         2: c_red = P(-P^T g)
+    _R2,  # box (3, n_j): rows, columns (as floats) and entries of the joint
+    #       dampers' one-joint rows
+    _R2,  # M (rows, nu): the MotorVelocityLimit's rows, the n_m motor rows first
     _R1,  # its lower bounds (rows,)
     _R1,  # its upper bounds (rows,)
-    types.int64,  # n_m if there is a MotorVelocityLimit block, else 0
-    _I1,  # joint box: rows of the joint bounds
-    _I1,  # joint box: columns of u
-    _R1,  # joint box: entries
     _R1,  # joint lower bounds (all rows)
     _R1,  # joint upper bounds
-    _F1,  # out: u (nu,)
-    _F1,  # out: [alpha_s, joint excess, motor excess, joint wrong sign]
-    _F2,  # work (m, m): the Gram matrix, m = min(k, nu)
-    _F2,  # work (m, m): its factor
-    _R1,  # g (nu,): sum of the potentials' gains times reduced gradients
-    types.int64,  # 0: no potential; 1: c_red = P(-g); 2: c_red = P(-P^T g)
-    types.float64,  # alpha_s_max
 )
 
 
@@ -290,31 +316,48 @@ def _clamp(  # pragma: no cover - compiled
 
 @njit(SIGNATURE, cache=True)
 def velocity_tick(  # pragma: no cover - compiled; tested against the reference
-    B: np.ndarray,
-    z: np.ndarray,
-    root: np.ndarray,
-    damping: float,
-    threshold: float,
+    ws: np.ndarray,
+    ints: np.ndarray,
+    box: np.ndarray,
     M: np.ndarray,
-    rating: np.ndarray,
     motor_lower: np.ndarray,
     motor_upper: np.ndarray,
-    n_m: int,
-    joint_rows: np.ndarray,
-    joint_columns: np.ndarray,
-    joint_entries: np.ndarray,
     joint_lower: np.ndarray,
     joint_upper: np.ndarray,
-    u: np.ndarray,
-    out: np.ndarray,
-    gram: np.ndarray,
-    factor: np.ndarray,
-    g: np.ndarray,
-    n_project: int,
-    alpha_max: float,
 ) -> int:
-    """The closed form's velocity tick (see the module docstring); u and out filled."""
-    k, nu = B.shape
+    """The closed form's velocity tick (see the module docstring); u and out filled.
+
+    The workspace's B and z are scaled in place.
+    """
+    k, nu, n_m, n_project, n_motors = ints[0], ints[1], ints[2], ints[3], ints[4]
+    m = min(k, nu)
+    damping, threshold, alpha_max = ws[0], ws[1], ws[2]
+    o = 3
+    out = ws[o : o + 4]
+    o += 4
+    u = ws[o : o + nu]
+    o += nu
+    g = ws[o : o + nu]
+    o += nu
+    z = ws[o : o + k]
+    o += k
+    root = ws[o : o + k]
+    o += k
+    rating = ws[o : o + n_motors]
+    o += n_motors
+    B = ws[o : o + k * nu].reshape((k, nu))
+    o += k * nu
+    gram = ws[o : o + m * m].reshape((m, m))
+    o += m * m
+    factor = ws[o : o + m * m].reshape((m, m))
+    n_j = box.shape[1]
+    joint_rows = np.empty(n_j, dtype=np.int64)
+    joint_columns = np.empty(n_j, dtype=np.int64)
+    for p in range(n_j):
+        joint_rows[p] = int(box[0, p])
+        joint_columns[p] = int(box[1, p])
+    joint_entries = box[2]
+    out[0] = alpha_max
     wide = k <= nu
     _scale_rows(B, z, root)
     if not _damped_factor(B, gram, factor, damping, threshold):

@@ -117,6 +117,7 @@ potentials' and limits' stages are skipped when there is nothing to do.
 from __future__ import annotations
 
 import math
+import operator
 import weakref
 from collections.abc import Callable, Sequence
 
@@ -608,13 +609,12 @@ def _residuals(
 
 
 def _task_rows(
-    named: list[tuple[Task, np.ndarray, np.ndarray]],
+    rows: list[tuple[str, np.ndarray, np.ndarray]],
     potentials: Sequence[Potential],
     state: RobotState,
     torque_level: bool,
 ) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(name, J, b) of every task, potentials last, for the residuals."""
-    rows = [(t.name, J, b) for t, J, b in named]
+    """(name, J, b) of every task (given), potentials appended, for the residuals."""
     for p in potentials:
         b = (
             p.compute_desired_acceleration(state) - p.compute_drift(state)
@@ -686,21 +686,29 @@ def _status(
 class _VelocityPlan:
     """What the compiled velocity tick needs for one task and constraint list.
 
-    Made when the list changes (same objects: same plan), with the buffers
-    the kernel writes in place.
+    Made when the list changes (the same objects, in order: the same plan),
+    with the kernel's packed workspace (:func:`~._closed_form_kernel.velocity_layout`),
+    written in place tick after tick.
     """
 
     __slots__ = (
-        "key",
+        "tasks",
+        "constraints",
         "rows",
+        "weights",
         "potentials",
-        "gradient",
-        "B",
-        "z",
-        "u",
+        "ws",
+        "ints",
+        "params",
         "out",
+        "u",
+        "gradient",
+        "z",
+        "root",
+        "rating",
+        "rating_of",
+        "B",
         "gram",
-        "factor",
         "joint",
         "motor",
         "n_motors",
@@ -709,55 +717,78 @@ class _VelocityPlan:
 
     def __init__(
         self,
-        key: tuple[tuple[int, ...], tuple[int, ...]],
-        rows: list[tuple[Task, int, int]],
+        tasks: list[Task],
+        constraints: list[Constraint],
+        rows: list[tuple[Task, int, int, int]],
         potentials: list[Potential],
         nu: int,
         joint: int,
         motor: int,
         n_motors: int,
     ) -> None:
-        self.key = key
-        self.rows = rows  # (task, first row, end row) in B
+        self.tasks, self.constraints = tasks, constraints
+        self.rows = rows  # (task, first row, end row in B, its index in weights)
+        # the weight arrays root holds the square roots of (None: none yet,
+        # or a writeable one, never reused)
+        self.weights: list[np.ndarray | None] = [None] * len(rows)
         self.potentials = potentials
-        self.gradient = np.zeros(nu)  # sum of gain x reduced gradient
         k = rows[-1][2] if rows else 0
-        self.B, self.z = np.zeros((k, nu)), np.zeros(k)
-        self.u, self.out = np.zeros(nu), np.zeros(4)
+        layout = kernel.velocity_layout(k, nu, n_motors)
+        self.ws = ws = np.zeros(layout["all"].stop)
+        self.ints = np.array([k, nu, 0, 0, n_motors], dtype=np.int64)
+        self.params: tuple[float, float, float] | None = None  # as in ws[0:3]
+        self.out = ws[layout["out"]]
+        self.u = ws[layout["u"]]
+        self.gradient = ws[layout["g"]]  # sum of gain x reduced gradient
+        self.z = ws[layout["z"]]
+        self.root = ws[layout["root"]]
+        self.rating = ws[layout["rating"]]
+        self.rating_of: np.ndarray | None = None  # the rate_max rating holds
+        self.B = ws[layout["B"]].reshape(k, nu)
         m = min(k, nu)
-        self.gram, self.factor = np.zeros((m, m)), np.zeros((m, m))
+        self.gram = ws[layout["gram"]].reshape(m, m)
         self.joint, self.motor = joint, motor  # their index in constraints, or -1
         self.n_motors = n_motors
-        # id of a bounds matrix -> (it, rows, columns as int64, entries, all)
-        self.boxes: dict[
-            int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]
-        ] = {}
+        # id of a bounds matrix -> (it, box (3, n) for the kernel, all rows one)
+        self.boxes: dict[int, tuple[np.ndarray, np.ndarray, bool]] = {}
+
+    def matches(self, tasks: list[Task], constraints: list[Constraint]) -> bool:
+        """The same tasks and constraints (the same objects, in order)?"""
+        old_tasks, old_constraints = self.tasks, self.constraints
+        return (
+            len(tasks) == len(old_tasks)
+            and len(constraints) == len(old_constraints)
+            and all(map(operator.is_, tasks, old_tasks))
+            and all(map(operator.is_, constraints, old_constraints))
+        )
+
+    def set_weight(self, index: int, first: int, end: int, weight: np.ndarray) -> None:
+        """root[first:end] <- sqrt(weight), kept while the same read-only array."""
+        self.root[first:end] = np.sqrt(weight)
+        writeable = type(weight) is not np.ndarray or weight.flags.writeable
+        self.weights[index] = None if writeable else weight
 
     def box(
         self, C: np.ndarray, cache: dict[int, OneJointRows]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """Rows, columns (int64), entries of C's one-joint rows, every row one?
+    ) -> tuple[np.ndarray, bool]:
+        """C's one-joint rows as the kernel's box (rows, columns, entries); all one?
 
         Made once per read-only C (a writeable one, new each tick, each time).
         """
         found = self.boxes.get(id(C))
         if found is not None and found[0] is C and not C.flags.writeable:
-            return found[1], found[2], found[3], found[4]
+            return found[1], found[2]
         one = one_joint_rows(C, cache)
         if len(self.boxes) > 8:
             self.boxes.clear()
-        found = (
-            C,
-            one.rows.astype(np.int64),
-            one.columns.astype(np.int64),
-            np.ascontiguousarray(one.entries, dtype=float),
-            one.every_row,
-        )
+        box = np.array([one.rows, one.columns, one.entries], dtype=float)
+        box.setflags(write=False)
+        found = (C, box, one.every_row)
         self.boxes[id(C)] = found
-        return found[1], found[2], found[3], found[4]
+        return box, one.every_row
 
 
-_NO_ROWS = np.zeros(0, dtype=np.int64)
+_NO_BOX = np.zeros((3, 0))
 _EMPTY_ROWS: dict[int, np.ndarray] = {}
 _INFINITE: dict[tuple[int, float], np.ndarray] = {}
 
@@ -931,7 +962,7 @@ class ClosedFormController(Controller):
         jacobians: list[np.ndarray] = []
         targets: list[np.ndarray] = []
         weights: list[np.ndarray] = []
-        named: list[tuple[Task, np.ndarray, np.ndarray]] = []
+        named: list[tuple[str, np.ndarray, np.ndarray]] = []
         for task in tasks:
             if isinstance(task, Potential):
                 potentials.append(task)
@@ -951,7 +982,7 @@ class ClosedFormController(Controller):
             if type(w) is not np.ndarray:
                 w = np.asarray(w, dtype=float)  # writeable: never cached
             weights.append(w)
-            named.append((task, J, b))
+            named.append((task.name, J, b))
 
         # dynamics (torque level): Γ = Γ_0 + T u_dot, eq. 25 through M*
         dyn: ReducedDynamics | None = None
@@ -1124,16 +1155,16 @@ class ClosedFormController(Controller):
         term scaled, with at most one joint damper and one motor velocity
         limit (others are only checked for the status).
         """
-        key = (tuple(map(id, tasks)), tuple(map(id, constraints)))
         plan = self._plan
-        if plan is not None and plan.key == key:
+        if plan is not None and plan.matches(tasks, constraints):
             return plan
-        rows, start = [], 0
+        rows: list[tuple[Task, int, int, int]] = []
+        start = 0
         for task in tasks:
             if isinstance(task, Potential):
                 continue
             k = int(np.shape(task.compute_jacobian(state))[0])
-            rows.append((task, start, start + k))
+            rows.append((task, start, start + k, len(rows)))
             start += k
         kinds = [_kind(c) for c in constraints]
         if kinds.count(_JOINT) > 1 or kinds.count(_MOTOR_VELOCITY) > 1:
@@ -1143,7 +1174,14 @@ class ClosedFormController(Controller):
         robot = state.robot
         potentials = [t for t in tasks if isinstance(t, Potential)]
         plan = _VelocityPlan(
-            key, rows, potentials, robot.nu, joint, motor, robot.n_motors
+            list(tasks),
+            list(constraints),
+            rows,
+            potentials,
+            robot.nu,
+            joint,
+            motor,
+            robot.n_motors,
         )
         self._plan = plan
         return plan
@@ -1164,10 +1202,9 @@ class ClosedFormController(Controller):
         plan = self._velocity_plan(state, tasks, constraints)
         if plan is None:
             return None
-        B, z = plan.B, plan.z
-        named: list[tuple[Task, np.ndarray, np.ndarray]] = []
-        weights = []
-        for task, first, end in plan.rows:
+        B, z, weights = plan.B, plan.z, plan.weights
+        rows: list[tuple[str, np.ndarray, np.ndarray]] = []  # for the residuals
+        for task, first, end, index in plan.rows:
             J = task.compute_jacobian(state)
             b = task.compute_desired_velocity(state)
             if J.shape[0] != end - first:
@@ -1175,94 +1212,80 @@ class ClosedFormController(Controller):
                 return None
             B[first:end] = J
             z[first:end] = b
-            named.append((task, J, b))
-            weights.append(task.weight)
-        root, _, _ = self._sqrt_weights(weights)
-        gradient, n_project = plan.gradient, 0
+            w = task.weight
+            if w is not weights[index]:
+                plan.set_weight(index, first, end, w)
+            rows.append((task.name, J, b))
+        ints = plan.ints
+        n_project = 0
         if plan.potentials:
+            gradient = plan.gradient
             gradient[:] = 0.0
             for p in plan.potentials:
                 gradient += p.gain * p.compute_reduced_gradient(state)
             n_project = 2 if self.project_gradient else 1
+        if ints[3] != n_project:
+            ints[3] = n_project
+        params = (self.damping, self.singular_threshold, self.alpha_s_max)
+        if params != plan.params:
+            plan.ws[0:3] = params
+            plan.params = params
         blocks: list[tuple[Constraint, Bounds]] = []
         joint_bounds = motor_bounds = None
+        joint, motor = plan.joint, plan.motor
         for index, constraint in enumerate(constraints):
             bounds = constraint.compute_bounds(state, dt)
             if bounds is None or bounds.C.shape[0] == 0:
                 continue
             if bounds.variable == "torque":
                 continue
-            if index == plan.joint:
+            if index == joint:
                 joint_bounds = bounds
-            elif index == plan.motor:
+            elif index == motor:
                 motor_bounds = bounds
             blocks.append((constraint, bounds))
-        j_rows = j_columns = _NO_ROWS
-        j_entries = j_lower = j_upper = _NO_VALUES
+        box, j_lower, j_upper = _NO_BOX, _NO_VALUES, _NO_VALUES
         if joint_bounds is not None:
             if joint_bounds.variable != "u":
                 return None
-            j_rows, j_columns, j_entries, every = plan.box(
-                joint_bounds.C, self._structure
-            )
+            box, every = plan.box(joint_bounds.C, self._structure)
             if not every:
                 return None
             j_lower, j_upper = joint_bounds.lower, joint_bounds.upper
-        C_motor, rating, m_lower, m_upper, n_m = (
-            _NO_MATRIX,
-            _NO_VALUES,
-            _NO_VALUES,
-            _NO_VALUES,
-            0,
-        )
+        C_motor, m_lower, m_upper, n_m = _NO_MATRIX, _NO_VALUES, _NO_VALUES, 0
         if motor_bounds is not None:
             if motor_bounds.variable != "u":
                 return None
             C_motor = motor_bounds.C
-            motor = constraints[plan.motor]
-            assert isinstance(motor, MotorVelocityLimit)
-            rating, n_m = motor.rate_max, plan.n_motors
+            limit = constraints[motor]
+            assert isinstance(limit, MotorVelocityLimit)
+            rating = limit.rate_max
+            if rating is not plan.rating_of:
+                plan.rating[:] = rating
+                plan.rating_of = None if rating.flags.writeable else rating
+            n_m = plan.n_motors
             m_lower, m_upper = motor_bounds.lower, motor_bounds.upper
-        u, out = plan.u, plan.out
-        out[0] = self.alpha_s_max
+        if ints[2] != n_m:
+            ints[2] = n_m
         code = kernel.NOT_FINITE
         try:
             code = kernel.velocity_tick(
-                B,
-                z,
-                root,
-                self.damping,
-                self.singular_threshold,
-                C_motor,
-                rating,
-                m_lower,
-                m_upper,
-                n_m,
-                j_rows,
-                j_columns,
-                j_entries,
-                j_lower,
-                j_upper,
-                u,
-                out,
-                plan.gram,
-                plan.factor,
-                gradient,
-                n_project,
-                self.alpha_s_max,
+                plan.ws, ints, box, C_motor, m_lower, m_upper, j_lower, j_upper
             )
         except (TypeError, ValueError):  # arrays numba does not take: reference
             pass
         if code != kernel.SOLVED:
             return None
-        u_new = u.copy()
+        out = plan.out
+        u_new = plan.u.copy()
         command = Command(u=u_new, level="velocity")
         known = {}
         if joint_bounds is not None:
             known[id(joint_bounds)] = float(out[1])
         if motor_bounds is not None:
             known[id(motor_bounds)] = float(out[2])
-        rows = _task_rows(named, plan.potentials, state, False)
+        if plan.potentials:
+            rows = _task_rows(rows, plan.potentials, state, False)
         return command, _status(
             blocks,
             known,
@@ -1305,7 +1328,7 @@ class ClosedFormController(Controller):
         robot = state.robot
         nu, n_m = robot.nu, robot.n_motors
         jacobians, targets, weights = [], [], []
-        named: list[tuple[Task, np.ndarray, np.ndarray]] = []
+        named: list[tuple[str, np.ndarray, np.ndarray]] = []
         potentials: list[Potential] = []
         for task in tasks:
             if isinstance(task, Potential):
@@ -1316,7 +1339,7 @@ class ClosedFormController(Controller):
             jacobians.append(J)
             targets.append(b)
             weights.append(task.weight)
-            named.append((task, J, b))
+            named.append((task.name, J, b))
         if jacobians:
             B = np.concatenate(jacobians).astype(float, copy=False)
             z = np.concatenate(targets).astype(float, copy=False)
