@@ -110,29 +110,29 @@ class FastTick:
         k = sum(self.task_rows)
         self.J = np.zeros((k, nu))
         self.task_starts = np.cumsum((0,) + self.task_rows, dtype=np.int64)
-        self.task_slots = tuple(
-            (w, (k_i, nu), (k_i,))
-            for w, k_i in zip(self.weights, self.task_rows, strict=True)
-        )
-        self.task_slices = tuple(
-            slice(int(a), int(b))
-            for a, b in zip(self.task_starts[:-1], self.task_starts[1:], strict=True)
+        # per task: its weight, J's and b's shapes, its rows in J
+        self.task_plan = tuple(
+            (w, (k_i, nu), (k_i,), slice(int(a), int(a) + k_i))
+            for w, k_i, a in zip(
+                self.weights, self.task_rows, self.task_starts[:-1], strict=True
+            )
         )
         self.J_sources: list[object] = [None] * len(self.task_rows)
         # constraint blocks: per constraint its kind (or _SKIP/_ABSENT), rows, var
         width = max(nu, f.n_motors)
         kinds: list[int] = []
         starts = [0]
-        expected: list[tuple[int, int, str]] = []
+        # per constraint: kind, rows, variable, (rows,)
+        expected: list[tuple[int, int, str, tuple[int]]] = []
         self.jpl_blocks: list[int] = []
         self.owners: list[Constraint] = []
         for constraint, bounds in zip(self.constraints, f.all_bounds, strict=True):
             if bounds is None or bounds.C.shape[0] == 0:
-                expected.append((_ABSENT, 0, ""))
+                expected.append((_ABSENT, 0, "", (0,)))
                 continue
             C, _, _, var = bounds
             kind = self._kind(var, C)
-            expected.append((kind, C.shape[0], var))
+            expected.append((kind, C.shape[0], var, (C.shape[0],)))
             if kind == _SKIP:
                 continue
             if isinstance(constraint, JointPositionLimit):
@@ -143,6 +143,7 @@ class FastTick:
         self.expected = tuple(expected)
         m = starts[-1]
         self.m = m
+        self.key = (KEY, nu, m)  # of the backend's active set
         nb = len(kinds)
         self.C_raw = np.zeros((m, width))
         # the kernel's packed arguments (see _fast_kernel.weighted_tick)
@@ -272,8 +273,7 @@ class FastTick:
             torque_args = (_EMPTY_2, _EMPTY_2, _EMPTY_1, _EMPTY_1)
             torques = _EMPTY_1
         backend = controller.backend
-        nz, m = self.nu, self.m
-        guess = backend._active_sets.get((KEY, nz, m))
+        guess = backend._active_sets.get(self.key)
         if guess is not self.guess:
             self.guess = guess
             self.ints = np.concatenate(
@@ -281,7 +281,7 @@ class FastTick:
                 if guess is None
                 else [self.ints_static, [len(guess[0])], guess[0], guess[1]]
             ).astype(np.int64)
-        z = np.empty(nz)
+        z = np.empty(self.nu)
         out = self.out
         try:
             code, alpha, n_active = kernel.weighted_tick(
@@ -306,7 +306,7 @@ class FastTick:
             backend.hot_starts += 1
             backend._warm[KEY] = z
         else:
-            backend.forget_active_set(KEY, nz, m)
+            backend.forget_active_set(KEY, self.nu, self.m)
         nb = self.nb
         active: tuple[str, ...] = ()
         if n_active:
@@ -320,15 +320,15 @@ class FastTick:
                 if past:
                     messages.append(past)
         if torque:
-            command = Command(u=u + dt * z, level="torque", u_dot=z, torque=torques)
+            command = Command(u + dt * z, "torque", z, torques)
         else:
-            command = Command(u=z, level="velocity")
-        status = Status(
-            ok=not messages,
-            message="; ".join(messages),
-            alpha_s=alpha if active else 1.0,
-            active_constraints=active,
-            task_residuals=_residuals(self.tasks, out[2 * nb :].tolist()),
+            command = Command(z, "velocity")
+        status = Status(  # positional: ok, message, alpha_s, active, residuals
+            not messages,
+            "; ".join(messages) if messages else "",
+            alpha if active else 1.0,
+            active,
+            _residuals(self.tasks, out[2 * nb :].tolist()),
         )
         return command, status
 
@@ -360,22 +360,27 @@ class FastTick:
         A task's J, a constraint's C, lower or upper is not copied when it is
         the same read-only array as last tick.
         """
-        J_all, b_all, J_sources = self.J, self.b, self.J_sources
+        J_all, J_sources = self.J, self.J_sources
         try:
-            for i, (task, (J, b)) in enumerate(zip(tasks, values, strict=True)):
-                weight, shape, length = self.task_slots[i]
+            i = 0
+            for task, (J, b), (weight, shape, length, where) in zip(
+                tasks, values, self.task_plan, strict=True
+            ):
                 if task.weight is not weight or J.shape != shape or b.shape != length:
                     return False
                 if J is not J_sources[i] or J.flags.writeable:
-                    J_all[self.task_slices[i]] = J
+                    J_all[where] = J
                     J_sources[i] = J
+                i += 1
             if len(values) == 1:
-                b_all[...] = values[0][1]
+                self.b[...] = values[0][1]
             elif values:
-                np.concatenate([v[1] for v in values], out=b_all)
+                np.concatenate([v[1] for v in values], out=self.b)
             block = 0
             sources = self.bound_sources
-            for found, (kind, rows, var) in zip(bounds, self.expected, strict=True):
+            for found, (kind, rows, var, span) in zip(
+                bounds, self.expected, strict=True
+            ):
                 if found is None or found.C.shape[0] == 0:
                     if kind != _ABSENT:
                         return False
@@ -385,7 +390,7 @@ class FastTick:
                     return False
                 if kind == _SKIP:
                     continue
-                if lower.shape != (rows,) or upper.shape != (rows,):
+                if lower.shape != span or upper.shape != span:
                     return False
                 where = self.block_slices[block]
                 last = sources[block]

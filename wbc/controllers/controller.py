@@ -34,6 +34,7 @@ from wbc.tasks.task import Task
 logger = logging.getLogger(__name__)
 
 WARNING_EVERY = 1000  # [occurrences] of one cause between two warnings
+_clock = time.perf_counter
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
@@ -89,7 +90,7 @@ class Controller(abc.ABC):
         dt: float,
     ) -> tuple[Command, Status]:
         """Command and status for the tick of length ``dt`` [s] from ``state``."""
-        start = time.perf_counter()
+        start = _clock()
         robot = state.robot
         tasks, constraints = list(tasks), list(constraints)
         try:
@@ -123,7 +124,7 @@ class Controller(abc.ABC):
                 dt,
                 f"{culprits + ' (' + cause + ')' if culprits else cause}; braking",
             )
-        status._with_solve_time(time.perf_counter() - start)  # its own, fresh one
+        status._with_solve_time(_clock() - start)  # its own, fresh one
         return command, status
 
     def _log_failure(self, exc: BaseException) -> None:
@@ -147,12 +148,13 @@ class Controller(abc.ABC):
             logger.debug("controller fell back on the safe command: %s", exc)
 
     def _check_inputs(self, state: RobotState, dt: float) -> str:
-        try:
-            dt_ok = math.isfinite(float(dt)) and float(dt) > 0.0
-        except (TypeError, ValueError):
-            dt_ok = False
-        if not dt_ok:
-            return f"dt must be finite and > 0 [s], got {dt!r}; braking"
+        if type(dt) is not float or not 0.0 < dt < math.inf:  # else a float in (0, inf)
+            try:
+                dt_ok = math.isfinite(float(dt)) and float(dt) > 0.0
+            except (TypeError, ValueError):
+                dt_ok = False
+            if not dt_ok:
+                return f"dt must be finite and > 0 [s], got {dt!r}; braking"
         q, u = state.q, state.u
         if math.isfinite(q.dot(q) + u.dot(u)):  # one check: no NaN or inf
             return ""
