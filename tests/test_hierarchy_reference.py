@@ -46,10 +46,8 @@ def close(a, b, tol=TOL):
 @pytest.fixture(params=["compiled", "numpy"])
 def kernel(request, monkeypatch):
     """The compiled level pieces (numba) or the numpy code they stand for."""
-    if request.param == "compiled" and not _hierarchy_kernel.AVAILABLE:
-        pytest.skip("no numba")
     if request.param == "numpy":
-        monkeypatch.setattr(_hierarchy_kernel, "AVAILABLE", False)
+        monkeypatch.setattr(_hierarchy_kernel, "ENABLED", False)
     return request.param
 
 

@@ -1,4 +1,4 @@
-r"""Compiled pieces of the hierarchical QP's level solve (numba, optional).
+r"""Compiled pieces of the hierarchical QP's level solve (numba).
 
 :func:`polish` is
 :meth:`~wbc.controllers.hierarchical_qp.HierarchicalQPController._exact_on_active`
@@ -14,16 +14,21 @@ point, checked). :func:`level_factors` is a level's part of ``_prepare``
 
 The polish is some 40 numpy calls in the numpy code (0.5–1 µs each on these small
 arrays, ~45 µs on TIAGo) and a few µs here. Loops on small dense arrays; LAPACK
-through numba's ``np.linalg``. ``AVAILABLE`` is False without numba: the
-numpy code then runs (it is what these are tested against).
+through numba's ``np.linalg``.
+
+Every function has a fixed signature (C-contiguous float64, int64 and bool
+arrays; the inputs read-only, which writeable arrays convert to), so it is
+compiled, or loaded from numba's cache, on import and no tick compiles. The
+entry points write their arrays into the caller's (preallocated) arrays and
+return scalars: numba boxes every array it returns, ~0.5 µs each.
+``ENABLED`` False makes the controller run the numpy code these stand for
+(the tests compare the two).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
-
 import numpy as np
+from numba import njit, types
 
 from wbc.controllers.least_squares import FEASIBILITY_TOLERANCE, QP_REGULARIZATION
 
@@ -41,21 +46,34 @@ FIXED_ROW_TOLERANCE = 1e-9  # a row this small relative to its norm is fixed abo
 # (1 + |bound| + sum_j |C_ij s_j|): rounding only
 STRICT_TOLERANCE = 1e-12
 
-try:
-    from numba import njit
+ENABLED = True  # False: the controller runs the numpy code (tests)
 
-    AVAILABLE = True
-except ImportError:  # pragma: no cover - numba is optional
-    njit = None  # type: ignore[assignment]
-    AVAILABLE = False
+# argument types: read-only inputs (writeable arrays convert), writeable outputs
+_R1 = types.Array(types.float64, 1, "C", readonly=True)
+_R2 = types.Array(types.float64, 2, "C", readonly=True)
+_W1 = types.Array(types.float64, 1, "C")
+_W2 = types.Array(types.float64, 2, "C")
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
+_B1 = types.Array(types.bool_, 1, "C", readonly=True)
+_F = types.float64
+_N = types.int64
+_BOOL = types.boolean
+
+POLISH_SIGNATURE = _BOOL(_R2, _R1, _R1, _R2, _R1, _R1, _R1, _F, _F, _W1)
+ADVANCE_SIGNATURE = types.void(_W1, _R2, _R1)
+KKT_SIGNATURE = _BOOL(_R2, _R1, _R1, _BOOL, _W1)
+LEVEL_STEP_SIGNATURE = _N(
+    _W1, _R2, _R2, _R1, _R2, _R2, _R2, _R1, _N, _F, _R2, _R1, _R1, _I1, _N
+)
+FIRST_LEVEL_STEP_SIGNATURE = _N(
+    _R1, _R2, _R2, _R2, _R1, _N, _F, _R2, _R1, _R1, _I1, _B1, _W1
+)
+LEVEL_FACTORS_SIGNATURE = types.Tuple((_F, _N))(
+    _R2, _R1, _R1, _R2, _BOOL, _F, _F, _F, _W2, _W1, _W2, _W2, _W2, _W1, _W1, _W1, _W1
+)
 
 
-def _compiled(function: Callable[..., Any]) -> Callable[..., Any]:
-    """njit(cache=True) when numba is there, else the plain function (unused)."""
-    return njit(cache=True)(function) if AVAILABLE else function
-
-
-@_compiled
+@njit(POLISH_SIGNATURE, cache=True)
 def polish(
     C: np.ndarray,
     lower: np.ndarray,
@@ -66,12 +84,14 @@ def polish(
     s: np.ndarray,
     w: float,
     hold2: float,
-) -> tuple[np.ndarray, bool]:  # pragma: no cover - compiled
-    r"""The level's exact optimum on the rows active at s, or (s, False).
+    out: np.ndarray,
+) -> bool:  # pragma: no cover - compiled
+    r"""The level's exact optimum on the rows active at s into ``out``, or False.
 
     Rows: :math:`l \le Cs \le u` (p, n); the level's cost
     :math:`\|As - r\|^2 + w\|s - c\|^2`; ``hold2`` pulls the part of s that
-    the cost does not see to s. As ``_exact_on_active``.
+    the cost does not see to s. As ``_exact_on_active``: True when ``out``
+    (shape (n,), not s) holds that optimum, False when s stands.
     """
     p, n = C.shape
     m = A.shape[0]
@@ -95,7 +115,7 @@ def polish(
             d[k] = low
             k += 1
     if k == 0:
-        return s, False
+        return False
     C_w = np.empty((k, n))
     for a in range(k):
         for j in range(n):
@@ -107,7 +127,7 @@ def polish(
         if sigma[a] > threshold:
             rank += 1
     if rank == n:
-        return s, False
+        return False
     # s_p = V_r diag(1/sigma) U_r^T d_w: the least-norm point of the active rows
     coef = np.zeros(rank)
     for a in range(rank):
@@ -177,9 +197,9 @@ def polish(
             acc += C[i, j] * s_exact[j]
         u, low = upper[i], lower[i]
         if not acc <= u + (ROW_TOLERANCE + ROW_ROUNDING * abs(u)):
-            return s, False
+            return False
         if not acc >= low - (ROW_TOLERANCE + ROW_ROUNDING * abs(low)):
-            return s, False
+            return False
     before = 0.0
     after = 0.0
     for i in range(m):
@@ -198,34 +218,34 @@ def polish(
     before += w * d_s
     after += w * d_x
     if after <= before + 1e-12 * (1.0 + before):
-        return s_exact, True
-    return s, False
+        for j in range(n):
+            out[j] = s_exact[j]
+        return True
+    return False
 
 
-@_compiled
+@njit(ADVANCE_SIGNATURE, cache=True)
 def _advance(
     z: np.ndarray, basis: np.ndarray, step: np.ndarray
-) -> np.ndarray:  # pragma: no cover - compiled
-    """z + basis step."""
+) -> None:  # pragma: no cover - compiled
+    """z += basis step, in place."""
     nz, n = basis.shape
-    out = z.copy()
     for j in range(nz):
         acc = 0.0
         for a in range(n):
             acc += basis[j, a] * step[a]
-        out[j] += acc
-    return out
+        z[j] += acc
 
 
-@_compiled
+@njit(KKT_SIGNATURE, cache=True)
 def _working_set_kkt(
-    G_w: np.ndarray, e_w: np.ndarray, q: np.ndarray, conditioned: bool
-) -> tuple[np.ndarray, bool]:  # pragma: no cover - compiled
-    r"""The KKT point of :math:`\min \tfrac12\|y\|^2 + q^Ty` on the working set.
+    G_w: np.ndarray, e_w: np.ndarray, q: np.ndarray, conditioned: bool, y: np.ndarray
+) -> bool:  # pragma: no cover - compiled
+    r"""The KKT point of :math:`\min \tfrac12\|y\|^2 + q^Ty` on the working set, into y.
 
     Its rows :math:`G_w y = e_w` (unit rows) active: :math:`G_wG_w^T\mu =
     -G_wq - e_w` by LU with partial pivoting (as LAPACK gesv), then
-    :math:`y = -q - G_w^T\mu`. ``(y, False)`` on an exact zero pivot, a
+    :math:`y = -q - G_w^T\mu`. False (y unwritten) on an exact zero pivot, a
     negative multiplier, or (``conditioned``) nearly dependent rows.
     """
     n_w, n = G_w.shape
@@ -256,14 +276,14 @@ def _working_set_kkt(
         largest = max(largest, value)
         smallest = min(smallest, value)
         if value == 0.0:
-            return q, False
+            return False
         for a in range(col + 1, n_w):
             factor = M[a, col] / M[col, col]
             for c in range(col, n_w):
                 M[a, c] -= factor * M[col, c]
             rhs[a] -= factor * rhs[col]
     if conditioned and smallest < 1e-8 * largest:  # nearly dependent rows
-        return q, False
+        return False
     mu = np.empty(n_w)
     for a in range(n_w - 1, -1, -1):
         acc = rhs[a]
@@ -276,15 +296,16 @@ def _working_set_kkt(
         mu_min = min(mu_min, mu[a])
         mu_max = max(mu_max, abs(mu[a]))
     if not mu_min >= -MULTIPLIER_TOLERANCE * (1.0 + mu_max):
-        return q, False
-    y = -q
+        return False
+    for j in range(n):
+        y[j] = -q[j]
     for a in range(n_w):
         for j in range(n):
             y[j] -= G_w[a, j] * mu[a]
-    return y, True
+    return True
 
 
-@_compiled
+@njit(LEVEL_STEP_SIGNATURE, cache=True)
 def level_step(
     z: np.ndarray,
     basis: np.ndarray,
@@ -301,16 +322,16 @@ def level_step(
     upper: np.ndarray,
     guess: np.ndarray,
     guess_rows: int,
-) -> tuple[np.ndarray, int]:  # pragma: no cover - compiled
-    r"""z after a level below the first (z + basis step), and a code.
+) -> int:  # pragma: no cover - compiled
+    r"""A level below the first: z += basis step, in place, and a code.
 
     As ``_solve_z`` (level index > 0) and ``_level_qp``: the damped free
     step if it holds the rows (code 0); else, on the rows not fixed by the
     higher levels, the whitened QP's optimum on the last working set
     ``guess`` (indices into the one-sided rows, of which there were
     ``guess_rows``) if it satisfies the KKT conditions, polished and kept
-    within the rows (code 1). Code -1: neither; the numpy code solves it
-    (the array returned is then meaningless).
+    within the rows (code 1). Code -1: neither, z unchanged; the numpy code
+    solves the level.
     """
     nz, n = basis.shape
     m = A.shape[0]
@@ -371,9 +392,10 @@ def level_step(
             held = False
             break
     if held:
-        return _advance(z, basis, free), 0
+        _advance(z, basis, free)
+        return 0
     if guess.shape[0] == 0 or guess.shape[0] > n:
-        return free, -1
+        return -1
     # rows fixed by the higher levels: zero, unbounded (_free_rows)
     C_qp = C_level.copy()
     lower_qp = lower_level.copy()
@@ -435,7 +457,7 @@ def level_step(
             n_low += 1
     rows = n_up + n_low
     if rows != guess_rows:
-        return free, -1
+        return -1
     G = np.empty((rows, n))
     h = np.empty(rows)
     k = 0
@@ -470,7 +492,7 @@ def level_step(
     n_w = guess.shape[0]
     for a in range(n_w):
         if guess[a] < 0 or guess[a] >= rows or not keep[guess[a]]:
-            return free, -1
+            return -1
     G_w = np.empty((n_w, n))
     e_w = np.empty(n_w)
     for a in range(n_w):
@@ -478,15 +500,15 @@ def level_step(
         for j in range(n):
             G_w[a, j] = G[ga, j]
         e_w[a] = h[ga]
-    y, held = _working_set_kkt(G_w, e_w, q, False)
-    if not held:
-        return free, -1
+    y = np.empty(n)
+    if not _working_set_kkt(G_w, e_w, q, False, y):
+        return -1
     for i in range(rows):
         acc = 0.0
         for j in range(n):
             acc += G[i, j] * y[j]
         if not acc <= h[i] + ACTIVE_SET_TOLERANCE * (1.0 + abs(h[i])):
-            return free, -1
+            return -1
     s = c.copy()
     for j in range(n):
         acc = 0.0
@@ -495,7 +517,8 @@ def level_step(
         s[j] += acc
     if p and n_null:  # _exact_on_active
         top2_level = max(1.0, sigma2[0]) if sigma2.shape[0] else 1.0
-        s = polish(
+        exact = np.empty(n)
+        if polish(
             C_qp,
             lower_qp,
             upper_qp,
@@ -505,7 +528,9 @@ def level_step(
             s,
             lam2 + QP_REGULARIZATION,
             QP_REGULARIZATION * top2_level,
-        )[0]
+            exact,
+        ):
+            s = exact
     # _within_rows: shortened if it overshoots a row of the level
     t = 1.0
     for i in range(p):
@@ -523,10 +548,11 @@ def level_step(
         t = max(t, 0.0)
         for a in range(n):
             s[a] *= t
-    return _advance(z, basis, s), 1
+    _advance(z, basis, s)
+    return 1
 
 
-@_compiled
+@njit(FIRST_LEVEL_STEP_SIGNATURE, cache=True)
 def first_level_step(
     b: np.ndarray,
     A: np.ndarray,
@@ -540,15 +566,17 @@ def first_level_step(
     upper: np.ndarray,
     active: np.ndarray,
     at_upper: np.ndarray,
-) -> tuple[np.ndarray, int]:  # pragma: no cover - compiled
-    r"""The first level's step (z from 0) and a code.
+    z: np.ndarray,
+) -> int:  # pragma: no cover - compiled
+    r"""The first level's step (z from 0) into z, and a code.
 
     As ``_solve_z`` and ``_level_qp`` at the first level: the damped free
     step if it holds the rows (code 0); else the whitened QP's KKT point on
     the rows ``active`` (at their upper bound where ``at_upper``), if its
     multipliers have their signs and it keeps every row, polished (code 1):
     the QP is strictly convex, so that point is its optimum whoever found
-    the rows. Code -1: neither; the numpy code (the backend) solves it.
+    the rows. Code -1: neither, z unwritten; the numpy code (the backend)
+    solves it.
     """
     m, n = A.shape
     p = C.shape[0]
@@ -571,10 +599,12 @@ def first_level_step(
             held = False
             break
     if held:
-        return free, 0
+        for j in range(n):
+            z[j] = free[j]
+        return 0
     n_w = active.shape[0]
     if n_w == 0 or n_w > n:
-        return free, -1
+        return -1
     top2 = max(1.0, sigma2[0]) if n else 1.0
     weight = lam2 + max(QP_REGULARIZATION, LEVEL_REGULARIZATION * top2)
     root = np.empty(n)
@@ -612,23 +642,23 @@ def first_level_step(
     for a in range(n_w):
         i = active[a]
         if i < 0 or i >= p:
-            return free, -1
+            return -1
         sign = 1.0 if at_upper[a] else -1.0
         bound = upper[i] if at_upper[a] else lower[i]
         if not np.isfinite(bound):
-            return free, -1
+            return -1
         sq = 0.0
         for j in range(n):
             sq += C_y[i, j] * C_y[i, j]
         norm = np.sqrt(sq)
         if not norm > 1e-12:
-            return free, -1
+            return -1
         for j in range(n):
             G_w[a, j] = sign * C_y[i, j] / norm
         e_w[a] = sign * bound / norm
-    y, held = _working_set_kkt(G_w, e_w, q, True)
-    if not held:
-        return free, -1
+    y = np.empty(n)
+    if not _working_set_kkt(G_w, e_w, q, True, y):
+        return -1
     s = np.zeros(n)
     for j in range(n):
         acc = 0.0
@@ -646,11 +676,12 @@ def first_level_step(
             scale += abs(C[i, j] * s[j])
         u, low = upper[i], lower[i]
         if not v <= u + STRICT_TOLERANCE * (1.0 + abs(u) + scale):
-            return free, -1
+            return -1
         if not v >= low - STRICT_TOLERANCE * (1.0 + abs(low) + scale):
-            return free, -1
+            return -1
     if p and n_null:  # _exact_on_active
-        s = polish(
+        exact = np.empty(n)
+        if polish(
             C,
             lower,
             upper,
@@ -660,57 +691,67 @@ def first_level_step(
             s,
             lam2 + QP_REGULARIZATION,
             QP_REGULARIZATION * top2,
-        )[0]
-    return s, 1
+            exact,
+        ):
+            s = exact
+    for j in range(n):
+        z[j] = s[j]
+    return 1
 
 
-@_compiled
+@njit(LEVEL_FACTORS_SIGNATURE, cache=True)
 def level_factors(
     J: np.ndarray,
     b_raw: np.ndarray,
     weight: np.ndarray,
-    nz: int,
     basis: np.ndarray,
     has_basis: bool,
     damping: float,
     singular_threshold: float,
     extra_damping: float,
-) -> tuple[
-    np.ndarray,
-    np.ndarray,
-    np.ndarray,
-    float,
-    np.ndarray,
-    np.ndarray,
-    np.ndarray,
-    np.ndarray,
-    np.ndarray,
-]:  # pragma: no cover - compiled
-    r"""A level of ``_prepare``: A_z, b, A, lambda^2, step map, V, sigma^2, null, Z_k.
+    A_z: np.ndarray,
+    b: np.ndarray,
+    A: np.ndarray,
+    step_map: np.ndarray,
+    V: np.ndarray,
+    sigma2: np.ndarray,
+    null: np.ndarray,
+    next_basis: np.ndarray,
+    z_free: np.ndarray,
+) -> tuple[float, int]:  # pragma: no cover - compiled
+    r"""A level of ``_prepare`` into the caller's arrays; returns lambda^2 and the rank.
 
     The rows on z, :math:`A_z = \mathrm{diag}(s)[J, 0]` (s the square roots
-    of ``weight``, zero columns up to nz) and :math:`b = s\,b_{raw}`;
-    :math:`A = A_z Z_{k-1}` (``basis``; A_z itself without one), its SVD
-    :math:`U\Sigma V^T`, the damping :math:`\lambda^2` of its smallest
-    singular value (``least_squares.adaptive_damping``) plus
-    ``extra_damping``, the damped minimum-norm inverse
-    :math:`V\,\mathrm{diag}(\sigma/(\sigma^2+\lambda^2))\,U^T` (singular
-    values below rounding dropped), :math:`\sigma^2` zero-padded to n_k,
-    the orthonormal basis of ker A (singular values below RANK_TOLERANCE
-    sigma_max) and :math:`Z_k = Z_{k-1}\,\mathrm{null}`. Needs m, n_k > 0.
+    of ``weight``, zero columns up to nz = A_z's width; shape (m, nz)) and
+    :math:`b = s\,b_{raw}` (m,); :math:`A = A_z Z_{k-1}` (``basis``; A_z
+    itself without one), shape (m, n_k), its SVD :math:`U\Sigma V^T`, the
+    damping :math:`\lambda^2` of its smallest singular value
+    (``least_squares.adaptive_damping``) plus ``extra_damping``, the damped
+    minimum-norm inverse :math:`V\,\mathrm{diag}(\sigma/(\sigma^2+\lambda^2))
+    \,U^T` (``step_map``, (n_k, m); singular values below rounding dropped),
+    V (n_k, n_k), :math:`\sigma^2` zero-padded to n_k, the orthonormal basis
+    of ker A (singular values below RANK_TOLERANCE sigma_max; ``null``, flat:
+    its first n_k (n_k - rank) entries are the (n_k, n_k - rank) array) and
+    :math:`Z_k = Z_{k-1}\,\mathrm{null}` (``next_basis``, flat likewise:
+    (nz, n_k - rank)). ``z_free`` (nz,), the unconstrained hierarchy's z of
+    the levels above, gets this level's damped free step (as ``_free_z``,
+    summed in another order: for :math:`\alpha_s`). Needs m, n_k > 0.
     """
     rows, width = J.shape
-    A_z = np.zeros((rows, nz))
-    b = np.empty(rows)
+    nz = A_z.shape[1]
     for i in range(rows):
         scale = np.sqrt(weight[i])
         b[i] = b_raw[i] * scale
         for j in range(width):
             A_z[i, j] = J[i, j] * scale
+        for j in range(width, nz):
+            A_z[i, j] = 0.0
     if has_basis:
-        A = np.dot(A_z, basis)
+        np.dot(A_z, basis, A)
     else:
-        A = A_z.copy()
+        for i in range(rows):
+            for j in range(nz):
+                A[i, j] = A_z[i, j]
     m, n = A.shape
     U, sigma, Vt = np.linalg.svd(A, full_matrices=True)
     k = sigma.shape[0]
@@ -726,25 +767,68 @@ def level_factors(
     for a in range(k):
         if sigma[a] > tol:
             inv[a] = sigma[a] / (sigma[a] * sigma[a] + lam2)
-    step_map = np.zeros((n, m))
     for j in range(n):
         for i in range(m):
             acc = 0.0
             for a in range(k):
                 acc += Vt[a, j] * inv[a] * U[i, a]
             step_map[j, i] = acc
-    sigma2 = np.zeros(n)
+    for a in range(n):
+        sigma2[a] = 0.0
     for a in range(k):
         sigma2[a] = sigma[a] * sigma[a]
-    V = np.ascontiguousarray(Vt.T)
+    for j in range(n):
+        for a in range(n):
+            V[j, a] = Vt[a, j]
     threshold = RANK_TOLERANCE * max(1.0, top)
     rank = 0
     for a in range(k):
         if sigma[a] > threshold:
             rank += 1
-    null = np.ascontiguousarray(V[:, rank:])
+    n_null = n - rank
+    N = null[: n * n_null].reshape((n, n_null))
+    for j in range(n):
+        for a in range(n_null):
+            N[j, a] = Vt[rank + a, j]
+    Z = next_basis[: nz * n_null].reshape((nz, n_null))
     if has_basis:
-        next_basis = np.dot(basis, null)
+        if n_null:
+            np.dot(basis, N, Z)
     else:
-        next_basis = null.copy()
-    return A_z, b, A, lam2, step_map, V, sigma2, null, next_basis
+        for j in range(nz):
+            for a in range(n_null):
+                Z[j, a] = N[j, a]
+    # the free step: c = -basis^T z, step = c + step_map (b - A_z z - A c)
+    c = np.empty(n)
+    for a in range(n):
+        acc = 0.0
+        if has_basis:
+            for j in range(nz):
+                acc += basis[j, a] * z_free[j]
+        else:
+            acc = z_free[a]
+        c[a] = -acc
+    rc = np.empty(m)
+    for i in range(m):
+        acc = b[i]
+        for j in range(nz):
+            acc -= A_z[i, j] * z_free[j]
+        for a in range(n):
+            acc -= A[i, a] * c[a]
+        rc[i] = acc
+    step = c
+    for a in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += step_map[a, i] * rc[i]
+        step[a] += acc
+    if has_basis:
+        for j in range(nz):
+            acc = 0.0
+            for a in range(n):
+                acc += basis[j, a] * step[a]
+            z_free[j] += acc
+    else:
+        for j in range(nz):
+            z_free[j] += step[j]
+    return lam2, rank

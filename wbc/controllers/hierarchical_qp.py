@@ -131,6 +131,7 @@ class _Level:
         "V",
         "sigma2",
         "null",
+        "n_null",
     )
 
     def __init__(
@@ -156,16 +157,70 @@ class _Level:
         self.V = V  # (n_k, n_k) right singular vectors of A
         self.sigma2 = sigma2  # (n_k,) squared singular values, zero-padded
         self.null = null  # (n_k, n_k - rank) orthonormal basis of ker A
+        self.n_null = null.shape[1]
+
+
+class _LevelBuffers:
+    """A level's arrays for the compiled ``level_factors``, reused tick after tick.
+
+    One per (level index, rows m, size n_k, nz0); its :class:`_Level` is
+    reused too (its name, damping, basis and null space set each tick).
+    Arrays of a tick's hierarchy are therefore overwritten by the next tick:
+    nothing reads them after the tick (alpha_s reads the hierarchy's own
+    ``z_free``).
+    """
+
+    __slots__ = ("level", "null", "next", "views")
+
+    def __init__(self, m: int, n: int, nz0: int) -> None:
+        self.null = np.empty(n * n)  # flat: (n, n_null) in its first entries
+        self.next = np.empty(nz0 * n)  # flat: (nz0, n_null) likewise
+        self.level = _Level(
+            "",
+            np.zeros((m, nz0)),
+            np.empty(m),
+            None,
+            np.empty((m, n)),
+            0.0,
+            np.empty((n, m)),
+            np.empty((n, n)),
+            np.empty(n),
+            self.null[:0].reshape(n, 0),
+        )
+        # n_null: (null (n, n_null), next basis (nz0, n_null)), views of the above
+        self.views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def null_views(
+        self, n: int, nz0: int, n_null: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The null space and the next basis, (n, n_null) and (nz0, n_null)."""
+        views = self.views.get(n_null)
+        if views is None:
+            views = self.views[n_null] = (
+                self.null[: n * n_null].reshape(n, n_null),
+                self.next[: nz0 * n_null].reshape(nz0, n_null),
+            )
+        return views
 
 
 class _Hierarchy:
-    __slots__ = ("levels", "nz", "damped_above_last")
+    __slots__ = ("levels", "nz", "damped_above_last", "z_free")
 
-    def __init__(self, levels: list[_Level], nz: int) -> None:
+    def __init__(
+        self,
+        levels: list[_Level],
+        nz: int,
+        damped_above_last: bool | None = None,
+        z_free: np.ndarray | None = None,
+    ) -> None:
         self.levels = levels
         self.nz = nz
         # a level above the last is damped (then level by level, always)
-        self.damped_above_last = any(level.lam2 != 0.0 for level in levels[:-1])
+        if damped_above_last is None:
+            damped_above_last = any(level.lam2 != 0.0 for level in levels[:-1])
+        self.damped_above_last = damped_above_last
+        # the unconstrained hierarchy's z (compiled, for alpha_s), if known
+        self.z_free = z_free
 
 
 def _free_rows(
@@ -405,6 +460,25 @@ def projection_active_set(
     return y, np.array(working, dtype=int)
 
 
+_MINIMUM_NORM: dict[int, tuple[str, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _minimum_norm_rows(nu: int) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+    """The last level, min |u|^2: (name, I, 0, 1), read-only, made once per nu."""
+    rows = _MINIMUM_NORM.get(nu)
+    if rows is None:
+        J, b, w = np.eye(nu), np.zeros(nu), np.ones(nu)
+        for array in (J, b, w):
+            array.setflags(write=False)
+        rows = _MINIMUM_NORM[nu] = ("minimum norm", J, b, w)
+    return rows
+
+
+def _c_arrays(*arrays: np.ndarray) -> list[np.ndarray]:
+    """C-contiguous float64 copies where needed (the compiled signatures)."""
+    return [np.ascontiguousarray(a, dtype=float) for a in arrays]
+
+
 class HierarchicalQPController(QPController):
     """Strict task hierarchy by priority, hard inequalities at every level.
 
@@ -421,6 +495,14 @@ class HierarchicalQPController(QPController):
         # per level (index, size): the one-sided row count and the working set
         # of its last active-set solve
         self._working: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
+        # the compiled level_factors' arrays, by (level index, m, n_k, nz0)
+        self._buffers: dict[tuple[int, int, int, int], _LevelBuffers] = {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Without the level buffers (their views would be copies once unpickled)."""
+        state = self.__dict__.copy()
+        state["_buffers"] = {}
+        return state
 
     def _level_rows(
         self, f: Formulation
@@ -457,9 +539,88 @@ class HierarchicalQPController(QPController):
                 -f.torque_offset,
                 f.torque_weight,
             )
-        yield ("minimum norm", np.eye(nu), np.zeros(nu), np.ones(nu))
+        yield _minimum_norm_rows(nu)
 
     def _prepare(self, f: Formulation) -> _Hierarchy:
+        """Each level's factors (compiled ``level_factors``), in reused arrays."""
+        if not _hierarchy_kernel.ENABLED:
+            return self._prepare_numpy(f)
+        nz0 = f.nz
+        n_k = nz0
+        basis: np.ndarray | None = None  # identity
+        levels: list[_Level] = []
+        buffers = self._buffers
+        factors = _hierarchy_kernel.level_factors
+        damping, threshold = self.damping, self.singular_threshold
+        z_free = np.zeros(nz0)
+        damped = False  # a level above the last is damped
+        lam2 = 0.0
+        for index, (name, J, b_raw, weight) in enumerate(self._level_rows(f)):
+            m = J.shape[0]
+            if not m:  # (rare) a level without rows: the numpy code
+                damped = damped or lam2 != 0.0
+                level, basis = self._numpy_level(name, J, b_raw, weight, basis, nz0)
+                for attr in ("A_z", "b", "A", "step_map", "V", "sigma2", "null"):
+                    setattr(level, attr, np.ascontiguousarray(getattr(level, attr)))
+                basis = np.ascontiguousarray(basis)
+                lam2 = level.lam2
+                levels.append(level)
+                z_free = self._free_z_level(level, z_free)
+                if not basis.shape[1]:
+                    break
+                n_k = basis.shape[1]
+                continue
+            key = (index, m, n_k, nz0)
+            buffer = buffers.get(key)
+            if buffer is None:
+                if len(buffers) > 64:  # many structures met: start again
+                    buffers.clear()
+                buffer = buffers[key] = _LevelBuffers(m, n_k, nz0)
+            level = buffer.level
+            extra = self.regularization if name == "minimum norm" else 0.0
+            damped = damped or lam2 != 0.0  # (the level above)
+            for attempt in range(2):
+                try:
+                    lam2, rank = factors(
+                        J,
+                        b_raw,
+                        weight,
+                        _NO_BASIS if basis is None else basis,
+                        basis is not None,
+                        damping,
+                        threshold,
+                        extra,
+                        level.A_z,
+                        level.b,
+                        level.A,
+                        level.step_map,
+                        level.V,
+                        level.sigma2,
+                        buffer.null,
+                        buffer.next,
+                        z_free,
+                    )
+                    break
+                except TypeError:  # rows not C-contiguous float64 arrays
+                    if attempt:
+                        raise
+                    J, b_raw, weight = _c_arrays(J, b_raw, weight)
+            n_null = n_k - rank
+            null, next_basis = buffer.null_views(n_k, nz0, n_null)
+            level.name = name
+            level.basis = basis
+            level.lam2 = lam2
+            level.null = null
+            level.n_null = n_null
+            levels.append(level)
+            if not n_null:  # no freedom left: no level below
+                break
+            basis = next_basis
+            n_k = n_null
+        return _Hierarchy(levels, nz0, damped, z_free)
+
+    def _prepare_numpy(self, f: Formulation) -> _Hierarchy:
+        """:meth:`_prepare` in numpy (what ``level_factors`` is tested against)."""
         nz0 = f.nz
         basis: np.ndarray | None = None  # identity
         levels: list[_Level] = []
@@ -468,65 +629,54 @@ class HierarchicalQPController(QPController):
             item = next(rows, None)  # (none after the level that leaves no freedom)
             if item is None:
                 break
-            name, J, b_raw, weight = item
-            n_k = nz0 if basis is None else basis.shape[1]
-            if n_k == 0:
-                break
-            extra = self.regularization if name == "minimum norm" else 0.0
-            if _hierarchy_kernel.AVAILABLE and J.shape[0]:  # the same, compiled
-                A_z, b, A, lam2, step_map, V, sigma2, null, next_basis = (
-                    _hierarchy_kernel.level_factors(
-                        J,
-                        b_raw,
-                        weight,
-                        nz0,
-                        _NO_BASIS if basis is None else basis,
-                        basis is not None,
-                        self.damping,
-                        self.singular_threshold,
-                        extra,
-                    )
-                )
-                levels.append(
-                    _Level(name, A_z, b, basis, A, lam2, step_map, V, sigma2, null)
-                )
-                basis = next_basis
-                continue
-            scale = np.sqrt(weight)
-            A_z = J * scale[:, None]
-            if J.shape[1] != nz0:
-                A_z = np.hstack([A_z, np.zeros((A_z.shape[0], nz0 - J.shape[1]))])
-            b = b_raw * scale
-            A = A_z if basis is None else A_z @ basis
-            U, sigma, Vt = _svd(A)
-            k = sigma.shape[0]  # min(A.shape)
-            values = sigma.tolist()  # descending; Python floats: cheaper here
-            top = values[0] if k else 0.0
-            sigma_min = values[-1] if k else 1.0
-            lam2 = adaptive_damping(sigma_min, self.damping, self.singular_threshold)
-            lam2 += extra
-            # damped minimum-norm inverse (as damped_solve): V diag(inv) U^T
-            tol = max(A.shape) * _EPS * top
-            if k and sigma_min > tol:
-                inv = sigma / (sigma * sigma + lam2)
-            else:
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    inv = np.where(sigma > tol, sigma / (sigma**2 + lam2), 0.0)
-            step_map = (Vt[:k].T * inv) @ U[:, :k].T  # (n_k, m)
-            sigma2 = np.zeros(n_k)
-            sigma2[:k] = sigma * sigma
-            V = Vt.T
-            threshold = RANK_TOLERANCE * max(1.0, top)
-            if k and sigma_min > threshold:
-                rank = k
-            else:
-                rank = sum(1 for v in values if v > threshold)
-            null = V[:, rank:]  # (n_k, n_k - rank)
-            levels.append(
-                _Level(name, A_z, b, basis, A, lam2, step_map, V, sigma2, null)
-            )
-            basis = null if basis is None else basis @ null
+            level, basis = self._numpy_level(*item, basis, nz0)
+            levels.append(level)
         return _Hierarchy(levels, nz0)
+
+    def _numpy_level(
+        self,
+        name: str,
+        J: np.ndarray,
+        b_raw: np.ndarray,
+        weight: np.ndarray,
+        basis: np.ndarray | None,
+        nz0: int,
+    ) -> tuple[_Level, np.ndarray]:
+        """A level's factors in numpy (as ``level_factors``) and the next basis."""
+        n_k = nz0 if basis is None else basis.shape[1]
+        extra = self.regularization if name == "minimum norm" else 0.0
+        scale = np.sqrt(weight)
+        A_z = J * scale[:, None]
+        if J.shape[1] != nz0:
+            A_z = np.hstack([A_z, np.zeros((A_z.shape[0], nz0 - J.shape[1]))])
+        b = b_raw * scale
+        A = A_z if basis is None else A_z @ basis
+        U, sigma, Vt = _svd(A)
+        k = sigma.shape[0]  # min(A.shape)
+        values = sigma.tolist()  # descending; Python floats: cheaper here
+        top = values[0] if k else 0.0
+        sigma_min = values[-1] if k else 1.0
+        lam2 = adaptive_damping(sigma_min, self.damping, self.singular_threshold)
+        lam2 += extra
+        # damped minimum-norm inverse (as damped_solve): V diag(inv) U^T
+        tol = max(A.shape) * _EPS * top
+        if k and sigma_min > tol:
+            inv = sigma / (sigma * sigma + lam2)
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inv = np.where(sigma > tol, sigma / (sigma**2 + lam2), 0.0)
+        step_map = (Vt[:k].T * inv) @ U[:, :k].T  # (n_k, m)
+        sigma2 = np.zeros(n_k)
+        sigma2[:k] = sigma * sigma
+        V = Vt.T
+        threshold = RANK_TOLERANCE * max(1.0, top)
+        if k and sigma_min > threshold:
+            rank = k
+        else:
+            rank = sum(1 for v in values if v > threshold)
+        null = V[:, rank:]  # (n_k, n_k - rank)
+        level = _Level(name, A_z, b, basis, A, lam2, step_map, V, sigma2, null)
+        return level, null if basis is None else basis @ null
 
     def _alpha(
         self,
@@ -536,11 +686,16 @@ class HierarchicalQPController(QPController):
         lower: np.ndarray,
         upper: np.ndarray,
     ) -> Callable[[], float]:
-        """alpha_s of the status, z without rows computed only when read.
+        """alpha_s of the status, computed only when read.
 
-        The hierarchy of a tick is built anew each tick (its arrays are its
-        own), so it can be read later.
+        The compiled hierarchy holds its z without rows (``z_free``, its own
+        array: the level arrays are the next tick's by then); the numpy one
+        is built anew each tick, so it can be read later.
         """
+        assert isinstance(problem, _Hierarchy)
+        z_free = problem.z_free
+        if z_free is not None:
+            return lambda: largest_fraction_within(C, lower, upper, z_free)
         return lambda: largest_fraction_within(
             C, lower, upper, self._free_z(f, problem)
         )
@@ -549,12 +704,17 @@ class HierarchicalQPController(QPController):
         assert isinstance(problem, _Hierarchy)
         z = np.zeros(problem.nz)
         for level in problem.levels:
-            basis = level.basis
-            c = -z if basis is None else -(basis.T @ z)  # damping acts on x
-            r = level.b - level.A_z @ z
-            step = c + level.step_map @ (r - level.A @ c)
-            z = z + step if basis is None else z + basis @ step
+            z = self._free_z_level(level, z)
         return z
+
+    @staticmethod
+    def _free_z_level(level: _Level, z: np.ndarray) -> np.ndarray:
+        """z after the level's damped free step (a new array)."""
+        basis = level.basis
+        c = -z if basis is None else -(basis.T @ z)  # damping acts on x
+        r = level.b - level.A_z @ z
+        step = c + level.step_map @ (r - level.A @ c)
+        return z + step if basis is None else z + basis @ step
 
     def _solve_z(
         self,
@@ -579,54 +739,63 @@ class HierarchicalQPController(QPController):
         failures: list[str] = []
         m = C.shape[0]
         row_norms: np.ndarray | None = None  # |C_i|, when a level needs them
-        compiled = _hierarchy_kernel.AVAILABLE
+        # compiled: the hierarchy's arrays are C-contiguous (``_prepare``)
+        compiled = problem.z_free is not None
+        if compiled and not (
+            C.flags.c_contiguous
+            and lower.flags.c_contiguous
+            and upper.flags.c_contiguous
+        ):
+            C, lower, upper = _c_arrays(C, lower, upper)
         for index, level in enumerate(levels):
             basis = level.basis
             if compiled and basis is None and m:
                 # the first level compiled, if its free step holds or the
                 # rows active at the last tick's optimum give this one
                 last0 = self._active0.get((level.A.shape[1], m))
-                if last0 is not None:
-                    step, code = _hierarchy_kernel.first_level_step(
+                if last0 is not None and (
+                    _hierarchy_kernel.first_level_step(
                         level.b,
                         level.A,
                         level.step_map,
                         level.V,
                         level.sigma2,
-                        level.null.shape[1],
+                        level.n_null,
                         level.lam2,
                         C,
                         lower,
                         upper,
                         last0[0],
                         last0[1],
+                        z,
                     )
-                    if code >= 0:
-                        z = step  # (z = 0 before the first level)
-                        continue
+                    >= 0
+                ):
+                    continue  # z written (it was 0 before the first level)
             elif compiled and basis is not None:
                 # the whole level compiled, if its free step holds or its
-                # last working set still gives its optimum
+                # last working set still gives its optimum (z updated)
                 last = self._working.get((index, basis.shape[1]))
-                z_next, code = _hierarchy_kernel.level_step(
-                    z,
-                    basis,
-                    level.A_z,
-                    level.b,
-                    level.A,
-                    level.step_map,
-                    level.V,
-                    level.sigma2,
-                    level.null.shape[1],
-                    level.lam2,
-                    C,
-                    lower,
-                    upper,
-                    _NO_ROWS if last is None else last[1],
-                    -1 if last is None else last[0],
-                )
-                if code >= 0:
-                    z = z_next
+                if (
+                    _hierarchy_kernel.level_step(
+                        z,
+                        basis,
+                        level.A_z,
+                        level.b,
+                        level.A,
+                        level.step_map,
+                        level.V,
+                        level.sigma2,
+                        level.n_null,
+                        level.lam2,
+                        C,
+                        lower,
+                        upper,
+                        _NO_ROWS if last is None else last[1],
+                        -1 if last is None else last[0],
+                    )
+                    >= 0
+                ):
                     continue
             c = -z if basis is None else -(basis.T @ z)  # damping acts on x
             A = level.A
@@ -703,7 +872,7 @@ class HierarchicalQPController(QPController):
         top2 = max(1.0, float(level.sigma2[0])) if n else 1.0
         weight = level.lam2 + max(QP_REGULARIZATION, LEVEL_REGULARIZATION * top2)
         d = level.sigma2 + weight  # (n,) eigenvalues of the Hessian along V
-        n_null = level.null.shape[1]
+        n_null = level.n_null
         if n_null:
             d[n - n_null :] += NULL_REGULARIZATION * top2
         root = np.sqrt(d)
@@ -832,15 +1001,21 @@ class HierarchicalQPController(QPController):
         costs no more than s, else s: the regularisation then biases the
         level's residual by :math:`O(\rho)` at most.
         """
-        if C.shape[0] == 0 or level.null.shape[1] == 0:
+        if C.shape[0] == 0 or level.n_null == 0:
             return s  # no rows, or no regularisation in ker A: s is exact
         top2 = max(1.0, float(level.sigma2[0])) if level.sigma2.shape[0] else 1.0
         w = level.lam2 + QP_REGULARIZATION
         hold2 = QP_REGULARIZATION * top2  # pull to the regularised t
-        if _hierarchy_kernel.AVAILABLE:  # the same, compiled
-            return _hierarchy_kernel.polish(
-                C, lower, upper, level.A, r, c, s, w, hold2
-            )[0]
+        if _hierarchy_kernel.ENABLED:  # the same, compiled
+            exact = np.empty(s.shape[0])
+            try:
+                polished = _hierarchy_kernel.polish(
+                    C, lower, upper, level.A, r, c, s, w, hold2, exact
+                )
+            except TypeError:  # not C-contiguous float64 arrays: the numpy code
+                pass
+            else:
+                return exact if polished else s
         value = C @ s
         # (a bound's rounding share capped: an infinite bound is never reached)
         at_upper = value >= upper - 10.0 * (

@@ -1,0 +1,145 @@
+"""The hierarchy's compiled pieces: fixed signatures, reused arrays, odd inputs.
+
+1. Every compiled function has the one signature it declares (compiled or
+   loaded on import): ticks on several robots, levels and structures never
+   add one (a tick that compiled would take seconds).
+2. The level arrays are reused tick after tick: a controller copied by
+   pickle gives the same commands as the original (its copies would
+   otherwise be views of nothing), and a status read a tick late is still
+   its own tick's (tests/test_hierarchy_reference.py).
+3. Rows that are not C-contiguous float64 give the same solution as the
+   same rows in C order.
+"""
+
+import pickle
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_controllers import DT, aggressive_case
+from test_hierarchy_reference import fake_formulation, tiago_problem
+
+import wbc.robots
+from wbc.constraints import JointPositionLimit, MotorTorqueLimit, MotorVelocityLimit
+from wbc.controllers import HierarchicalQPController, _hierarchy_kernel
+from wbc.model import RobotState
+from wbc.model.dynamics import forward_dynamics
+
+DECLARED = {
+    "polish": _hierarchy_kernel.POLISH_SIGNATURE,
+    "_advance": _hierarchy_kernel.ADVANCE_SIGNATURE,
+    "_working_set_kkt": _hierarchy_kernel.KKT_SIGNATURE,
+    "level_step": _hierarchy_kernel.LEVEL_STEP_SIGNATURE,
+    "first_level_step": _hierarchy_kernel.FIRST_LEVEL_STEP_SIGNATURE,
+    "level_factors": _hierarchy_kernel.LEVEL_FACTORS_SIGNATURE,
+}
+
+
+def dispatchers():
+    """Every numba dispatcher of the kernel module, by name."""
+    return {
+        name: value
+        for name, value in vars(_hierarchy_kernel).items()
+        if hasattr(value, "signatures") and hasattr(value, "py_func")
+    }
+
+
+def signatures():
+    return {name: list(d.signatures) for name, d in dispatchers().items()}
+
+
+def circle_loop(robot, n_levels, level, ticks):
+    """The benchmark's closed loop (tool on a circle, limits active)."""
+    q0, center, frame, tasks, constraints = tiago_problem(robot, n_levels, level)
+    controller = HierarchicalQPController(level=level)
+    q, u = q0.copy(), np.zeros(robot.nu)
+    dt = 1e-3
+    for k in range(ticks):
+        w = 2.0 * np.pi * k * dt
+        frame.set_target(center + 0.1 * np.array([0.0, np.cos(w) - 1.0, np.sin(w)]))
+        state = RobotState(robot, q, u)
+        command, status = controller.compute_command(state, tasks, constraints, dt)
+        assert status.ok, status.message
+        if level == "velocity":
+            u = np.asarray(command.u)
+        else:
+            u = u + dt * forward_dynamics(state, command.torque)
+        q = pin.integrate(robot.model, q, robot.S(q) @ u * dt)
+
+
+def test_every_compiled_function_has_its_declared_signature_only():
+    found = dispatchers()
+    assert set(found) == set(DECLARED)
+    for name, dispatcher in found.items():
+        assert len(dispatcher.signatures) == 1, name
+        declared = DECLARED[name]
+        assert dispatcher.signatures[0] == declared.args, name
+        assert dispatcher.nopython_signatures[0].return_type == declared.return_type
+
+
+@pytest.mark.parametrize("preset", ["tiago", "pr2", "trike_panda"])
+def test_no_tick_compiles(preset):
+    """Ticks of 2 and 3 levels at both levels add no signature."""
+    before = signatures()
+    robot = wbc.robots.load(preset)
+    for n_levels in (2, 3):
+        for level in ("velocity", "torque"):
+            circle_loop(robot, n_levels, level, 60)
+    assert signatures() == before
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_no_tick_compiles_on_aggressive_cases(robot, rng, level):
+    before = signatures()
+    controller = HierarchicalQPController(level=level)
+    constraints = [MotorVelocityLimit(robot), JointPositionLimit(robot)]
+    if level == "torque":
+        constraints = [MotorTorqueLimit(robot, scale=0.5), MotorVelocityLimit(robot)]
+    for _ in range(20):
+        state, tasks = aggressive_case(robot, rng)
+        tasks[2].priority = 1  # two tasks on one level (their rows concatenated)
+        controller.compute_command(state, tasks, constraints, DT)
+    assert signatures() == before
+
+
+def test_a_pickled_controller_gives_the_same_commands():
+    robot = wbc.robots.load("tiago")
+    q0, center, frame, tasks, constraints = tiago_problem(robot, 3, "velocity")
+    controller = HierarchicalQPController()
+    q, u = q0.copy(), np.zeros(robot.nu)
+    copy = None
+    for k in range(40):
+        w = 2.0 * np.pi * k * 1e-2
+        frame.set_target(center + 0.1 * np.array([0.0, np.cos(w) - 1.0, np.sin(w)]))
+        state = RobotState(robot, q, u)
+        command, _ = controller.compute_command(state, tasks, constraints, 1e-2)
+        if copy is None:
+            copy = pickle.loads(pickle.dumps(controller))
+        else:
+            copied, _ = copy.compute_command(state, tasks, constraints, 1e-2)
+            np.testing.assert_array_equal(copied.u, command.u)
+        u = np.asarray(command.u)
+        q = pin.integrate(robot.model, q, robot.S(q) @ u * 1e-2)
+
+
+def test_rows_in_fortran_order_give_the_same_solution(rng):
+    in_c, in_fortran = HierarchicalQPController(), HierarchicalQPController()
+    binding = 0
+    for _ in range(20):
+        n = int(rng.integers(4, 11))
+        f = fake_formulation(rng, n, [2, 2, 3])
+        m = 2 * n
+        C = rng.normal(size=(m, n))
+        x_in = 0.1 * rng.normal(size=n)
+        lower, upper = C @ x_in - 0.05, C @ x_in + 0.05
+        problem = in_c._prepare(f)
+        z_free = in_c._free_z(f, problem)
+        binding += not ((C @ z_free <= upper).all() and (C @ z_free >= lower).all())
+        expected, _ = in_c._solve_z(f, problem, C, lower, upper)
+        for t in f.tasks:  # the same values, in Fortran order
+            t.jacobian = np.asfortranarray(t.jacobian)
+            t.weight = t.weight[::-1].copy()[::-1]  # a negative stride
+        problem = in_fortran._prepare(f)
+        z, _ = in_fortran._solve_z(f, problem, np.asfortranarray(C), lower, upper)
+        np.testing.assert_array_equal(z, expected)
+    assert binding > 10  # the rows bind: the level steps run
