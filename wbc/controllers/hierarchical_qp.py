@@ -63,7 +63,7 @@ How a tick is solved (issues 6 and 7):
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 import numpy as np
@@ -461,6 +461,9 @@ def projection_active_set(
 
 
 _MINIMUM_NORM: dict[int, tuple[str, np.ndarray, np.ndarray, np.ndarray]] = {}
+# priorities of the tasks -> the level names if one task per priority, in
+# order, else ()
+_ORDERED_NAMES: dict[tuple[float, ...], tuple[str, ...]] = {}
 
 
 def _minimum_norm_rows(nu: int) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
@@ -506,32 +509,54 @@ class HierarchicalQPController(QPController):
 
     def _level_rows(
         self, f: Formulation
-    ) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    ) -> Iterable[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
         """(name, J, b, weight) per level: the rows on z are sqrt(weight) J.
 
-        J may have fewer columns than z (nu of nz): the rest are zero. A
+        J may have fewer columns than z (nu of nz): the rest are zero. The
+        common case (one task per priority, in order) as a list; else a
         generator: the levels after the one that leaves no freedom are
         never built.
         """
-        nu = f.nu
         tasks = f.tasks
-        priorities = [t.task.priority for t in tasks]
-        if all(a < b for a, b in zip(priorities, priorities[1:], strict=False)):
-            # the common case: one task per priority, in order
-            for t, priority in zip(tasks, priorities, strict=True):
-                yield (f"priority {priority}", t.jacobian, t.b, t.weight)
-        else:
-            for priority in sorted(set(priorities)):
-                group = [
-                    t for t, p in zip(tasks, priorities, strict=True) if p == priority
-                ]
-                if len(group) == 1:
-                    J, b, w = group[0].jacobian, group[0].b, group[0].weight
-                else:
-                    J = np.concatenate([t.jacobian for t in group])
-                    b = np.concatenate([t.b for t in group])
-                    w = np.concatenate([t.weight for t in group])
-                yield (f"priority {priority}", J, b, w)
+        priorities = tuple([t.task.priority for t in tasks])
+        names = _ORDERED_NAMES.get(priorities)
+        if names is None:
+            names = ()  # not one task per priority in order
+            if priorities and all(
+                a < b for a, b in zip(priorities, priorities[1:], strict=False)
+            ):
+                names = tuple(f"priority {p}" for p in priorities)
+            if len(_ORDERED_NAMES) > 256:
+                _ORDERED_NAMES.clear()
+            _ORDERED_NAMES[priorities] = names
+        if not names:
+            return self._grouped_rows(f, priorities)
+        rows = [
+            (name, t.jacobian, t.b, t.weight)
+            for name, t in zip(names, tasks, strict=True)
+        ]
+        if f.level == "torque":
+            rows.append(
+                ("torque distribution", f.torque_map, -f.torque_offset, f.torque_weight)
+            )
+        rows.append(_minimum_norm_rows(f.nu))
+        return rows
+
+    @staticmethod
+    def _grouped_rows(
+        f: Formulation, priorities: tuple[float, ...]
+    ) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+        """:meth:`_level_rows` when tasks share a priority or are out of order."""
+        tasks = f.tasks
+        for priority in sorted(set(priorities)):
+            group = [t for t, p in zip(tasks, priorities, strict=True) if p == priority]
+            if len(group) == 1:
+                J, b, w = group[0].jacobian, group[0].b, group[0].weight
+            else:
+                J = np.concatenate([t.jacobian for t in group])
+                b = np.concatenate([t.b for t in group])
+                w = np.concatenate([t.weight for t in group])
+            yield (f"priority {priority}", J, b, w)
         if f.level == "torque":
             yield (
                 "torque distribution",
@@ -539,7 +564,7 @@ class HierarchicalQPController(QPController):
                 -f.torque_offset,
                 f.torque_weight,
             )
-        yield _minimum_norm_rows(nu)
+        yield _minimum_norm_rows(f.nu)
 
     def _prepare(self, f: Formulation) -> _Hierarchy:
         """Each level's factors (compiled ``level_factors``), in reused arrays."""
@@ -579,34 +604,45 @@ class HierarchicalQPController(QPController):
             level = buffer.level
             extra = self.regularization if name == "minimum norm" else 0.0
             damped = damped or lam2 != 0.0  # (the level above)
-            for attempt in range(2):
-                try:
-                    lam2, rank = factors(
-                        J,
-                        b_raw,
-                        weight,
-                        _NO_BASIS if basis is None else basis,
-                        basis is not None,
-                        damping,
-                        threshold,
-                        extra,
-                        level.A_z,
-                        level.b,
-                        level.A,
-                        level.step_map,
-                        level.V,
-                        level.sigma2,
-                        buffer.null,
-                        buffer.next,
-                        z_free,
-                    )
-                    break
-                except TypeError:  # rows not C-contiguous float64 arrays
-                    if attempt:
-                        raise
-                    J, b_raw, weight = _c_arrays(J, b_raw, weight)
+            arrays = (level.A_z, level.b, level.A, level.step_map, level.V)
+            try:
+                lam2, rank = factors(
+                    J,
+                    b_raw,
+                    weight,
+                    _NO_BASIS if basis is None else basis,
+                    basis is not None,
+                    damping,
+                    threshold,
+                    extra,
+                    *arrays,
+                    level.sigma2,
+                    buffer.null,
+                    buffer.next,
+                    z_free,
+                )
+            except TypeError:  # rows not C-contiguous float64 arrays
+                J, b_raw, weight = _c_arrays(J, b_raw, weight)
+                lam2, rank = factors(
+                    J,
+                    b_raw,
+                    weight,
+                    _NO_BASIS if basis is None else basis,
+                    basis is not None,
+                    damping,
+                    threshold,
+                    extra,
+                    *arrays,
+                    level.sigma2,
+                    buffer.null,
+                    buffer.next,
+                    z_free,
+                )
             n_null = n_k - rank
-            null, next_basis = buffer.null_views(n_k, nz0, n_null)
+            views = buffer.views.get(n_null)
+            if views is None:
+                views = buffer.null_views(n_k, nz0, n_null)
+            null, next_basis = views
             level.name = name
             level.basis = basis
             level.lam2 = lam2
@@ -624,7 +660,7 @@ class HierarchicalQPController(QPController):
         nz0 = f.nz
         basis: np.ndarray | None = None  # identity
         levels: list[_Level] = []
-        rows = self._level_rows(f)
+        rows = iter(self._level_rows(f))
         while basis is None or basis.shape[1]:
             item = next(rows, None)  # (none after the level that leaves no freedom)
             if item is None:
