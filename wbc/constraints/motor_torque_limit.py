@@ -54,7 +54,10 @@ class MotorTorqueLimit(Constraint):
             h=np.concatenate([self.torque_max, self.torque_max]),
             variable="torque",
         )
-        self._bounds = Bounds(eye, -self.torque_max, self.torque_max, "torque")
+        lower = -self.torque_max
+        for bound in (self.torque_max, lower):  # shared by every tick's Bounds
+            bound.setflags(write=False)
+        self._bounds = Bounds(eye, lower, self.torque_max, "torque")
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         r""":math:`[I; -I]\Gamma \le [\Gamma_{max}; \Gamma_{max}]`."""

@@ -72,10 +72,12 @@ class MotorVelocityLimit(Constraint):
         end_of_tick: bool = False,
     ) -> None:
         super().__init__(name, priority, relaxable=relaxable)
-        self.rate_max = motor_limits(  # (n_motors,) [rad/s]
+        self.rate_max = motor_limits(  # (n_motors,) [rad/s], read-only
             rate_max, robot.motor_velocity_limit, robot.n_motors, scale, name
         )
         self._lower = -self.rate_max
+        for bound in (self.rate_max, self._lower):  # shared by every tick's Bounds
+            bound.setflags(write=False)
         self.pivot_rows = bool(pivot_rows)
         # driven castors: (spin motor row, pivot position p_x, p_y [m] in the
         # platform frame, J2 = r cos(gamma) [m]) of each off-centred wheel

@@ -31,6 +31,7 @@ level (z holds the torque distribution), writeable task weights.
 
 from __future__ import annotations
 
+import math
 import operator
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -199,6 +200,29 @@ class FastTick:
             and all(map(operator.is_, constraints, self.constraints))
         )
 
+    def steady_tick(
+        self,
+        controller: WeightedQPController,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status] | Evaluated | None:
+        """:meth:`tick` if dt, q and u are finite and the problem matches, else None.
+
+        The controller's ``compute_command`` calls it first; None sends the
+        tick to the base class's checks and path (nothing evaluated yet), an
+        Evaluated hands it over. A command returned is finite.
+        """
+        if type(dt) is not float or not 0.0 < dt < math.inf:
+            return None
+        q, u = state.q, state.u
+        if not math.isfinite(q.dot(q) + u.dot(u)) or not self.matches(
+            state, tasks, constraints
+        ):
+            return None
+        return self.tick(controller, state, tasks, constraints, dt)
+
     def tick(
         self,
         controller: WeightedQPController,
@@ -297,8 +321,8 @@ class FastTick:
             )
         except TypeError:  # an array of another layout: the reference path
             return Evaluated(wrenches, values, bounds)
-        if code < 0:
-            self.handed_over += 1
+        if code < 0 or (torque and not math.isfinite(torques.dot(torques))):
+            self.handed_over += 1  # the kernel checked z (so u), not the torques
             return Evaluated(wrenches, values, bounds)
         self.solved[code] += 1
         if code == kernel.HOT:

@@ -29,6 +29,8 @@ too ill-conditioned for the normal equations (condition bound above
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -49,6 +51,7 @@ from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
 
 CONDITION_LIMIT = 1e9  # above this bound on cond(P), solve by SVD
+_clock = time.perf_counter
 _PROBE_THRESHOLD = 0.02  # sigma_0 used to bound cond(P) when damping is off
 
 
@@ -115,6 +118,37 @@ class WeightedQPController(QPController):
         state["_fast"] = None
         return state
 
+    def compute_command(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status]:
+        """See :meth:`Controller.compute_command`.
+
+        A steady tick (a float dt in (0, inf), finite q and u, the fast
+        tick's workspace matching the tasks and constraints) goes straight to
+        the fast tick; any other tick, and one the fast tick cannot finish
+        (handed over with what it evaluated), takes the base class's path.
+        """
+        fast = self.__dict__.get("_fast")
+        if fast is not None and self.fast_path and fast.supported:
+            start = _clock()
+            try:
+                result = fast.steady_tick(self, state, tasks, constraints, dt)
+            except Exception:  # the base class's path says what went wrong
+                result = None
+            if type(result) is tuple:  # (command, status), checked finite
+                result[1]._with_solve_time(_clock() - start)
+                return result
+            self._handed_over = result  # what _compute needs not evaluate again
+            try:
+                return super().compute_command(state, tasks, constraints, dt)
+            finally:
+                self.__dict__.pop("_handed_over", None)  # never kept past the tick
+        return super().compute_command(state, tasks, constraints, dt)
+
     def _compute(
         self,
         state: RobotState,
@@ -125,8 +159,10 @@ class WeightedQPController(QPController):
         module = _FAST or None
         fast = self.__dict__.get("_fast")
         use = module is not None and self.fast_path
-        evaluated = None
-        if use and fast is not None and fast.matches(state, tasks, constraints):
+        evaluated = self.__dict__.pop("_handed_over", None)
+        if evaluated is not None:  # from this tick's steady_tick (it matched)
+            pass
+        elif use and fast is not None and fast.matches(state, tasks, constraints):
             if fast.supported:
                 result = fast.tick(self, state, tasks, constraints, dt)
                 if type(result) is tuple:  # (command, status)
