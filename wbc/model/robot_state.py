@@ -48,8 +48,8 @@ _LOCAL = pin.ReferenceFrame.LOCAL
 class RobotState:
     r"""A read-only snapshot of the robot at (q, u), with its kinematics.
 
-    On construction it computes S(q), v = S u, joint placements and joint
-    Jacobians (one ``computeJointJacobians`` pass). Frame quantities are
+    On construction it computes S(q), joint placements and joint Jacobians
+    (one ``computeJointJacobians`` pass). v = S u and frame quantities are
     computed on first use and cached; :attr:`data` completes the rest of
     pinocchio's kinematics (joint velocities, every frame placement) when it
     is first read.
@@ -82,8 +82,6 @@ class RobotState:
         u_arr.setflags(write=False)
         self.q, self.u = q_arr, u_arr
         self.S = robot.shared_S(q_arr)  # (nv, nu)
-        self.v = self.S.dot(u_arr)  # (nv,)
-        self.v.setflags(write=False)
         self._frame_jacobians: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_jacobians_u: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_poses: dict[str | int, np.ndarray] = {}
@@ -91,6 +89,13 @@ class RobotState:
         self._complete = False
         self._dynamics: ReducedDynamics | None = None
         self._compute_kinematics()
+
+    @cached_property
+    def v(self) -> np.ndarray:
+        """Joint velocity v = S u, shape (nv,) (read-only; computed on first read)."""
+        v = self.S.dot(self.u)
+        v.setflags(write=False)
+        return v
 
     # ------------------------------------------------------------ pinocchio data
     def _compute_kinematics(self) -> None:
