@@ -29,7 +29,11 @@ must take it (the SVD branch of the pseudo-inverse, NaN). Loops on small
 dense arrays (n ~ 10–30): a numpy call costs 0.5–1 µs, the whole kernel a
 few µs. Compiled once per machine (``cache=True``), with a fixed signature
 (C-contiguous float64 and int64 arrays; the inputs typed read-only, which
-writeable arrays also match), so no call compiles again.
+writeable arrays also match), so no call compiles again. A numba call
+costs ~0.06–0.1 µs per argument: what stays from tick to tick (parameters,
+weights' roots, ratings, outputs, work arrays, the task rows) is packed in
+one float workspace per tick kind (:func:`velocity_layout`,
+:func:`torque_layout`), the rest is passed as the constraints give it.
 """
 
 from __future__ import annotations
@@ -441,38 +445,66 @@ def _broken(
     return value > upper + hold * scale or value < lower - hold * scale
 
 
+# the torque tick's workspace: parameters, outputs, task rows, ratings
+(
+    T_DAMPING,
+    T_THRESHOLD,
+    T_ALPHA_MAX,
+    T_DT,
+    T_BRAKING_TIME,
+    T_HOLD,
+) = range(6)
+T_OUT = 6  # ws[6:12]: [alpha_s, torque, velocity, joint, acceleration excess, wrong]
+
+
+def torque_layout(k: int, nu: int, n_m: int) -> dict[str, slice]:
+    """Slices of the torque tick's workspace ws (k task rows, nu, n_m motors).
+
+    params (damping, threshold, alpha_s_max, dt [s], braking time [s], hold
+    tolerance), out (6), u_dot, torque, u_new (u + dt u_dot), z, root,
+    tau_max (inf without a MotorTorqueLimit), rating (the
+    MotorVelocityLimit's rate_max, inf without), B (k * nu, row-major); the
+    kernel cuts the same slices.
+    """
+    sizes = (
+        ("params", 6),
+        ("out", 6),
+        ("u_dot", nu),
+        ("torque", n_m),
+        ("u_new", nu),
+        ("z", k),
+        ("root", k),
+        ("tau_max", n_m),
+        ("rating", n_m),
+        ("B", k * nu),
+    )
+    out, start = {}, 0
+    for name, size in sizes:
+        out[name] = slice(start, start + size)
+        start += size
+    out["all"] = slice(0, start)
+    return out
+
+
 TORQUE_SIGNATURE = types.int64(
-    _F2,  # B (k, nu): the task Jacobians stacked, scaled in place
-    _F1,  # z (k,): desired accelerations less drifts, scaled in place
-    _R1,  # root (k,)
-    types.float64,  # damping
-    types.float64,  # singular threshold
-    types.float64,  # alpha_s_max
+    _F1,  # ws: the workspace (torque_layout), B and z scaled in place
+    _I1,  # ints: [k, nu, n_m, 1 if there are potentials]
     _R2,  # A_bar (nu, nu)
     _R1,  # n_bar (nu,), with the external wrenches
     _R2,  # M_star (n_m, nu): Gamma = M* (A_bar u_dot + n_bar)
     _R1,  # u (nu,): the state's
-    types.float64,  # dt [s]
-    types.float64,  # braking time [s] of the start point
-    types.float64,  # hold tolerance
     _R1,  # c_0 (nu,): the potentials' accelerations
-    types.int64,  # 1 if there are potentials
     _R1,  # torque lower bounds (n_m,)
     _R1,  # torque upper bounds (n_m,)
-    _R1,  # torque_max (n_m,), inf without a MotorTorqueLimit
     _R2,  # velocity rows C_v (r_v, nu) on u, the motor rows first
     _R1,  # their lower bounds
     _R1,  # their upper bounds
-    _R1,  # rating (n_m,): rate_max of the MotorVelocityLimit, inf without
     _R2,  # joint rows C_j (r_j, nu) on u
     _R1,  # their lower bounds
     _R1,  # their upper bounds
     _R2,  # acceleration rows C_a (r_a, nu) on u_dot
     _R1,  # their lower bounds
     _R1,  # their upper bounds
-    _F1,  # out: u_dot (nu,)
-    _F1,  # out: torque (n_m,)
-    _F1,  # out: [alpha_s, torque, velocity, joint, acceleration excess, wrong]
 )
 
 
@@ -505,37 +537,24 @@ def _rows_value(  # pragma: no cover - compiled
 
 @njit(TORQUE_SIGNATURE, cache=True)
 def torque_tick(  # pragma: no cover - compiled; tested against the reference
-    B: np.ndarray,
-    z: np.ndarray,
-    root: np.ndarray,
-    damping: float,
-    threshold: float,
-    alpha_max: float,
+    ws: np.ndarray,
+    ints: np.ndarray,
     A_bar: np.ndarray,
     n_bar: np.ndarray,
     M_star: np.ndarray,
     u: np.ndarray,
-    dt: float,
-    braking_time: float,
-    hold: float,
     c_0: np.ndarray,
-    has_red: int,
     tau_lower: np.ndarray,
     tau_upper: np.ndarray,
-    tau_max: np.ndarray,
     C_v: np.ndarray,
     v_lower: np.ndarray,
     v_upper: np.ndarray,
-    rating: np.ndarray,
     C_j: np.ndarray,
     j_lower: np.ndarray,
     j_upper: np.ndarray,
     C_a: np.ndarray,
     a_lower: np.ndarray,
     a_upper: np.ndarray,
-    u_dot: np.ndarray,
-    torque: np.ndarray,
-    out: np.ndarray,
 ) -> int:
     r"""The closed form's torque-level tick (eq. 26) without stages 2 and 3.
 
@@ -552,8 +571,27 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
     torques or the rates after the tick break a rating (stage 3): the numpy
     path then takes the tick.
     """
-    k, nu = B.shape
-    n_m = M_star.shape[0]
+    k, nu, n_m, has_red = ints[0], ints[1], ints[2], ints[3]
+    damping, threshold, alpha_max = ws[0], ws[1], ws[2]
+    dt, braking_time, hold = ws[3], ws[4], ws[5]
+    o = 6
+    out = ws[o : o + 6]
+    o += 6
+    u_dot = ws[o : o + nu]
+    o += nu
+    torque = ws[o : o + n_m]
+    o += n_m
+    u_new = ws[o : o + nu]
+    o += nu
+    z = ws[o : o + k]
+    o += k
+    root = ws[o : o + k]
+    o += k
+    tau_max = ws[o : o + n_m]
+    o += n_m
+    rating = ws[o : o + n_m]
+    o += n_m
+    B = ws[o : o + k * nu].reshape((k, nu))
     _scale_rows(B, z, root)
     # the metric's factor and the task rows in it, B~ = B L^-T
     L = A_bar.copy()
@@ -686,7 +724,6 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
     for i in range(n_rows):
         if _broken(value[i], lo[i], hi[i], hold):
             return NEEDS_REFERENCE
-    u_new = np.empty(nu)
     for j in range(nu):
         u_new[j] = u[j] + dt * v[j]
     joint_excess, wrong = -np.inf, -np.inf

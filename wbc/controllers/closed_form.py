@@ -788,7 +788,109 @@ class _VelocityPlan:
         return box, one.every_row
 
 
+class _TorquePlan:
+    """What the compiled torque tick needs for one task and constraint list.
+
+    Made when the list changes (the same objects, in order: the same plan),
+    with the kernel's packed workspace (:func:`~._closed_form_kernel.torque_layout`).
+    """
+
+    __slots__ = (
+        "tasks",
+        "constraints",
+        "kinds",
+        "rows",
+        "weights",
+        "potentials",
+        "wrenching",
+        "ws",
+        "ints",
+        "params",
+        "out",
+        "u_dot",
+        "torque",
+        "u_new",
+        "z",
+        "root",
+        "B",
+        "tau_max",
+        "tau_max_of",
+        "rating",
+        "rating_of",
+        "M_star",
+        "M_star_of",
+        "identity_of",
+        "empty",
+        "no_torque_limit",
+    )
+
+    def __init__(
+        self,
+        tasks: list[Task],
+        constraints: list[Constraint],
+        kinds: list[int],
+        rows: list[tuple[Task, int, int, int]],
+        nu: int,
+        n_m: int,
+    ) -> None:
+        self.tasks, self.constraints, self.kinds = tasks, constraints, kinds
+        self.rows = rows  # (task, first row, end row in B, its index in weights)
+        self.weights: list[np.ndarray | None] = [None] * len(rows)
+        self.potentials = [t for t in tasks if isinstance(t, Potential)]
+        # the tasks that may model contact wrenches (the others give none)
+        self.wrenching = [
+            t
+            for t in tasks
+            if getattr(type(t), "external_wrenches", None) is not Task.external_wrenches
+        ]
+        k = rows[-1][2] if rows else 0
+        layout = kernel.torque_layout(k, nu, n_m)
+        self.ws = ws = np.zeros(layout["all"].stop)
+        self.ints = np.array([k, nu, n_m, int(bool(self.potentials))], dtype=np.int64)
+        self.params: tuple[float, ...] | None = None  # as in ws[0:6]
+        self.out = ws[layout["out"]]
+        self.u_dot, self.torque = ws[layout["u_dot"]], ws[layout["torque"]]
+        self.u_new = ws[layout["u_new"]]
+        self.z, self.root = ws[layout["z"]], ws[layout["root"]]
+        self.B = ws[layout["B"]].reshape(k, nu)
+        self.tau_max, self.rating = ws[layout["tau_max"]], ws[layout["rating"]]
+        self.tau_max[:] = np.inf
+        self.rating[:] = np.inf
+        # the read-only arrays tau_max and rating hold (_HELD_INF: inf, no
+        # limit; None: a writeable one, copied again next tick)
+        self.tau_max_of: np.ndarray | None = _HELD_INF
+        self.rating_of: np.ndarray | None = _HELD_INF
+        self.M_star: np.ndarray | None = None
+        self.M_star_of: np.ndarray | None = None  # the torque weight it is for
+        self.identity_of: np.ndarray | None = None  # torque rows known identity
+        self.empty = np.zeros((0, nu))
+        self.no_torque_limit = (_infinite(n_m, -1.0), _infinite(n_m, 1.0))
+
+    def matches(self, tasks: list[Task], constraints: list[Constraint]) -> bool:
+        """The same tasks and constraints (the same objects, in order)?"""
+        old_tasks, old_constraints = self.tasks, self.constraints
+        return (
+            len(tasks) == len(old_tasks)
+            and len(constraints) == len(old_constraints)
+            and all(map(operator.is_, tasks, old_tasks))
+            and all(map(operator.is_, constraints, old_constraints))
+        )
+
+    def set_weight(self, index: int, first: int, end: int, weight: np.ndarray) -> None:
+        """root[first:end] <- sqrt(weight), kept while the same read-only array."""
+        self.root[first:end] = np.sqrt(weight)
+        writeable = type(weight) is not np.ndarray or weight.flags.writeable
+        self.weights[index] = None if writeable else weight
+
+    @staticmethod
+    def held(target: np.ndarray, source: np.ndarray) -> np.ndarray | None:
+        """target[:] <- source; source if it is read-only (kept), else None."""
+        target[:] = source
+        return None if source.flags.writeable else source
+
+
 _NO_BOX = np.zeros((3, 0))
+_HELD_INF = np.zeros(0)  # marks a plan's ratings as inf (no such limit)
 _EMPTY_ROWS: dict[int, np.ndarray] = {}
 _INFINITE: dict[tuple[int, float], np.ndarray] = {}
 
@@ -875,9 +977,7 @@ class ClosedFormController(Controller):
             and self.scale_task_term
             and (metric is None or (isinstance(metric, str) and metric == "inertia"))
         )
-        self._torque_plan: (
-            tuple[tuple[tuple[int, ...], tuple[int, ...]], list[int]] | None
-        ) = None
+        self._torque_plan: _TorquePlan | None = None  # the compiled torque tick's
         self._fast = (
             kernel is not None
             and self.scale_task_term
@@ -1306,6 +1406,7 @@ class ClosedFormController(Controller):
         tasks: list[Task],
         constraints: list[Constraint],
         dt: float,
+        retry: bool = True,
     ) -> tuple[Command, Status] | None:
         r"""The torque-level tick by :func:`~._closed_form_kernel.torque_tick`.
 
@@ -1316,52 +1417,67 @@ class ClosedFormController(Controller):
         :meth:`_compute`), tested against it; None otherwise (the reference
         path then runs, stages 2 and 3 included).
         """
-        key = (tuple(map(id, tasks)), tuple(map(id, constraints)))
         plan = self._torque_plan
-        if plan is None or plan[0] != key:
+        if plan is None or not plan.matches(tasks, constraints):
             kinds = [_kind(c) for c in constraints]
             if any(kinds.count(k) > 1 for k in _LIMIT_KINDS):
                 return None
-            plan = (key, kinds)
-            self._torque_plan = plan
-        kinds = plan[1]
+            plan = self._new_torque_plan(state, tasks, constraints, kinds)
+        kinds = plan.kinds
         robot = state.robot
-        nu, n_m = robot.nu, robot.n_motors
-        jacobians, targets, weights = [], [], []
+        B, z, weights = plan.B, plan.z, plan.weights
         named: list[tuple[str, np.ndarray, np.ndarray]] = []
-        potentials: list[Potential] = []
-        for task in tasks:
-            if isinstance(task, Potential):
-                potentials.append(task)
-                continue
+        for task, first, end, index in plan.rows:
             J = task.compute_jacobian(state)
             b = task.compute_desired_acceleration(state) - task.compute_drift(state)
-            jacobians.append(J)
-            targets.append(b)
-            weights.append(task.weight)
+            if J.shape[0] != end - first:  # a task changed its row count
+                if not retry:
+                    return None
+                self._new_torque_plan(state, tasks, constraints, kinds)
+                return self._torque_tick(state, tasks, constraints, dt, retry=False)
+            B[first:end] = J
+            z[first:end] = b
+            w = task.weight
+            if w is not weights[index]:
+                plan.set_weight(index, first, end, w)
             named.append((task.name, J, b))
-        if jacobians:
-            B = np.concatenate(jacobians).astype(float, copy=False)
-            z = np.concatenate(targets).astype(float, copy=False)
-        else:
-            B, z = np.zeros((0, nu)), np.zeros(0)
-        root, _, _ = self._sqrt_weights(weights)
         dyn = fast_reduced_dynamics(state)
         n_bar_c = dyn.n_bar
-        wrenches = tuple(w for t in tasks for w in t.external_wrenches(state))
-        if wrenches:
-            n_bar_c = n_bar_c + state.S.T @ generalized_wrench_force(state, wrenches)
+        if plan.wrenching:
+            wrenches = tuple(
+                w for t in plan.wrenching for w in t.external_wrenches(state)
+            )
+            if wrenches:
+                n_bar_c = n_bar_c + state.S.T @ generalized_wrench_force(
+                    state, wrenches
+                )
         weight = (
             self.torque_weight
             if self.torque_weight is not None
             else _robot_terms(robot).default_weight
         )
-        M_star = _actuation_inverse(robot, dyn.M_bar, weight)
+        M_star = plan.M_star
+        if M_star is None or weight is not plan.M_star_of:
+            M_star = _actuation_inverse(robot, dyn.M_bar, weight)
+            if robot.platform.n_steered == 0 and not weight.flags.writeable:
+                plan.M_star, plan.M_star_of = M_star, weight  # constant
+        potentials = plan.potentials
         c_0 = _NO_VALUES
         if potentials:
-            c_0 = np.zeros(nu)
+            c_0 = np.zeros(robot.nu)
             for p in potentials:
                 c_0 = c_0 + p.compute_desired_acceleration(state)
+        params = (
+            self.damping,
+            self.singular_threshold,
+            self.alpha_s_max,
+            dt,
+            BRAKING_TIME,
+            HOLD_TOLERANCE,
+        )
+        if params != plan.params:
+            plan.ws[0:6] = params
+            plan.params = params
         blocks: list[tuple[Constraint, Bounds]] = []
         found: dict[int, Bounds] = {}
         for constraint, kind in zip(constraints, kinds, strict=True):
@@ -1371,22 +1487,27 @@ class ClosedFormController(Controller):
             blocks.append((constraint, bounds))
             if kind != _OTHER:
                 found[kind] = bounds
-        empty = _empty_rows(nu)
+        empty = plan.empty
         C_v, C_j, C_a = empty, empty, empty
         v_lower = v_upper = j_lower = j_upper = a_lower = a_upper = _NO_VALUES
+        tau_lower, tau_upper = plan.no_torque_limit
         b = found.get(_TORQUE)
         if b is not None:
-            if b.variable != "torque" or not (
-                is_identity_rows(b.C) or _is_identity(b.C)
-            ):
+            if b.variable != "torque":
                 return None
+            C = b.C
+            if C is not plan.identity_of:
+                if not (is_identity_rows(C) or _is_identity(C)):
+                    return None
+                plan.identity_of = None if C.flags.writeable else C
             tau_lower, tau_upper = b.lower, b.upper
             limit = constraints[kinds.index(_TORQUE)]
             assert isinstance(limit, MotorTorqueLimit)
-            tau_max = limit.torque_max
-        else:
-            tau_lower, tau_upper = _infinite(n_m, -1.0), _infinite(n_m, 1.0)
-            tau_max = tau_upper
+            if limit.torque_max is not plan.tau_max_of:
+                plan.tau_max_of = plan.held(plan.tau_max, limit.torque_max)
+        elif plan.tau_max_of is not _HELD_INF:
+            plan.tau_max[:] = np.inf
+            plan.tau_max_of = _HELD_INF
         b = found.get(_MOTOR_VELOCITY)
         if b is not None:
             if b.variable != "u":
@@ -1394,9 +1515,11 @@ class ClosedFormController(Controller):
             C_v, v_lower, v_upper = b.C, b.lower, b.upper
             velocity = constraints[kinds.index(_MOTOR_VELOCITY)]
             assert isinstance(velocity, MotorVelocityLimit)
-            rating = velocity.rate_max
-        else:
-            rating = _infinite(n_m, 1.0)
+            if velocity.rate_max is not plan.rating_of:
+                plan.rating_of = plan.held(plan.rating, velocity.rate_max)
+        elif plan.rating_of is not _HELD_INF:
+            plan.rating[:] = np.inf
+            plan.rating_of = _HELD_INF
         b = found.get(_JOINT)
         if b is not None:
             if b.variable != "u":
@@ -1407,50 +1530,38 @@ class ClosedFormController(Controller):
             if b.variable != "u_dot":
                 return None
             C_a, a_lower, a_upper = b.C, b.lower, b.upper
-        u_dot, torque, out = np.empty(nu), np.empty(n_m), np.empty(6)
         code = kernel.NOT_FINITE
         try:
             code = kernel.torque_tick(
-                B,  # fresh arrays (concatenated): the kernel scales them in place
-                z,
-                root,
-                self.damping,
-                self.singular_threshold,
-                self.alpha_s_max,
+                plan.ws,
+                plan.ints,
                 dyn.A_bar,
                 n_bar_c,
                 M_star,
                 state.u,
-                dt,
-                BRAKING_TIME,
-                HOLD_TOLERANCE,
                 c_0,
-                int(bool(potentials)),
                 tau_lower,
                 tau_upper,
-                tau_max,
                 C_v,
                 v_lower,
                 v_upper,
-                rating,
                 C_j,
                 j_lower,
                 j_upper,
                 C_a,
                 a_lower,
                 a_upper,
-                u_dot,
-                torque,
-                out,
             )
         except (TypeError, ValueError):  # arrays numba does not take: reference
             pass
         if code != kernel.SOLVED:
             return None
-        u_new = state.u + dt * u_dot
+        out = plan.out
+        u_dot, torque = plan.u_dot.copy(), plan.torque.copy()
+        u_new = plan.u_new.copy()  # u + dt u_dot
         command = Command(u=u_new, level="torque", u_dot=u_dot, torque=torque)
         known = {id(b): float(out[_EXCESS_SLOT[kind]]) for kind, b in found.items()}
-        rows = _task_rows(named, potentials, state, True)
+        rows = _task_rows(named, potentials, state, True) if potentials else named
         return command, _status(
             blocks,
             known,
@@ -1463,6 +1574,29 @@ class ClosedFormController(Controller):
             u_dot,
             past=out[5] > 0.0,
         )
+
+    def _new_torque_plan(
+        self,
+        state: RobotState,
+        tasks: list[Task],
+        constraints: list[Constraint],
+        kinds: list[int],
+    ) -> _TorquePlan:
+        """The compiled torque tick's plan for these tasks (their rows now)."""
+        rows: list[tuple[Task, int, int, int]] = []
+        start = 0
+        for task in tasks:
+            if isinstance(task, Potential):
+                continue
+            k = int(np.shape(task.compute_jacobian(state))[0])
+            rows.append((task, start, start + k, len(rows)))
+            start += k
+        robot = state.robot
+        plan = _TorquePlan(
+            list(tasks), list(constraints), kinds, rows, robot.nu, robot.n_motors
+        )
+        self._torque_plan = plan
+        return plan
 
     # ------------------------------------------------------------ limits
     def _torque_rows(
