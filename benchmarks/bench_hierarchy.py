@@ -9,8 +9,10 @@ torque level, and the ratio hqp / weighted QP. It asserts nothing.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -65,11 +67,34 @@ def run(robot_name: str, kind: str, level: str, ticks: int) -> dict:
     }
 
 
-def ab(robot_name: str, kind: str, level: str, ticks: int) -> list[dict]:
+def checkout_controller(root: str, level: str) -> Any:
+    """The HierarchicalQPController of another checkout (e.g. a worktree of an
+    older commit): its ``hierarchical_qp`` and ``_hierarchy_kernel`` modules,
+    the rest of ``wbc`` this one's."""
+    controllers = Path(root) / "wbc" / "controllers"
+    modules = []
+    for name in ("_hierarchy_kernel", "hierarchical_qp"):
+        spec = importlib.util.spec_from_file_location(
+            f"_checkout_{name}", controllers / f"{name}.py"
+        )
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        modules.append(module)
+    kernel, hierarchy = modules
+    hierarchy._hierarchy_kernel = kernel  # (it imported this checkout's)
+    return hierarchy.HierarchicalQPController(level=level)
+
+
+def ab(
+    robot_name: str, kind: str, level: str, ticks: int, against: str | None = None
+) -> list[dict]:
     """The present hierarchy and the frozen reference, tick by tick on one state.
 
     Both see the same states (the loop follows the present controller); the
     order alternates each tick, so the machine's load hits both alike.
+    ``against``: another checkout's hierarchy instead of the reference
+    (:func:`checkout_controller`).
     """
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from hierarchy_reference_impl import ReferenceHierarchicalQPController
@@ -77,7 +102,9 @@ def ab(robot_name: str, kind: str, level: str, ticks: int) -> list[dict]:
     robot = wbc.robots.load(robot_name)
     controllers = [
         bench_tick.make_controller(kind, level),
-        ReferenceHierarchicalQPController(level=level),
+        ReferenceHierarchicalQPController(level=level)
+        if against is None
+        else checkout_controller(against, level),
     ]
     q0, center, frame, tasks, constraints = bench_tick.controller_problem(
         robot, kind, level
@@ -107,7 +134,8 @@ def ab(robot_name: str, kind: str, level: str, ticks: int) -> list[dict]:
         q = pin.integrate(robot.model, q, robot.S(q) @ u * dt)
     return [
         {
-            "what": f"{kind} {level}" + (" (reference)" if i else ""),
+            "what": f"{kind} {level}"
+            + ((" (reference)" if against is None else " (checkout)") if i else ""),
             "p10_us": float(np.percentile(samples[i], 10)),
             "median_us": float(np.median(samples[i])),
             "p95_us": float(np.percentile(samples[i], 95)),
@@ -126,6 +154,10 @@ def main() -> None:
     parser.add_argument(
         "--ab", action="store_true", help="present vs reference, tick by tick"
     )
+    parser.add_argument(
+        "--against",
+        help="with --ab: the hierarchy of this checkout instead of the reference",
+    )
     args = parser.parse_args()
     bench_tick.CLOCK = args.clock
     if args.ab:
@@ -133,7 +165,7 @@ def main() -> None:
         print("|---|---|---|---|---|")
         for level in args.levels.split(","):
             for kind in ("hqp2", "hqp3"):
-                new, old = ab(args.robot, kind, level, args.ticks)
+                new, old = ab(args.robot, kind, level, args.ticks, args.against)
                 for row in (old, new):
                     print(
                         f"| {row['what']} | {row['p10_us']:.1f} "
