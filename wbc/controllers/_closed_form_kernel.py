@@ -157,17 +157,26 @@ def _damped_factor(  # pragma: no cover - compiled
     k, nu = B.shape
     wide = k <= nu
     m = k if wide else nu
-    for i in range(m):
-        for j in range(i + 1):
-            s = 0.0
-            if wide:
+    if wide:
+        for i in range(m):
+            for j in range(i + 1):
+                s = 0.0
                 for p in range(nu):
                     s += B[i, p] * B[j, p]
-            else:
-                for p in range(k):
-                    s += B[p, i] * B[p, j]
-            gram[i, j] = s
-            gram[j, i] = s
+                gram[i, j] = s
+    else:  # B^T B row by row of B (each entry's sum over p in order)
+        for i in range(m):
+            for j in range(i + 1):
+                gram[i, j] = 0.0
+        for p in range(k):
+            B_p = B[p]
+            for i in range(m):
+                g = B_p[i]
+                for j in range(i + 1):
+                    gram[i, j] += g * B_p[j]
+    for i in range(m):
+        for j in range(i):
+            gram[j, i] = gram[i, j]
     probe = threshold if threshold > 0.0 else 1e-6
     if _factor(gram, factor, -probe * probe) and _factor(gram, factor, 0.0):
         return True  # sigma_min >= sigma_0: undamped
@@ -191,20 +200,19 @@ def _apply(  # pragma: no cover - compiled
     :math:`(B^TB + \lambda^2)^{-1}B^Ty` (tall).
     """
     k, nu = B.shape
+    w = y
     if wide:
         w = y.copy()
         _solve(factor, w)
+    # out = B^T w row by row of B (each entry's sum over r in order)
+    for j in range(nu):
+        out[j] = 0.0
+    for r in range(k):
+        B_r = B[r]
+        w_r = w[r]
         for j in range(nu):
-            s = 0.0
-            for r in range(k):
-                s += B[r, j] * w[r]
-            out[j] = s
-    else:
-        for j in range(nu):
-            s = 0.0
-            for r in range(k):
-                s += B[r, j] * y[r]
-            out[j] = s
+            out[j] += B_r[j] * w_r
+    if not wide:
         _solve(factor, out)
 
 
@@ -620,17 +628,20 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
         backward(L, c_red, c_red)
     # the torque map
     gamma_0 = np.empty(n_m)
-    T = np.empty((n_m, nu))
+    T = np.zeros((n_m, nu))
     for i in range(n_m):
         s = 0.0
         for p in range(nu):
             s += M_star[i, p] * n_bar[p]
         gamma_0[i] = s
-        for j in range(nu):
-            s = 0.0
-            for p in range(nu):
-                s += M_star[i, p] * A_bar[p, j]
-            T[i, j] = s
+        # T[i] = sum over p of M*[i, p] A_bar[p], p in order for every entry
+        # (the sums of a dot product each, independent over j: they pipeline)
+        T_i = T[i]
+        for p in range(nu):
+            g = M_star[i, p]
+            A_p = A_bar[p]
+            for j in range(nu):
+                T_i[j] += g * A_p[j]
     # the start point v_s: u scaled into the velocity rows, and braked
     v_s = np.zeros(nu)
     moving = False

@@ -627,7 +627,8 @@ def _task_rows(
 
 def _status(
     blocks: list[tuple[Constraint, Bounds]],
-    known: dict[int, float],
+    slots: list[int] | None,
+    values: list[float],
     u: np.ndarray,
     rate: np.ndarray | None,
     torque: np.ndarray,
@@ -643,16 +644,18 @@ def _status(
 
     Each block's largest excess at the command (u after the tick, the rate
     :math:`\dot u` (None: :math:`(u - u_{prev})/\Delta t`, made if a block
-    needs it), the torques), or the one in ``known`` (by id of the bounds,
-    from a compiled tick); ``past``: look for joints past their limits
-    (False when the dampers' bounds all have the right sign).
+    needs it), the torques), or ``values[slots[i]]`` where a compiled tick
+    found it (slots parallel to blocks, -1: not found; None: none found);
+    ``past``: look for joints past their limits (False when the dampers'
+    bounds all have the right sign).
     """
     broken: list[str] = [saturated] if saturated else []
-    active: list[str] = []
     worst: dict[str, float] = {}
-    for constraint, bounds in blocks:
-        excess = known.get(id(bounds))
-        if excess is None:
+    for i, (constraint, bounds) in enumerate(blocks):
+        slot = -1 if slots is None else slots[i]
+        if slot >= 0:
+            excess = values[slot]
+        else:
             C, lower, upper, var = bounds
             if var == "u":
                 value = C.dot(u)
@@ -667,9 +670,8 @@ def _status(
         name = constraint.name
         if name not in worst or excess > worst[name]:
             worst[name] = excess
+    active = tuple(name for name, e in worst.items() if e > -VIOLATION_TOLERANCE)
     for name, excess in worst.items():
-        if excess > -VIOLATION_TOLERANCE:
-            active.append(name)
         if excess > VIOLATION_TOLERANCE:
             broken.append(f"closed form violates {name!r} by {excess:.3g}")
     if past:
@@ -678,7 +680,7 @@ def _status(
         ok=not broken,
         message="; ".join(broken),
         alpha_s=alpha,
-        active_constraints=tuple(active),
+        active_constraints=active,
         task_residuals=lambda: _residuals(rows, x),  # computed when read
     )
 
@@ -822,6 +824,7 @@ class _TorquePlan:
         "identity_of",
         "empty",
         "no_torque_limit",
+        "default_weight",
     )
 
     def __init__(
@@ -832,6 +835,7 @@ class _TorquePlan:
         rows: list[tuple[Task, int, int, int]],
         nu: int,
         n_m: int,
+        default_weight: np.ndarray,
     ) -> None:
         self.tasks, self.constraints, self.kinds = tasks, constraints, kinds
         self.rows = rows  # (task, first row, end row in B, its index in weights)
@@ -865,6 +869,7 @@ class _TorquePlan:
         self.identity_of: np.ndarray | None = None  # torque rows known identity
         self.empty = np.zeros((0, nu))
         self.no_torque_limit = (_infinite(n_m, -1.0), _infinite(n_m, 1.0))
+        self.default_weight = default_weight  # 1 / torque_max^2
 
     def matches(self, tasks: list[Task], constraints: list[Constraint]) -> bool:
         """The same tasks and constraints (the same objects, in order)?"""
@@ -1232,7 +1237,8 @@ class ClosedFormController(Controller):
         x_u = u_dot if torque_level else u_new
         status = _status(
             blocks,
-            {},
+            None,
+            [],
             u_new,
             u_dot if torque_level else None,
             torque,
@@ -1331,6 +1337,7 @@ class ClosedFormController(Controller):
             plan.ws[0:3] = params
             plan.params = params
         blocks: list[tuple[Constraint, Bounds]] = []
+        slots: list[int] = []  # of each block's excess in out (-1: not there)
         joint_bounds = motor_bounds = None
         joint, motor = plan.joint, plan.motor
         for index, constraint in enumerate(constraints):
@@ -1341,8 +1348,12 @@ class ClosedFormController(Controller):
                 continue
             if index == joint:
                 joint_bounds = bounds
+                slots.append(1)
             elif index == motor:
                 motor_bounds = bounds
+                slots.append(2)
+            else:
+                slots.append(-1)
             blocks.append((constraint, bounds))
         box, j_lower, j_upper = _NO_BOX, _NO_VALUES, _NO_VALUES
         if joint_bounds is not None:
@@ -1376,27 +1387,23 @@ class ClosedFormController(Controller):
             pass
         if code != kernel.SOLVED:
             return None
-        out = plan.out
+        values = plan.out.tolist()  # alpha_s, joint, motor excess, wrong sign
         u_new = plan.u.copy()
         command = Command(u=u_new, level="velocity")
-        known = {}
-        if joint_bounds is not None:
-            known[id(joint_bounds)] = float(out[1])
-        if motor_bounds is not None:
-            known[id(motor_bounds)] = float(out[2])
         if plan.potentials:
             rows = _task_rows(rows, plan.potentials, state, False)
         return command, _status(
             blocks,
-            known,
+            slots,
+            values,
             u_new,
             None,
             _NO_VALUES,
             dt,
-            float(out[0]),
+            values[0],
             rows,
             u_new,
-            past=out[3] > 0.0,
+            past=values[3] > 0.0,
             u_prev=state.u,
         )
 
@@ -1451,11 +1458,9 @@ class ClosedFormController(Controller):
                 n_bar_c = n_bar_c + state.S.T @ generalized_wrench_force(
                     state, wrenches
                 )
-        weight = (
-            self.torque_weight
-            if self.torque_weight is not None
-            else _robot_terms(robot).default_weight
-        )
+        weight = self.torque_weight
+        if weight is None:
+            weight = plan.default_weight
         M_star = plan.M_star
         if M_star is None or weight is not plan.M_star_of:
             M_star = _actuation_inverse(robot, dyn.M_bar, weight)
@@ -1479,7 +1484,8 @@ class ClosedFormController(Controller):
             plan.ws[0:6] = params
             plan.params = params
         blocks: list[tuple[Constraint, Bounds]] = []
-        found: dict[int, Bounds] = {}
+        slots: list[int] = []  # of each block's excess in out (-1: not there)
+        found: list[Bounds | None] = [None] * 5  # by kind (at most one each)
         for constraint, kind in zip(constraints, kinds, strict=True):
             bounds = constraint.compute_bounds(state, dt)
             if bounds is None or bounds.C.shape[0] == 0:
@@ -1487,11 +1493,14 @@ class ClosedFormController(Controller):
             blocks.append((constraint, bounds))
             if kind != _OTHER:
                 found[kind] = bounds
+                slots.append(_EXCESS_SLOT[kind])
+            else:
+                slots.append(-1)
         empty = plan.empty
         C_v, C_j, C_a = empty, empty, empty
         v_lower = v_upper = j_lower = j_upper = a_lower = a_upper = _NO_VALUES
         tau_lower, tau_upper = plan.no_torque_limit
-        b = found.get(_TORQUE)
+        b = found[_TORQUE]
         if b is not None:
             if b.variable != "torque":
                 return None
@@ -1508,7 +1517,7 @@ class ClosedFormController(Controller):
         elif plan.tau_max_of is not _HELD_INF:
             plan.tau_max[:] = np.inf
             plan.tau_max_of = _HELD_INF
-        b = found.get(_MOTOR_VELOCITY)
+        b = found[_MOTOR_VELOCITY]
         if b is not None:
             if b.variable != "u":
                 return None
@@ -1520,12 +1529,12 @@ class ClosedFormController(Controller):
         elif plan.rating_of is not _HELD_INF:
             plan.rating[:] = np.inf
             plan.rating_of = _HELD_INF
-        b = found.get(_JOINT)
+        b = found[_JOINT]
         if b is not None:
             if b.variable != "u":
                 return None
             C_j, j_lower, j_upper = b.C, b.lower, b.upper
-        b = found.get(_ACCELERATION)
+        b = found[_ACCELERATION]
         if b is not None:
             if b.variable != "u_dot":
                 return None
@@ -1556,23 +1565,23 @@ class ClosedFormController(Controller):
             pass
         if code != kernel.SOLVED:
             return None
-        out = plan.out
+        values = plan.out.tolist()  # alpha_s, the excess by kind, wrong sign
         u_dot, torque = plan.u_dot.copy(), plan.torque.copy()
         u_new = plan.u_new.copy()  # u + dt u_dot
         command = Command(u=u_new, level="torque", u_dot=u_dot, torque=torque)
-        known = {id(b): float(out[_EXCESS_SLOT[kind]]) for kind, b in found.items()}
         rows = _task_rows(named, potentials, state, True) if potentials else named
         return command, _status(
             blocks,
-            known,
+            slots,
+            values,
             u_new,
             u_dot,
             torque,
             dt,
-            float(out[0]),
+            values[0],
             rows,
             u_dot,
-            past=out[5] > 0.0,
+            past=values[5] > 0.0,
         )
 
     def _new_torque_plan(
@@ -1593,7 +1602,13 @@ class ClosedFormController(Controller):
             start += k
         robot = state.robot
         plan = _TorquePlan(
-            list(tasks), list(constraints), kinds, rows, robot.nu, robot.n_motors
+            list(tasks),
+            list(constraints),
+            kinds,
+            rows,
+            robot.nu,
+            robot.n_motors,
+            _robot_terms(robot).default_weight,
         )
         self._torque_plan = plan
         return plan
