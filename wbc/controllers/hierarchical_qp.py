@@ -58,7 +58,10 @@ How a tick is solved (issues 6 and 7):
   working set) still gives its optimum, the KKT conditions checked; any
   other level runs the numpy code. Both paths are tested against a frozen
   copy of the pre-compiled controller and a nested lexicographic solve
-  (tests/test_hierarchy_reference.py).
+  (tests/test_hierarchy_reference.py). The compiled pieces have fixed
+  signatures (compiled or loaded from numba's cache on import: no tick
+  compiles) and write into per-level arrays the controller keeps while the
+  structure (level sizes) stays the same (:class:`_LevelBuffers`).
 """
 
 from __future__ import annotations
@@ -170,7 +173,7 @@ class _LevelBuffers:
     ``z_free``).
     """
 
-    __slots__ = ("level", "null", "next", "views")
+    __slots__ = ("level", "null", "next", "views", "outputs")
 
     def __init__(self, m: int, n: int, nz0: int) -> None:
         self.null = np.empty(n * n)  # flat: (n, n_null) in its first entries
@@ -189,6 +192,18 @@ class _LevelBuffers:
         )
         # n_null: (null (n, n_null), next basis (nz0, n_null)), views of the above
         self.views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        level = self.level
+        # level_factors' output arrays, in its order
+        self.outputs = (
+            level.A_z,
+            level.b,
+            level.A,
+            level.step_map,
+            level.V,
+            level.sigma2,
+            self.null,
+            self.next,
+        )
 
     def null_views(
         self, n: int, nz0: int, n_null: int
@@ -604,7 +619,7 @@ class HierarchicalQPController(QPController):
             level = buffer.level
             extra = self.regularization if name == "minimum norm" else 0.0
             damped = damped or lam2 != 0.0  # (the level above)
-            arrays = (level.A_z, level.b, level.A, level.step_map, level.V)
+            outputs = buffer.outputs
             try:
                 lam2, rank = factors(
                     J,
@@ -615,10 +630,7 @@ class HierarchicalQPController(QPController):
                     damping,
                     threshold,
                     extra,
-                    *arrays,
-                    level.sigma2,
-                    buffer.null,
-                    buffer.next,
+                    *outputs,
                     z_free,
                 )
             except TypeError:  # rows not C-contiguous float64 arrays
@@ -632,10 +644,7 @@ class HierarchicalQPController(QPController):
                     damping,
                     threshold,
                     extra,
-                    *arrays,
-                    level.sigma2,
-                    buffer.null,
-                    buffer.next,
+                    *outputs,
                     z_free,
                 )
             n_null = n_k - rank
