@@ -71,17 +71,33 @@ def sync(fast, reference):
     fast.backend._active_sets = dict(reference.backend._active_sets)
 
 
+def searched(fast):
+    """Ticks the fast kernel solved by its own working-set changes."""
+    workspace = fast.__dict__.get("_fast")
+    return workspace.solved[kernel.SEARCHED] if workspace is not None else 0
+
+
 def step(fast, reference, state, tasks, constraints, dt=DT):
-    """Both controllers on one tick; the same hot start decisions."""
+    """Both controllers on one tick; the fast one hot-starts when the reference does.
+
+    It may hot-start more often: its test of dependent active rows is
+    independent of the rows' scales (the reference's compares the largest and
+    smallest pivots, and then solves a QP). On a tick the fast tick solved
+    otherwise than the reference (that, or by working-set changes where the
+    reference's solver may keep its active set under another key), only the
+    commands and statuses are compared (by the caller).
+    """
     sync(fast, reference)
     hot = fast.backend.hot_starts, reference.backend.hot_starts
+    before = searched(fast)
     out = fast.compute_command(state, tasks, constraints, dt)
     ref = reference.compute_command(state, tasks, constraints, dt)
     fast_hot = fast.backend.hot_starts - hot[0]
     reference_hot = reference.backend.hot_starts - hot[1]
-    assert fast_hot == reference_hot
-    keys = fast.backend._active_sets.keys()
-    assert keys == reference.backend._active_sets.keys()
+    assert fast_hot >= reference_hot
+    if searched(fast) == before and fast_hot == reference_hot:
+        keys = fast.backend._active_sets.keys()
+        assert keys == reference.backend._active_sets.keys()
     return out, ref
 
 
@@ -174,7 +190,8 @@ def test_fast_tick_covers_the_steady_cases(rng):
         assert workspace.supported
         assert workspace.solved[kernel.HOT] > 10  # active rows, hot start
         assert workspace.solved[kernel.FREE] + workspace.solved[kernel.FREE_FORGET] > 5
-        assert workspace.handed_over > 0  # QPs solved by the reference path
+        # QPs: solved by working-set changes in the kernel, or the reference path
+        assert workspace.solved[kernel.SEARCHED] + workspace.handed_over > 0
 
 
 def test_joints_past_their_limits_relax_and_say_so(rng):
@@ -324,3 +341,56 @@ def test_a_controller_with_a_workspace_copies_and_pickles(rng):
         command, status = twin.compute_command(state, tasks, constraints, DT)
         assert status.ok
         np.testing.assert_allclose(command.u, first.u, rtol=0, atol=1e-12)
+
+
+def test_working_set_changes_find_the_qp_optimum(rng):
+    """The kernel's search gives daqp's optimum of random strictly convex QPs.
+
+    From an empty or a random (mostly wrong) working set; when it stops it
+    must be at the optimum, and it should stop on most of these small QPs
+    (random wrong working sets of up to n rows are harder than the one-row
+    changes of a control loop).
+    """
+    import qpsolvers
+
+    found_optimum = 0
+    trials = 300
+    for _ in range(trials):
+        n, m = int(rng.integers(2, 9)), int(rng.integers(1, 13))
+        A = rng.normal(size=(n + 2, n))
+        P = A.T @ A + 0.1 * np.eye(n)
+        q = 3.0 * rng.normal(size=n)
+        C = rng.normal(size=(m, n)) * rng.choice([1e-3, 1.0, 1e2], size=(m, 1))
+        lower = -rng.uniform(0.05, 1.0, m)  # z = 0 inside: feasible
+        upper = rng.uniform(0.05, 1.0, m)
+        lower[rng.random(m) < 0.2] = -np.inf
+        finite_up, finite_low = np.isfinite(upper), np.isfinite(lower)
+        expected = qpsolvers.solve_qp(
+            P,
+            q,
+            G=np.vstack([C[finite_up], -C[finite_low]]),
+            h=np.concatenate([upper[finite_up], -lower[finite_low]]),
+            solver="daqp",
+        )
+        L = np.linalg.cholesky(P)
+        z_free = -np.linalg.solve(P, q)
+        guess = rng.random() < 0.5
+        rows = (
+            rng.permutation(m)[: int(rng.integers(1, min(m, n) + 1))] if guess else []
+        )
+        active = np.array(rows if guess else [-1], dtype=np.int64)
+        side = (rng.random(active.shape[0]) < 0.5).astype(np.int64)
+        z = np.empty(n)
+        found = np.empty(m, dtype=np.int64)
+        found_side = np.empty(m, dtype=np.int64)
+        a = kernel._search(
+            L, z_free, C, lower, upper, active, side, guess, z, found, found_side
+        )
+        if a < 0:
+            continue
+        found_optimum += 1
+        np.testing.assert_allclose(z, expected, rtol=0, atol=1e-7)
+        value = C[found[:a]] @ z  # the rows said active are at their bounds
+        bound = np.where(found_side[:a] != 0, upper[found[:a]], lower[found[:a]])
+        np.testing.assert_allclose(value, bound, rtol=0, atol=1e-9)
+    assert found_optimum > 0.6 * trials  # (224 of 300 with the seed of conftest)

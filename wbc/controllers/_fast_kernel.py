@@ -17,7 +17,9 @@ tested against, is ``_prepare`` + ``solve_bounded`` + the tail of
    Cholesky factor L and :math:`z_f = -P^{-1}q`;
 3. the KKT point of the last active set (range-space form of
    :func:`~wbc.controllers.qp_backend.kkt_point_factored`), or :math:`z_f`
-   when it keeps every row;
+   when it keeps every row, else a few working-set changes from the last
+   active set (:func:`_search`: the QP's optimum when they find a point
+   that meets the KKT conditions);
 4. per constraint block its largest excess, whether a bound has the wrong
    sign (a joint past its limit), :math:`\alpha_s` and the task residuals.
 
@@ -56,6 +58,7 @@ PROBE_THRESHOLD = 0.02  # = weighted_qp._PROBE_THRESHOLD
 HOT = 0  # the last active set gave the KKT point
 FREE_FORGET = 1  # it did not, the unconstrained optimum holds: forget it
 FREE = 2  # no active set was kept, the unconstrained optimum holds
+SEARCHED = 3  # neither: a few active-set changes here found the optimum
 NEEDS_QP = -1  # the QP must be solved (reference path)
 NEEDS_SVD = -2  # P too ill-conditioned for the normal equations
 NOT_FINITE = -3
@@ -67,6 +70,8 @@ U_DOT_AT_VELOCITY = 1  # (u - u_prev)/dt
 U_AT_TORQUE = 2  # u_prev + dt u_dot
 TORQUE_ALL = 3  # the torque identity: rows T, shift Gamma_0
 TORQUE_ROWS = 4  # C Gamma: rows C T, shift C Gamma_0
+
+SEARCH_STEPS = 8  # active-set changes tried here before the QP solver is called
 
 # params
 P_DAMPING, P_THRESHOLD, P_REGULARIZATION, P_DT, P_EPS_TORQUE, P_SOLUTION_TOL = range(6)
@@ -135,6 +140,73 @@ def _matvec(C: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:  # pragma: n
 
 
 @njit(cache=True)
+def _kkt_on(
+    L: np.ndarray,
+    z_free: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    active: np.ndarray,
+    side: np.ndarray,
+    a: int,
+    z: np.ndarray,
+    mu: np.ndarray,
+) -> bool:  # pragma: no cover
+    r"""The KKT point z of the rows ``active[:a]`` held at their bounds, and mu.
+
+    With :math:`P = LL^T` and :math:`z_f = -P^{-1}q`: :math:`z = z_f -
+    P^{-1}C_a^T\mu`, :math:`(C_aP^{-1}C_a^T)\mu = C_az_f - d_a` (d the bound
+    of each row's side). False if the rows are (nearly) dependent.
+    """
+    n = z_free.shape[0]
+    for i in range(n):
+        z[i] = z_free[i]
+    if a == 0:
+        return True
+    Y = np.empty((a, n))  # rows: L^-1 c_j
+    for j in range(a):
+        _forward(L, C[active[j]], Y[j])
+    G = np.empty((a, a))
+    for i in range(a):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(n):
+                s += Y[i, k] * Y[j, k]
+            G[i, j] = s
+            G[j, i] = s
+    norms = np.empty(a)  # |L^-1 c_j|: the rows' lengths in the metric
+    for i in range(a):
+        norms[i] = math.sqrt(G[i, i])
+    if not _cholesky(G):
+        return False
+    for i in range(a):  # pivot / length: the sine of the angle to the rows before
+        if not abs(G[i, i]) >= _FACTOR_RATIO * norms[i]:
+            return False  # (nearly) dependent, whatever the rows' scales
+    residual = np.empty(a)
+    for j in range(a):
+        row = active[j]
+        s = 0.0
+        for k in range(n):
+            s += C[row, k] * z_free[k]
+        residual[j] = s - (upper[row] if side[j] != 0 else lower[row])
+    t = np.empty(a)
+    _forward(G, residual, t)
+    _backward(G, t, mu[:a])
+    v = np.zeros(n)  # C_a^T mu
+    for j in range(a):
+        row = active[j]
+        for k in range(n):
+            v[k] += C[row, k] * mu[j]
+    t2 = np.empty(n)
+    w = np.empty(n)
+    _forward(L, v, t2)
+    _backward(L, t2, w)
+    for i in range(n):
+        z[i] = z_free[i] - w[i]
+    return True
+
+
+@njit(cache=True)
 def _hot_start(
     L: np.ndarray,
     z_free: np.ndarray,
@@ -171,37 +243,9 @@ def _hot_start(
         for i in range(n):
             z[i] = z_free[i] - mu * w[i]
     elif a > 1:
-        Y = np.empty((a, n))  # rows: L^-1 c_j
-        for j in range(a):
-            _forward(L, C[active[j]], Y[j])
-        G = np.empty((a, a))
-        for i in range(a):
-            for j in range(i + 1):
-                s = 0.0
-                for k in range(n):
-                    s += Y[i, k] * Y[j, k]
-                G[i, j] = s
-                G[j, i] = s
-        if not _cholesky(G):
-            return False  # dependent active rows
-        lo, hi = np.inf, 0.0
-        for i in range(a):
-            d = abs(G[i, i])
-            lo = min(lo, d)
-            hi = max(hi, d)
-        if lo < _FACTOR_RATIO * hi:
-            return False  # near-dependent active rows
-        residual = np.empty(a)
-        for j in range(a):
-            row = active[j]
-            s = 0.0
-            for k in range(n):
-                s += C[row, k] * z_free[k]
-            residual[j] = s - (upper[row] if side[j] != 0 else lower[row])
-        t = np.empty(a)
         mu = np.empty(a)
-        _forward(G, residual, t)
-        _backward(G, t, mu)
+        if not _kkt_on(L, z_free, C, lower, upper, active, side, a, z, mu):
+            return False  # (nearly) dependent active rows
         lowest, largest = np.inf, 0.0
         for j in range(a):
             signed = mu[j] if side[j] != 0 else -mu[j]
@@ -209,17 +253,6 @@ def _hot_start(
             largest = max(largest, abs(mu[j]))
         if lowest < 0.0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + largest):
             return False
-        v = np.zeros(n)  # C_a^T mu
-        for j in range(a):
-            row = active[j]
-            for k in range(n):
-                v[k] += C[row, k] * mu[j]
-        t2 = np.empty(n)
-        w = np.empty(n)
-        _forward(L, v, t2)
-        _backward(L, t2, w)
-        for i in range(n):
-            z[i] = z_free[i] - w[i]
     total = 0.0
     for i in range(n):
         total += z[i] * z[i]
@@ -228,6 +261,90 @@ def _hot_start(
     value = np.empty(C.shape[0])
     _matvec(C, z, value)
     return _within(value, lower, upper, KKT_TOLERANCE)
+
+
+@njit(cache=True)
+def _search(
+    L: np.ndarray,
+    z_free: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    active: np.ndarray,
+    side: np.ndarray,
+    has_guess: bool,
+    z: np.ndarray,
+    found: np.ndarray,
+    found_side: np.ndarray,
+) -> int:  # pragma: no cover
+    """The optimum by a few working-set changes from the last active set.
+
+    Each step solves the KKT system of the working set (:func:`_kkt_on`),
+    then drops the row whose multiplier has the most wrong sign, else adds
+    the row the point exceeds most (on that side), else stops: the point
+    keeps every row (within ``KKT_TOLERANCE``) and every multiplier has its
+    sign, which are the KKT conditions of this strictly convex QP, so it is
+    its unique optimum (the one the QP solver would return, to tolerance).
+    At most ``SEARCH_STEPS`` changes (no cycling); -1 when it did not stop
+    there, or the rows became dependent (the QP solver then takes the tick).
+
+    Returns:
+        The number a of rows found active (``found[:a]``, ``found_side[:a]``
+        1 at the upper bound), or -1; z holds the optimum when a >= 0.
+    """
+    m, n = C.shape
+    work = np.empty(m + 1, dtype=np.int64)
+    work_side = np.empty(m + 1, dtype=np.int64)
+    a = 0
+    if has_guess:
+        for j in range(active.shape[0]):
+            work[a] = active[j]
+            work_side[a] = side[j]
+            a += 1
+    mu = np.empty(m + 1)
+    value = np.empty(m)
+    for _ in range(SEARCH_STEPS + 1):
+        if not _kkt_on(L, z_free, C, lower, upper, work, work_side, a, z, mu):
+            return -1
+        drop, lowest, largest = -1, 0.0, 0.0
+        for j in range(a):
+            signed = mu[j] if work_side[j] != 0 else -mu[j]
+            largest = max(largest, abs(mu[j]))
+            if signed < lowest:
+                drop, lowest = j, signed
+        if drop >= 0 and lowest < -MULTIPLIER_TOLERANCE * (1.0 + largest):
+            for j in range(drop, a - 1):
+                work[j] = work[j + 1]
+                work_side[j] = work_side[j + 1]
+            a -= 1
+            continue
+        _matvec(C, z, value)
+        if _within(value, lower, upper, KKT_TOLERANCE):
+            total = 0.0
+            for i in range(n):
+                total += z[i] * z[i]
+            if not math.isfinite(total):
+                return -1
+            for j in range(a):
+                found[j] = work[j]
+                found_side[j] = work_side[j]
+            return a
+        add, add_upper, worst = -1, 0, 0.0
+        for r in range(m):
+            over, under = value[r] - upper[r], lower[r] - value[r]
+            if over > worst:
+                add, add_upper, worst = r, 1, over
+            if under > worst:
+                add, add_upper, worst = r, 0, under
+        if add < 0 or a >= n:
+            return -1
+        for j in range(a):
+            if work[j] == add:
+                return -1  # held at its other bound, or rounding: the solver
+        work[a] = add
+        work_side[a] = add_upper
+        a += 1
+    return -1
 
 
 @njit(cache=True)
@@ -250,7 +367,17 @@ def _weighted_tick(
     active: np.ndarray,
     side: np.ndarray,
 ) -> tuple[  # pragma: no cover
-    int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, int
+    int,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    float,
+    np.ndarray,
+    int,
+    np.ndarray,
+    np.ndarray,
+    int,
 ]:
     r"""One steady tick (see the module docstring); z is u or u_dot (nz = nu).
 
@@ -281,7 +408,8 @@ def _weighted_tick(
     Returns:
         (code, z, excess per block, wrong-sign flag per block, residual
         norm per task, alpha_s, torque (n_m,) or empty, number of blocks with
-        an active row).
+        an active row, and for ``SEARCHED`` the rows found active, their
+        sides (1: upper) and their number).
     """
     k, nu = J.shape
     nz = nu
@@ -291,6 +419,7 @@ def _weighted_tick(
     torque_level = n_m > 0
     dt = params[P_DT]
     empty = np.empty(0)
+    no_rows = np.empty(0, dtype=np.int64)
     # ---- torque level: T = M* A_bar, Gamma_0 = M* n_bar
     T = np.empty((n_m, nu))
     offset = np.empty(n_m)
@@ -351,10 +480,34 @@ def _weighted_tick(
                 upper[r] = upper_raw[r] - s
     for r in range(m):  # NaN anywhere in the rows: the reference path says why
         if lower[r] != lower[r] or upper[r] != upper[r]:
-            return NOT_FINITE, empty, empty, empty, empty, 1.0, empty, 0
+            return (
+                NOT_FINITE,
+                empty,
+                empty,
+                empty,
+                empty,
+                1.0,
+                empty,
+                0,
+                no_rows,
+                no_rows,
+                0,
+            )
         for c in range(nz):
             if C[r, c] != C[r, c]:
-                return NOT_FINITE, empty, empty, empty, empty, 1.0, empty, 0
+                return (
+                    NOT_FINITE,
+                    empty,
+                    empty,
+                    empty,
+                    empty,
+                    1.0,
+                    empty,
+                    0,
+                    no_rows,
+                    no_rows,
+                    0,
+                )
     # ---- A = W^1/2 J, r = W^1/2 b, gram = A^T A
     A = np.empty((k, nu))
     rhs = np.empty(k)
@@ -434,10 +587,10 @@ def _weighted_tick(
     for i in range(nz):
         P[i, i] += weight
     if not bound <= CONDITION_LIMIT:
-        return NEEDS_SVD, empty, empty, empty, empty, 1.0, empty, 0
+        return NEEDS_SVD, empty, empty, empty, empty, 1.0, empty, 0, no_rows, no_rows, 0
     L = P.copy()
     if not _cholesky(L):
-        return NEEDS_SVD, empty, empty, empty, empty, 1.0, empty, 0
+        return NEEDS_SVD, empty, empty, empty, empty, 1.0, empty, 0, no_rows, no_rows, 0
     half = np.empty(nz)
     z_free = np.empty(nz)
     _forward(L, q, half)
@@ -448,6 +601,9 @@ def _weighted_tick(
     z = np.empty(nz)
     code = NEEDS_QP
     has_guess = active.shape[0] == 0 or active[0] >= 0
+    found = np.empty(m, dtype=np.int64)
+    found_side = np.empty(m, dtype=np.int64)
+    n_found = 0
     if has_guess and _hot_start(L, z_free, C, lower, upper, active, side, z):
         code = HOT
     else:
@@ -457,13 +613,41 @@ def _weighted_tick(
             for i in range(nz):
                 z[i] = z_free[i]
             code = FREE_FORGET if has_guess else FREE
+        else:
+            n_found = _search(
+                L,
+                z_free,
+                C,
+                lower,
+                upper,
+                active,
+                side,
+                has_guess,
+                z,
+                found,
+                found_side,
+            )
+            if n_found >= 0:
+                code = SEARCHED
     if code < 0:
-        return code, empty, empty, empty, empty, 1.0, empty, 0
+        return code, empty, empty, empty, empty, 1.0, empty, 0, found, found_side, 0
     total = 0.0
     for i in range(nz):
         total += z[i] * z[i]
     if not math.isfinite(total):
-        return NOT_FINITE, empty, empty, empty, empty, 1.0, empty, 0
+        return (
+            NOT_FINITE,
+            empty,
+            empty,
+            empty,
+            empty,
+            1.0,
+            empty,
+            0,
+            no_rows,
+            no_rows,
+            0,
+        )
     # ---- per block: largest excess, wrong-sign bounds
     excess = np.empty(nb)
     flags = np.zeros(nb)
@@ -481,7 +665,19 @@ def _weighted_tick(
             if not (upper_raw[r] >= 0.0 and lower_raw[r] <= 0.0):
                 flags[blk] = 1.0  # as given: a joint damper past its limit
         if worst > tolerance:
-            return BROKEN, empty, empty, empty, empty, 1.0, empty, 0
+            return (
+                BROKEN,
+                empty,
+                empty,
+                empty,
+                empty,
+                1.0,
+                empty,
+                0,
+                no_rows,
+                no_rows,
+                0,
+            )
         excess[blk] = worst
         if worst > -active_tolerance:
             n_active += 1
@@ -524,7 +720,19 @@ def _weighted_tick(
             for c in range(nz):
                 s += T[i, c] * z[c]
             torque[i] = s
-    return code, z, excess, flags, norms, alpha, torque, n_active
+    return (
+        code,
+        z,
+        excess,
+        flags,
+        norms,
+        alpha,
+        torque,
+        n_active,
+        found,
+        found_side,
+        n_found,
+    )
 
 
 # The entry point: few arguments and no arrays returned (a numba call costs
@@ -566,7 +774,9 @@ def weighted_tick(
         torque_weight: Torque level, else (0,).
         z_out: Receives z, shape (nu,).
         torque_out: Receives the torques, shape (n_m,) ((0,) at velocity level).
-        out: Receives ``[excess (n_blocks), flags (n_blocks), norms (n_tasks)]``.
+        out: Receives ``[excess (n_blocks), flags (n_blocks), norms (n_tasks),
+            a, rows found active (m slots), their sides (m slots)]`` (a and
+            the rows: ``SEARCHED`` only).
 
     Returns:
         (code, alpha_s, number of blocks with an active row); z_out,
@@ -591,7 +801,7 @@ def weighted_tick(
     lower_raw = floats[2 * k : 2 * k + m]
     upper_raw = floats[2 * k + m : 2 * k + 2 * m]
     params = floats[2 * k + 2 * m :]
-    code, z, excess, flags, norms, alpha, torque, n_active = _weighted_tick(
+    result = _weighted_tick(
         J,
         b,
         sqrt_w,
@@ -610,6 +820,8 @@ def weighted_tick(
         active,
         side,
     )
+    code, z, excess, flags, norms, alpha, torque, n_active = result[:8]
+    found, found_side, n_found = result[8], result[9], result[10]
     if code >= 0:
         for i in range(z.shape[0]):
             z_out[i] = z[i]
@@ -618,6 +830,12 @@ def weighted_tick(
         for i in range(nb):
             out[i] = excess[i]
             out[nb + i] = flags[i]
+        o = 2 * nb
         for i in range(n_tasks):
-            out[2 * nb + i] = norms[i]
+            out[o + i] = norms[i]
+        o += n_tasks
+        out[o] = n_found
+        for i in range(n_found):
+            out[o + 1 + i] = found[i]
+            out[o + 1 + m + i] = found_side[i]
     return code, alpha, n_active

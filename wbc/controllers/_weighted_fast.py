@@ -16,9 +16,10 @@ robot. A tick then
 4. builds the Command and Status (messages only when a joint starts past
    its limit).
 
-Whenever the kernel cannot finish the tick by itself (the last active set
-no longer gives the optimum and the unconstrained one breaks a row, so a QP
-must be solved; near-singular rows that need the SVD; a row broken; NaN) or
+Whenever the kernel cannot finish the tick by itself (neither the last
+active set, nor the unconstrained optimum, nor a few working-set changes
+give the optimum, so a QP solver must take it; near-singular rows that need
+the SVD; a row broken; NaN) or
 the structure changed, the tick goes to the reference path
 (:meth:`~wbc.controllers.qp_controller.QPController._compute_formulation`)
 with the values already computed (:class:`~wbc.controllers.formulation.Evaluated`),
@@ -93,7 +94,7 @@ class FastTick:
         self.tasks = tuple(tasks)
         self.constraints = tuple(constraints)
         self.stale = False
-        self.solved = [0, 0, 0]  # ticks solved here, by code (HOT, FREE_FORGET, FREE)
+        self.solved = [0, 0, 0, 0]  # ticks solved here, by code (HOT ... SEARCHED)
         self.handed_over = 0  # ticks the kernel handed to the reference path
         self.weights = tuple(rows.weight for rows in f.tasks)
         self.supported = not f.n_null and not any(
@@ -159,7 +160,9 @@ class FastTick:
             [[nb, len(self.task_rows)], self.task_starts, kinds, starts]
         ).astype(np.int64)
         self.ints = np.concatenate([self.ints_static, _NO_GUESS_INTS])
-        self.out = np.zeros(2 * nb + len(self.task_rows))
+        # excess, flags (nb each), residual norms, a, rows found, their sides
+        self.norms_end = 2 * nb + len(self.task_rows)
+        self.out = np.zeros(self.norms_end + 1 + 2 * m)
         self.nb = nb
         self.block_slices = tuple(
             slice(a, b) for a, b in zip(starts[:-1], starts[1:], strict=True)
@@ -325,13 +328,17 @@ class FastTick:
             self.handed_over += 1  # the kernel checked z (so u), not the torques
             return Evaluated(wrenches, values, bounds)
         self.solved[code] += 1
+        nb = self.nb
         if code == kernel.HOT:
             backend.calls += 1
             backend.hot_starts += 1
             backend._warm[KEY] = z
+        elif code == kernel.SEARCHED:  # a QP solved here: keep its active set
+            backend.calls += 1
+            backend._warm[KEY] = z
+            self._keep_active_set(backend, out[self.norms_end :])
         else:
             backend.forget_active_set(KEY, self.nu, self.m)
-        nb = self.nb
         active: tuple[str, ...] = ()
         if n_active:
             active = self._active(out[:nb])
@@ -352,9 +359,23 @@ class FastTick:
             "; ".join(messages) if messages else "",
             alpha if active else 1.0,
             active,
-            _residuals(self.tasks, out[2 * nb :].tolist()),
+            _residuals(self.tasks, out[2 * nb : self.norms_end].tolist()),
         )
         return command, status
+
+    def _keep_active_set(self, backend: Any, found: np.ndarray) -> None:
+        """Store the active set the kernel found (``[a, rows (m), sides (m)]``).
+
+        In the backend's form (row indices, True at the upper bound), as the
+        reference path would after its QP; none active: forgotten.
+        """
+        a, m = int(found[0]), self.m
+        if a == 0:
+            backend.forget_active_set(KEY, self.nu, m)
+            return
+        rows = found[1 : 1 + a].astype(np.int64)
+        at_upper = found[1 + m : 1 + m + a] != 0.0
+        backend._active_sets[self.key] = (rows, at_upper)
 
     def _active(self, excess: np.ndarray) -> tuple[str, ...]:
         """Names of the constraints with an active row, in the reference's order."""
