@@ -97,6 +97,14 @@ class FastTick:
         self.solved = [0, 0, 0, 0]  # ticks solved here, by code (HOT ... SEARCHED)
         self.handed_over = 0  # ticks the kernel handed to the reference path
         self.weights = tuple(rows.weight for rows in f.tasks)
+        self.terms = _robot_terms(robot)
+        # the tasks that may model contact wrenches (Task's own method gives none)
+        self.wrench_tasks = tuple(
+            task
+            for task in self.tasks
+            if type(task).external_wrenches is not Task.external_wrenches
+            or "external_wrenches" in getattr(task, "__dict__", {})
+        )
         self.supported = not f.n_null and not any(
             w.flags.writeable for w in self.weights
         )
@@ -242,14 +250,14 @@ class FastTick:
         torque = self.torque
         wrenches: tuple[ExternalWrench, ...] | None = None
         if torque:
-            terms = _robot_terms(self.robot)
+            terms = self.terms
             given = controller.torque_weight
             weight = terms.default_weight if given is None else given
             if weight.ndim != 1 or not weight.flags.c_contiguous:
                 return None
             dyn = fast_reduced_dynamics(state)
             found: list[ExternalWrench] = []
-            for task in tasks:
+            for task in self.wrench_tasks:  # the others have none
                 more = task.external_wrenches(state)
                 if more:
                     found.extend(more)
