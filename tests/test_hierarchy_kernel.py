@@ -143,3 +143,31 @@ def test_rows_in_fortran_order_give_the_same_solution(rng):
         z, _ = in_fortran._solve_z(f, problem, np.asfortranarray(C), lower, upper)
         np.testing.assert_array_equal(z, expected)
     assert binding > 10  # the rows bind: the level steps run
+
+
+def test_a_level_without_rows_matches_the_numpy_code(rng, monkeypatch):
+    """A task with no rows (the compiled path runs that level in numpy)."""
+    for _ in range(20):
+        n = int(rng.integers(4, 11))
+        f = fake_formulation(rng, n, [2, 1, 3])
+        empty = f.tasks[1]
+        empty.jacobian, empty.b, empty.weight = (
+            np.zeros((0, n)),
+            np.zeros(0),
+            np.zeros(0),
+        )
+        C = rng.normal(size=(2 * n, n))
+        x_in = 0.1 * rng.normal(size=n)
+        lower, upper = C @ x_in - 0.05, C @ x_in + 0.05
+        results = []
+        for enabled in (True, False):
+            monkeypatch.setattr(_hierarchy_kernel, "ENABLED", enabled)
+            controller = HierarchicalQPController()
+            problem = controller._prepare(f)
+            z, failures = controller._solve_z(f, problem, C, lower, upper)
+            assert not failures
+            alpha = controller._alpha(f, problem, C, lower, upper)()
+            results.append((z, alpha))
+        (z, alpha), (z_numpy, alpha_numpy) = results
+        np.testing.assert_allclose(z, z_numpy, rtol=0.0, atol=1e-10)
+        assert abs(alpha - alpha_numpy) <= 1e-9
