@@ -147,3 +147,47 @@ def test_the_plan_follows_weights_rows_parameters_and_limits(
             u = u + DT * forward_dynamics(state, torque)
         q = pin.integrate(robot.model, q, state.S @ u * DT)
     assert sum(solved) >= 200, sum(solved)
+
+
+@pytest.mark.parametrize("level", ("velocity", "torque"))
+def test_a_copied_or_pickled_controller_gives_the_same_commands(level: str) -> None:
+    """deepcopy and pickle after 20 ticks (plans made): the same commands after.
+
+    The plans hold views of one workspace, which a copy would split; the
+    copies make their own plan on their next tick.
+    """
+    import copy
+    import pickle
+
+    robot = wbc.robots.load("tiago")
+    frame = PRESETS["tiago"].end_effector
+    q = home_configuration(robot, "tiago")
+    u = np.zeros(robot.nu)
+    goal = RobotState(robot, q).frame_placement(frame).translation + [0.2, 0.1, 0.0]
+    tasks = [
+        FrameTask(robot, frame, goal, axes="position", gain=3.0),
+        PostureTask(robot, robot.arm_positions(q), weight=0.1),
+    ]
+    constraints: list = [MotorVelocityLimit(robot, scale=0.3)]
+    constraints.append(
+        JointPositionLimit(robot) if level == "velocity" else MotorTorqueLimit(robot)
+    )
+    controller = ClosedFormController(level=level)  # type: ignore[arg-type]
+    twins: list[ClosedFormController] = []
+    for tick in range(40):
+        state = RobotState(robot, q, u)
+        if tick == 20:
+            twins = [
+                copy.deepcopy(controller),
+                pickle.loads(pickle.dumps(controller)),
+            ]
+        command, _ = controller.compute_command(state, tasks, constraints, DT)
+        for twin in twins:
+            other, _ = twin.compute_command(state, tasks, constraints, DT)
+            np.testing.assert_array_equal(other.u, command.u)
+        if level == "velocity":
+            u = command.u
+        else:
+            assert command.torque is not None
+            u = u + DT * forward_dynamics(state, command.torque)
+        q = pin.integrate(robot.model, q, state.S @ u * DT)

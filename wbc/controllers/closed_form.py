@@ -120,6 +120,7 @@ import math
 import operator
 import weakref
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -2045,6 +2046,16 @@ class ClosedFormController(Controller):
             f"closed form saturates {listed} (eq. 26 violates it by {excess:.3g}; "
             "torques clipped)",
         )
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Without the compiled ticks' plans, made again on the next tick.
+
+        (Their arrays are views of one workspace: a copy would split them.)
+        """
+        state = self.__dict__.copy()
+        state["_plan"] = None
+        state["_torque_plan"] = None
+        return state
 
     def __repr__(self) -> str:
         return (
