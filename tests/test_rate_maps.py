@@ -98,3 +98,26 @@ def test_S_dot_is_linear_in_u(any_robot, rng):
     np.testing.assert_allclose(
         total, parts, rtol=0, atol=1e-12 * (1 + np.abs(total).max())
     )
+
+
+def test_the_compiled_maps_are_the_scalar_ones_bit_for_bit(any_robot, rng):
+    """S and Ṡ (compiled when steered) = Platform.flat_rate_maps's floats.
+
+    Without steered wheels S is made once by flat_rate_maps itself and Ṡ = 0.
+    """
+    robot = any_robot
+    for _ in range(100):
+        q = robot.random_configuration(rng)
+        u = rng.normal(size=robot.nu) * rng.choice([1e-3, 1.0, 30.0])
+        steering = robot.steering_angles(q)
+        S = robot.S(q)
+        rates = S[robot.idx_v_steer] @ u
+        values, derivatives = robot.platform.flat_rate_maps(
+            steering.tolist(), rates.tolist()
+        )
+        expected_S = robot._S_template.copy()
+        expected_S.reshape(-1)[robot._flat_maps] = values
+        expected_S_dot = np.zeros_like(expected_S)
+        expected_S_dot.reshape(-1)[robot._flat_maps] = derivatives
+        np.testing.assert_array_equal(S, expected_S)
+        np.testing.assert_array_equal(robot.S_dot(q, u), expected_S_dot)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -28,6 +29,27 @@ from wbc._validation import as_finite_array
 from wbc.exceptions import FrameNotFound, JointNotFound, ModelDefinitionError
 from wbc.model.builder import ROOT_JOINT
 from wbc.model.platform import Platform
+
+_NO_RATES = np.zeros(0)  # rate_maps.fill: S alone
+_NO_RATES.setflags(write=False)
+_NO_OUTPUT = np.zeros(0)  # rate_maps.fill: Ṡ alone (never written: no entries)
+
+
+def _rate_maps() -> Any:
+    """:mod:`wbc.model._rate_maps_kernel`, imported by the first steered robot.
+
+    numba and the compiled kernel (from its on-disk cache) take ~0.3 s to
+    load; a robot without steered wheels (S constant) never needs them.
+    """
+    global _KERNEL
+    if _KERNEL is None:
+        from wbc.model import _rate_maps_kernel
+
+        _KERNEL = _rate_maps_kernel
+    return _KERNEL
+
+
+_KERNEL: Any = None
 
 
 class _AngleReader:
@@ -180,6 +202,11 @@ class MobileManipulator:
         self._flat_maps = np.concatenate(
             [self._flat_platform, self._flat_spin, self._flat_castor]
         ).astype(np.intp)
+        self._flat_maps.setflags(write=False)
+        # the constants of the compiled S and Ṡ (steered wheels only)
+        self._kernel_constants: tuple[np.ndarray, np.ndarray] | None = (
+            _rate_maps().pack(platform) if platform.n_steered > 0 else None
+        )
         self._S_constant: np.ndarray | None = None
         self._motor_rate_map_constant: np.ndarray | None = None
         self._zero_velocity = np.zeros(self.nv)  # S_dot u when S is constant
@@ -364,9 +391,22 @@ class MobileManipulator:
 
     # ------------------------------------------------------------ S, D
     def _fill_S(self, steering: np.ndarray) -> np.ndarray:
+        """S at these steering angles (Platform.flat_rate_maps; compiled if steered)."""
         S = self._S_template.copy()
-        values, _ = self.platform.flat_rate_maps(steering.tolist())
-        S.reshape(-1)[self._flat_maps] = values
+        if self._kernel_constants is None:  # S constant: made once
+            values, _ = self.platform.flat_rate_maps(steering.tolist())
+            S.reshape(-1)[self._flat_maps] = values
+            return S
+        floats, header = self._kernel_constants
+        _rate_maps().fill(
+            np.asarray(steering, dtype=float),
+            _NO_RATES,
+            floats,
+            header,
+            self._flat_maps,
+            S.reshape(-1),
+            _NO_OUTPUT,
+        )
         return S
 
     def S(self, q: np.ndarray) -> np.ndarray:
@@ -418,10 +458,17 @@ class MobileManipulator:
         steering = self.steering_angles(q)
         S = self._fill_S(steering) if S is None else S
         steering_rate = S[self.idx_v_steer].dot(u)  # (N_st,) [rad/s]
-        _, derivatives = self.platform.flat_rate_maps(
-            steering.tolist(), steering_rate.tolist()
+        assert self._kernel_constants is not None
+        floats, header = self._kernel_constants
+        _rate_maps().fill(
+            steering,
+            steering_rate,
+            floats,
+            header,
+            self._flat_maps,
+            _NO_OUTPUT,
+            S_dot.reshape(-1),
         )
-        S_dot.reshape(-1)[self._flat_maps] = derivatives
         return S_dot
 
     def drift_jacobian(
@@ -447,17 +494,20 @@ class MobileManipulator:
         n_steered = self.platform.n_steered
         if n_steered == 0:
             return J
-        steering = self.steering_angles(q).tolist()
-        S = self._fill_S(np.asarray(steering)) if S is None else S
+        steering = self.steering_angles(q)
+        S = self._fill_S(steering) if S is None else S
         partial = np.zeros((self.nv, self.nu))  # dS/d(beta_k), one k at a time
         flat = partial.reshape(-1)
         columns = np.empty((self.nv, n_steered))  # dS/d(beta_k) u
-        unit = [0.0] * n_steered
+        assert self._kernel_constants is not None
+        floats, header = self._kernel_constants
+        unit = np.zeros(n_steered)
         for k in range(n_steered):
             unit[k] = 1.0
-            _, derivatives = self.platform.flat_rate_maps(steering, unit)
+            _rate_maps().fill(
+                steering, unit, floats, header, self._flat_maps, _NO_OUTPUT, flat
+            )
             unit[k] = 0.0
-            flat[self._flat_maps] = derivatives
             columns[:, k] = partial.dot(u)
         return J + columns.dot(S[self.idx_v_steer])
 
