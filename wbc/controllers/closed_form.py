@@ -652,8 +652,9 @@ def _status(
     """
     broken: list[str] = [saturated] if saturated else []
     worst: dict[str, float] = {}
-    for i, (constraint, bounds) in enumerate(blocks):
-        slot = -1 if slots is None else slots[i]
+    if slots is None:
+        slots = [-1] * len(blocks)
+    for (constraint, bounds), slot in zip(blocks, slots, strict=True):
         if slot >= 0:
             excess = values[slot]
         else:
@@ -671,17 +672,19 @@ def _status(
         name = constraint.name
         if name not in worst or excess > worst[name]:
             worst[name] = excess
-    active = tuple(name for name, e in worst.items() if e > -VIOLATION_TOLERANCE)
+    active: list[str] = []
     for name, excess in worst.items():
-        if excess > VIOLATION_TOLERANCE:
-            broken.append(f"closed form violates {name!r} by {excess:.3g}")
+        if excess > -VIOLATION_TOLERANCE:
+            active.append(name)
+            if excess > VIOLATION_TOLERANCE:
+                broken.append(f"closed form violates {name!r} by {excess:.3g}")
     if past:
         broken += _joints_past_their_limits(blocks, dt, worst)
     return Status(
         ok=not broken,
         message="; ".join(broken),
         alpha_s=alpha,
-        active_constraints=active,
+        active_constraints=tuple(active),
         task_residuals=lambda: _residuals(rows, x),  # computed when read
     )
 
