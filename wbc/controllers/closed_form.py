@@ -719,6 +719,9 @@ class _VelocityPlan:
         "motor",
         "n_motors",
         "boxes",
+        "box_of",
+        "last_box",
+        "counts",
     )
 
     def __init__(
@@ -742,6 +745,7 @@ class _VelocityPlan:
         layout = kernel.velocity_layout(k, nu, n_motors)
         self.ws = ws = np.zeros(layout["all"].stop)
         self.ints = np.array([k, nu, 0, 0, n_motors], dtype=np.int64)
+        self.counts = (0, 0)  # n_m, n_project as in ints[2:4]
         self.params: tuple[float, float, float] | None = None  # as in ws[0:3]
         self.out = ws[layout["out"]]
         self.u = ws[layout["u"]]
@@ -757,6 +761,9 @@ class _VelocityPlan:
         self.n_motors = n_motors
         # id of a bounds matrix -> (it, box (3, n) for the kernel, all rows one)
         self.boxes: dict[int, tuple[np.ndarray, np.ndarray, bool]] = {}
+        # the last read-only joint rows and their box (all rows one-joint)
+        self.box_of: np.ndarray | None = None
+        self.last_box = _NO_BOX
 
     def matches(self, tasks: list[Task], constraints: list[Constraint]) -> bool:
         """The same tasks and constraints (the same objects, in order)?"""
@@ -1326,7 +1333,6 @@ class ClosedFormController(Controller):
             if w is not weights[index]:
                 plan.set_weight(index, first, end, w)
             rows.append((task.name, J, b))
-        ints = plan.ints
         n_project = 0
         if plan.potentials:
             gradient = plan.gradient
@@ -1334,8 +1340,6 @@ class ClosedFormController(Controller):
             for p in plan.potentials:
                 gradient += p.gain * p.compute_reduced_gradient(state)
             n_project = 2 if self.project_gradient else 1
-        if ints[3] != n_project:
-            ints[3] = n_project
         params = (self.damping, self.singular_threshold, self.alpha_s_max)
         if params != plan.params:
             plan.ws[0:3] = params
@@ -1346,9 +1350,7 @@ class ClosedFormController(Controller):
         joint, motor = plan.joint, plan.motor
         for index, constraint in enumerate(constraints):
             bounds = constraint.compute_bounds(state, dt)
-            if bounds is None or bounds.C.shape[0] == 0:
-                continue
-            if bounds.variable == "torque":
+            if bounds is None or bounds[3] == "torque" or bounds[0].shape[0] == 0:
                 continue
             if index == joint:
                 joint_bounds = bounds
@@ -1363,9 +1365,15 @@ class ClosedFormController(Controller):
         if joint_bounds is not None:
             if joint_bounds.variable != "u":
                 return None
-            box, every = plan.box(joint_bounds.C, self._structure)
-            if not every:
-                return None
+            C = joint_bounds.C
+            if C is plan.box_of:  # the same read-only rows as last tick
+                box = plan.last_box
+            else:
+                box, every = plan.box(C, self._structure)
+                if not every:
+                    return None
+                if not C.flags.writeable:
+                    plan.box_of, plan.last_box = C, box
             j_lower, j_upper = joint_bounds.lower, joint_bounds.upper
         C_motor, m_lower, m_upper, n_m = _NO_MATRIX, _NO_VALUES, _NO_VALUES, 0
         if motor_bounds is not None:
@@ -1380,12 +1388,13 @@ class ClosedFormController(Controller):
                 plan.rating_of = None if rating.flags.writeable else rating
             n_m = plan.n_motors
             m_lower, m_upper = motor_bounds.lower, motor_bounds.upper
-        if ints[2] != n_m:
-            ints[2] = n_m
+        if (n_m, n_project) != plan.counts:  # as in ints[2:4]
+            plan.ints[2], plan.ints[3] = n_m, n_project
+            plan.counts = (n_m, n_project)
         code = kernel.NOT_FINITE
         try:
             code = kernel.velocity_tick(
-                plan.ws, ints, box, C_motor, m_lower, m_upper, j_lower, j_upper
+                plan.ws, plan.ints, box, C_motor, m_lower, m_upper, j_lower, j_upper
             )
         except (TypeError, ValueError):  # arrays numba does not take: reference
             pass
