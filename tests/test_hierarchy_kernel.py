@@ -171,3 +171,21 @@ def test_a_level_without_rows_matches_the_numpy_code(rng, monkeypatch):
         (z, alpha), (z_numpy, alpha_numpy) = results
         np.testing.assert_allclose(z, z_numpy, rtol=0.0, atol=1e-10)
         assert abs(alpha - alpha_numpy) <= 1e-9
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_rows_of_the_wrong_size_raise(rng, monkeypatch, enabled):
+    """A Jacobian wider than z, or (compiled) a weight per row missing: an
+    error (the controller brakes on it), never a write past the level's
+    arrays. (The numpy code broadcasts a single weight.)"""
+    monkeypatch.setattr(_hierarchy_kernel, "ENABLED", enabled)
+    n = 6
+    for change in ("wide", "weight") if enabled else ("wide",):
+        f = fake_formulation(rng, n, [2, 3])
+        task = f.tasks[0]
+        if change == "wide":
+            task.jacobian = rng.normal(size=(2, n + 2))
+        else:
+            task.weight = task.weight[:1].copy()
+        with pytest.raises(ValueError):
+            HierarchicalQPController()._prepare(f)

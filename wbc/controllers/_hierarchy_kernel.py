@@ -735,10 +735,16 @@ def level_factors(
     :math:`Z_k = Z_{k-1}\,\mathrm{null}` (``next_basis``, flat likewise:
     (nz, n_k - rank)). ``z_free`` (nz,), the unconstrained hierarchy's z of
     the levels above, gets this level's damped free step (as ``_free_z``,
-    summed in another order: for :math:`\alpha_s`). Needs m, n_k > 0.
+    summed in another order: for :math:`\alpha_s`). Needs m, n_k > 0;
+    raises ValueError if J is wider than nz or b and the weights have
+    another row count (rather than write past the arrays).
     """
     rows, width = J.shape
     nz = A_z.shape[1]
+    if width > nz or b_raw.shape[0] != rows or weight.shape[0] != rows:
+        raise ValueError("a level's rows: J, b and weight do not match")
+    if A_z.shape[0] != rows or b.shape[0] != rows or z_free.shape[0] != nz:
+        raise ValueError("level_factors: output arrays of the wrong size")
     for i in range(rows):
         scale = np.sqrt(weight[i])
         b[i] = b_raw[i] * scale
