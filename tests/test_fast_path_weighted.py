@@ -146,7 +146,7 @@ def run_pair(
         out, ref = step(fast, reference, state, tasks, constraints)
         assert_same(out, ref, f"tick {k}")
         if k > 10 and not fast._fast.supported:
-            break  # both take the reference path (over-actuated, torque level)
+            break  # both take the reference path
     return fast._fast
 
 
@@ -162,8 +162,9 @@ def test_fast_tick_equals_the_reference(robot, rng, level, posture_weight, axes)
     workspace = run_pair(
         robot, level, rng, 100, fast, reference, frame, tasks, constraints
     )
-    if workspace.supported:  # (over-actuated bases at torque level: not covered)
-        assert sum(workspace.solved) > 25
+    if workspace.supported:  # (writeable weights: not covered)
+        # a share of these 100 ticks (far targets: many need relaxed rows)
+        assert sum(workspace.solved) > 20
         assert workspace.solved[kernel.HOT] > 0 or workspace.solved[kernel.FREE] > 0
 
 

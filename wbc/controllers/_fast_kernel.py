@@ -363,6 +363,7 @@ def _weighted_tick(
     A_bar: np.ndarray,
     n_bar: np.ndarray,
     torque_weight: np.ndarray,
+    N: np.ndarray,
     params: np.ndarray,
     active: np.ndarray,
     side: np.ndarray,
@@ -379,7 +380,7 @@ def _weighted_tick(
     np.ndarray,
     int,
 ]:
-    r"""One steady tick (see the module docstring); z is u or u_dot (nz = nu).
+    r"""One steady tick (see the module docstring); z is u, u_dot or (u_dot, gamma).
 
     Called through :func:`weighted_tick` (packed arguments).
 
@@ -401,6 +402,9 @@ def _weighted_tick(
         A_bar: Torque level: :math:`\bar A`, shape (nu, nu).
         n_bar: Torque level: :math:`\bar n (+\bar B^Tf_c)`, shape (nu,).
         torque_weight: Torque level: W, shape (n_m,).
+        N: Torque level, over-actuated base: a basis of ker M_bar, shape
+            (n_m, n_null), else (0, 0); z then is (u_dot, gamma),
+            :math:`\Gamma = \Gamma_0 + T\dot u + N\gamma`.
         params: See ``P_*``.
         active: The rows of the last active set, or ``[-1]`` for none.
         side: 1 where such a row is at its upper bound, else 0.
@@ -412,7 +416,7 @@ def _weighted_tick(
         sides (1: upper) and their number).
     """
     k, nu = J.shape
-    nz = nu
+    nz = nu + N.shape[1]  # z = (u or u_dot, gamma): gamma on ker M_bar
     m = lower_raw.shape[0]
     nb = kinds.shape[0]
     n_m = M_star.shape[0]
@@ -420,8 +424,8 @@ def _weighted_tick(
     dt = params[P_DT]
     empty = np.empty(0)
     no_rows = np.empty(0, dtype=np.int64)
-    # ---- torque level: T = M* A_bar, Gamma_0 = M* n_bar
-    T = np.empty((n_m, nu))
+    # ---- torque level: T = [M* A_bar, N], Gamma_0 = M* n_bar
+    T = np.empty((n_m, nz))
     offset = np.empty(n_m)
     if torque_level:
         for i in range(n_m):
@@ -434,6 +438,8 @@ def _weighted_tick(
                 for j in range(nu):
                     s += M_star[i, j] * A_bar[j, c]
                 T[i, c] = s
+            for c in range(nu, nz):
+                T[i, c] = N[i, c - nu]
     # ---- rows on z
     C = np.empty((m, nz))
     lower = np.empty(m)
@@ -459,6 +465,8 @@ def _weighted_tick(
                 for c in range(nu):
                     s += C_raw[r, c] * u[c]
                     C[r, c] = dt * C_raw[r, c]
+                for c in range(nu, nz):
+                    C[r, c] = 0.0
                 lower[r] = lower_raw[r] - s
                 upper[r] = upper_raw[r] - s
             elif kind == TORQUE_ALL:
@@ -531,9 +539,11 @@ def _weighted_tick(
     lam2, lowest = 0.0, 0.0
     if mm == 0:
         lam2 = _adaptive_damping(1.0, damping, threshold)
+    elif mm > nu:  # structurally rank deficient on z (gamma carries no task row)
+        lam2 = _adaptive_damping(0.0, damping, threshold)
     else:
         if mm == nu:
-            gram = P.copy()
+            gram = P[:nu, :nu].copy()
         else:  # k < nu: A A^T (k, k), the same nonzero eigenvalues
             gram = np.empty((mm, mm))
             for i in range(mm):
@@ -549,15 +559,15 @@ def _weighted_tick(
             shifted[i, i] -= probe * probe
         if _cholesky(shifted):
             lam2 = 0.0
-            lowest = probe * probe if mm == nu else 0.0
+            lowest = probe * probe if mm == nu == nz else 0.0
         elif damped:
             eigenvalues = np.linalg.eigvalsh(gram)
             low = max(eigenvalues[0], 0.0)
             lam2 = _adaptive_damping(math.sqrt(low), damping, threshold)
-            lowest = low if mm == nu else 0.0
+            lowest = low if mm == nu == nz else 0.0
     weight = lam2 + params[P_REGULARIZATION] + QP_REGULARIZATION
     # ---- q = -A^T r (+ torque rows)
-    q = np.empty(nz)
+    q = np.zeros(nz)
     for c in range(nu):
         s = 0.0
         for r in range(k):
@@ -741,7 +751,7 @@ _F2 = types.Array(types.float64, 2, "C", readonly=True)  # writeable ones conver
 _F1 = types.Array(types.float64, 1, "C", readonly=True)
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
 _W1 = types.Array(types.float64, 1, "C")
-SIGNATURE = (_F2, _F2, _F1, _I1, _F1, _F2, _F2, _F1, _F1, _W1, _W1, _W1)
+SIGNATURE = (_F2, _F2, _F1, _I1, _F1, _F2, _F2, _F1, _F1, _F2, _W1, _W1, _W1)
 
 
 @njit(SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
@@ -755,6 +765,7 @@ def weighted_tick(
     A_bar: np.ndarray,
     n_bar: np.ndarray,
     torque_weight: np.ndarray,
+    N: np.ndarray,
     z_out: np.ndarray,
     torque_out: np.ndarray,
     out: np.ndarray,
@@ -772,7 +783,8 @@ def weighted_tick(
         A_bar: Torque level, else (0, 0).
         n_bar: Torque level, else (0,).
         torque_weight: Torque level, else (0,).
-        z_out: Receives z, shape (nu,).
+        N: Torque level, over-actuated base: a basis of ker M_bar, else (0, 0).
+        z_out: Receives z, shape (nz,) (nu + the columns of N).
         torque_out: Receives the torques, shape (n_m,) ((0,) at velocity level).
         out: Receives ``[excess (n_blocks), flags (n_blocks), norms (n_tasks),
             a, rows found active (m slots), their sides (m slots)]`` (a and
@@ -816,6 +828,7 @@ def weighted_tick(
         A_bar,
         n_bar,
         torque_weight,
+        N,
         params,
         active,
         side,

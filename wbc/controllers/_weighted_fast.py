@@ -26,8 +26,10 @@ with the values already computed (:class:`~wbc.controllers.formulation.Evaluated
 so no task is called twice. The reference path also keeps the backend's
 active set up to date, which the next fast tick reads.
 
-Not covered (always the reference path): over-actuated bases at torque
-level (z holds the torque distribution), writeable task weights.
+Over-actuated bases at torque level: z = (u_dot, gamma), the torques
+:math:`\Gamma = \Gamma_0 + T\dot u + N\gamma` with N a basis of
+:math:`\ker\bar M` (the torque distribution). Not covered (always the
+reference path): writeable task weights.
 """
 
 from __future__ import annotations
@@ -105,9 +107,7 @@ class FastTick:
             if type(task).external_wrenches is not Task.external_wrenches
             or "external_wrenches" in getattr(task, "__dict__", {})
         )
-        self.supported = not f.n_null and not any(
-            w.flags.writeable for w in self.weights
-        )
+        self.supported = not any(w.flags.writeable for w in self.weights)
         if self.supported:
             self._make(f)
 
@@ -116,6 +116,7 @@ class FastTick:
         self.torque = f.level == "torque"
         self.task_rows = tuple(rows.b.shape[0] for rows in f.tasks)
         nu = self.nu = f.nu
+        self.nz = f.nz  # nu + the torque distribution (over-actuated, torque level)
         self.n_motors = f.n_motors
         k = sum(self.task_rows)
         self.J = np.zeros((k, nu))
@@ -153,7 +154,7 @@ class FastTick:
         self.expected = tuple(expected)
         m = starts[-1]
         self.m = m
-        self.key = (KEY, nu, m)  # of the backend's active set
+        self.key = (KEY, self.nz, m)  # of the backend's active set
         nb = len(kinds)
         self.C_raw = np.zeros((m, width))
         # the kernel's packed arguments (see _fast_kernel.weighted_tick)
@@ -295,17 +296,18 @@ class FastTick:
             params[kernel.P_SOLUTION_TOL] = _SOLUTION_TOLERANCE
             params[kernel.P_ACTIVE_TOL] = _ACTIVE_TOLERANCE
         if torque:
-            M_bar = dyn.M_bar
-            if M_bar.shape[0] != M_bar.shape[1]:
+            M_star, N = actuation(terms, self.robot, dyn.M_bar, weight)
+            if N.shape[1] != self.nz - self.nu:  # M_bar's rank changed
+                self.stale = True
                 return Evaluated(wrenches, values, bounds)
-            M_star = actuation(terms, self.robot, M_bar, weight)[0]
+            M_star, N = np.ascontiguousarray(M_star), np.ascontiguousarray(N)
             n_bar = dyn.n_bar
             if wrenches:
                 n_bar = n_bar + state.S.T @ generalized_wrench_force(state, wrenches)
-            torque_args = (M_star, dyn.A_bar, n_bar, weight)
+            torque_args = (M_star, dyn.A_bar, n_bar, weight, N if N.size else _EMPTY_2)
             torques = np.empty(M_star.shape[0])
         else:
-            torque_args = (_EMPTY_2, _EMPTY_2, _EMPTY_1, _EMPTY_1)
+            torque_args = (_EMPTY_2, _EMPTY_2, _EMPTY_1, _EMPTY_1, _EMPTY_2)
             torques = _EMPTY_1
         backend = controller.backend
         guess = backend._active_sets.get(self.key)
@@ -316,7 +318,7 @@ class FastTick:
                 if guess is None
                 else [self.ints_static, [len(guess[0])], guess[0], guess[1]]
             ).astype(np.int64)
-        z = np.empty(self.nu)
+        z = np.empty(self.nz)
         out = self.out
         try:
             code, alpha, n_active = kernel.weighted_tick(
@@ -346,7 +348,7 @@ class FastTick:
             backend._warm[KEY] = z
             self._keep_active_set(backend, out[self.norms_end :])
         else:
-            backend.forget_active_set(KEY, self.nu, self.m)
+            backend.forget_active_set(KEY, self.nz, self.m)
         active: tuple[str, ...] = ()
         if n_active:
             active = self._active(out[:nb])
@@ -359,7 +361,8 @@ class FastTick:
                 if past:
                     messages.append(past)
         if torque:
-            command = Command(u + dt * z, "torque", z, torques)
+            u_dot = z if self.nz == self.nu else z[: self.nu].copy()
+            command = Command(u + dt * u_dot, "torque", u_dot, torques)
         else:
             command = Command(z, "velocity")
         status = Status(  # positional: ok, message, alpha_s, active, residuals
@@ -379,7 +382,7 @@ class FastTick:
         """
         a, m = int(found[0]), self.m
         if a == 0:
-            backend.forget_active_set(KEY, self.nu, m)
+            backend.forget_active_set(KEY, self.nz, m)
             return
         rows = found[1 : 1 + a].astype(np.int64)
         at_upper = found[1 + m : 1 + m + a] != 0.0
