@@ -142,7 +142,12 @@ def breakdown(level: str) -> list[tuple[str, float]]:
 
 
 def main() -> None:
-    print(f"TIAGo weighted QP, {time.strftime('%Y-%m-%d %H:%M')}, thread CPU time")
+    bench = _problem()
+    cpu = bench.pin_to_cpu(None)  # as make bench's rows
+    print(
+        f"TIAGo weighted QP, {time.strftime('%Y-%m-%d %H:%M')}, thread CPU time, "
+        f"pinned to CPU {cpu}"
+    )
     print("\n| level | step | µs (cumulated) | + µs |\n|---|---|---|---|")
     for level in ("velocity", "torque"):
         previous = 0.0

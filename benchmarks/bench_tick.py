@@ -62,6 +62,15 @@ def measure(fn: Callable[[int], object], ticks: int, warmup: int = 200) -> dict:
     }
 
 
+def pin_to_cpu(cpu: int | None) -> int | None:
+    """Pin this process to ``cpu`` (None: the last allowed one; -1: no pinning)."""
+    if cpu == -1 or not hasattr(os, "sched_setaffinity"):
+        return None
+    chosen = max(os.sched_getaffinity(0)) if cpu is None else cpu
+    os.sched_setaffinity(0, {chosen})
+    return chosen
+
+
 def machine() -> dict:
     versions = {}
     for package in (
@@ -427,11 +436,22 @@ def main() -> None:
         "label matches one, e.g. 'tiago weighted_qp velocity', 'tiago weighted_qp "
         "*', '*floor*', '*pink*'; the model rows (kinematics floor) always run",
     )
+    parser.add_argument(
+        "--cpu",
+        type=int,
+        default=None,
+        help="pin the process to this CPU, as a control loop would be (default: "
+        "the last one it may run on; -1: not pinned). Unpinned, the scheduler "
+        "moves it between cores now and then, and a run's medians can be "
+        "40%% higher with cold caches",
+    )
     args = parser.parse_args()
     global CLOCK
     CLOCK = args.clock
+    pinned = pin_to_cpu(args.cpu)
     info = machine()
     info["clock"] = args.clock
+    info["cpu_pinned"] = pinned
     names = args.robots.split(",")
     only = [part for part in args.only.split(",") if part]
 
@@ -470,7 +490,8 @@ def main() -> None:
         rows.extend(pink_rows(args.ticks))
     print(
         f"machine: {info['cpu']}, {info['cores']} cores, python {info['python']}, "
-        f"{info['versions']}, {info['date']}, clock {info['clock']}\n"
+        f"{info['versions']}, {info['date']}, clock {info['clock']}, "
+        f"pinned to CPU {info['cpu_pinned']}\n"
     )
     print("| robot | what | median [µs] | p95 [µs] | ticks ok |\n|---|---|---|---|---|")
     for row in rows:
