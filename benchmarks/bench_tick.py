@@ -161,14 +161,21 @@ def make_controller(kind: str, level: str, solver: str = "proxqp"):  # type: ign
     return HierarchicalQPController(level=level)
 
 
-def controller_problem(robot, kind: str, level: str, n_tasks: int = 2):  # type: ignore[no-untyped-def]
-    """Tool frame on a circle + posture (+ more frame tasks), with limits."""
+def controller_problem(  # type: ignore[no-untyped-def]
+    robot, kind: str, level: str, n_tasks: int = 2, task_set: str | None = None
+):
+    """Tool frame on a circle + posture (+ more frame tasks), with limits.
+
+    ``task_set``: build the tasks of that kind instead (``"hqp3"``: + the base
+    yaw; a weighted QP ignores their priorities).
+    """
     from wbc.constraints import JointPositionLimit, MotorTorqueLimit, MotorVelocityLimit
     from wbc.tasks import FrameTask, PostureTask
 
     ee = wbc.robots.PRESETS[robot.name].end_effector
     q0 = home_configuration(robot)
     center = RobotState(robot, q0).frame_placement(ee).translation.copy()
+    kind = task_set or kind
     levels = {"hqp3": (0, 1, 2)}.get(kind, (0, 1, 1))
     frame = FrameTask(robot, ee, center, axes="position", gain=10.0, priority=levels[0])
     tasks = [frame]
@@ -224,18 +231,20 @@ def controller_row(
     dt: float = 1e-3,
     solver: str = "proxqp",
     read_status: bool = False,
+    task_set: str | None = None,
 ) -> dict:
     """Median/p95 of compute_command (RobotState included) in closed loop.
 
     ``read_status``: also read ``status.alpha_s`` and ``status.task_residuals``
     within the timed region (they are computed when first read).
+    ``task_set``: the tasks of another kind (see :func:`controller_problem`).
     """
     from wbc.model.dynamics import forward_dynamics
 
     robot = wbc.robots.load(name)
     controller = make_controller(kind, level, solver)
     q0, center, frame, tasks, constraints = controller_problem(
-        robot, kind, level, n_tasks
+        robot, kind, level, n_tasks, task_set
     )
     q, u = q0.copy(), np.zeros(robot.nu)
     samples, oks = [], 0
@@ -263,7 +272,8 @@ def controller_row(
         "what": f"{kind} {level}"
         + (f" ({n_tasks} tasks)" if n_tasks != 2 else "")
         + (f" ({solver})" if solver != "proxqp" else "")
-        + (" + status read" if read_status else ""),
+        + (" + status read" if read_status else "")
+        + (f" ({task_set} tasks)" if task_set else ""),
         "median_us": float(np.median(arr)),
         "p95_us": float(np.percentile(arr, 95)),
         "ticks": ticks,
@@ -476,6 +486,12 @@ def main() -> None:
             )
         )
     for level in ("velocity", "torque"):
+        if wanted(f"tiago weighted_qp {level} (hqp3 tasks)"):
+            rows.append(
+                controller_row(
+                    "tiago", "weighted_qp", level, args.ticks, task_set="hqp3"
+                )
+            )
         if wanted(f"tiago weighted_qp {level} + status read"):
             rows.append(
                 controller_row(
@@ -541,8 +557,15 @@ def summary(rows: list[dict], floor_qp: dict) -> list[str]:
     torque = median("tiago", "weighted_qp torque")
     for level in ("velocity", "torque"):
         weighted = median("tiago", f"weighted_qp {level}")
+        same = median("tiago", f"weighted_qp {level} (hqp3 tasks)")
         hqp3 = median("tiago", f"hqp3 {level}")
-        if weighted and hqp3:
+        if same and hqp3:
+            lines.append(
+                f"TIAGo hqp3 {level} = {hqp3 / same:.2f} x weighted QP on the same "
+                f"3 tasks ({same:.1f} us)"
+                + (f", {hqp3 / weighted:.2f} x its 2-task row" if weighted else "")
+            )
+        elif weighted and hqp3:
             lines.append(f"TIAGo hqp3 {level} = {hqp3 / weighted:.2f} x weighted QP")
     counts, ticks = [], []
     for n_tasks in (1, 2, 5, 10, 20):
