@@ -155,7 +155,7 @@ _IDENTITY3.setflags(write=False)
 class _FrameTerms:
     """Per-state terms of a frame task (see ``FrameTask._terms``)."""
 
-    __slots__ = ("state", "target", "R", "R_d", "e_p", "phi", "J_inv")
+    __slots__ = ("state", "target", "R", "R_d", "e_p", "phi", "J_inv", "jacobian")
 
     def __init__(
         self,
@@ -172,6 +172,7 @@ class _FrameTerms:
         self.e_p = e_p  # (3,) position error, world or local axes [m]
         self.phi: np.ndarray | None = None  # (3,) rotation error [rad]
         self.J_inv: np.ndarray = _IDENTITY3  # J_l^-1 (world) or J_r^-1 (local) of phi
+        self.jacobian: np.ndarray | None = None  # the task's rows (read-only)
 
 
 class FrameTask(Task):
@@ -340,6 +341,8 @@ class FrameTask(Task):
         if self._position_only and not self.local:  # J_e = I on these rows
             return J[:3] if self._all_position else J[self._linear]
         terms = self._terms(state, rotation=not self._position_only)
+        if terms.jacobian is not None:  # once per state and target
+            return terms.jacobian
         rows = []
         if self._linear.size:
             linear = J[:3]
@@ -348,7 +351,10 @@ class FrameTask(Task):
             rows.append(linear[self._linear])
         if self._angular.size:
             rows.append(terms.J_inv.dot(J[3:])[self._angular])
-        return rows[0] if len(rows) == 1 else np.concatenate(rows)
+        out = rows[0] if len(rows) == 1 else np.concatenate(rows)
+        out.setflags(write=False)
+        terms.jacobian = out
+        return out
 
     def compute_reference_velocity(self, state: RobotState) -> np.ndarray:
         """Error rate that follows the target's twist, selected rows, shape (k,)."""
