@@ -395,3 +395,26 @@ def test_working_set_changes_find_the_qp_optimum(rng):
         bound = np.where(found_side[:a] != 0, upper[found[:a]], lower[found[:a]])
         np.testing.assert_allclose(value, bound, rtol=0, atol=1e-9)
     assert found_optimum > 0.6 * trials  # (224 of 300 with the seed of conftest)
+
+
+def test_a_subclass_that_overrides_compute_is_called_every_tick(rng):
+    """The steady path skips _compute: not for a subclass that overrides it."""
+    robot = wbc.robots.load("tiago")
+    calls = []
+
+    class Counting(WeightedQPController):
+        def _compute(self, state, tasks, constraints, dt):
+            calls.append(dt)
+            return super()._compute(state, tasks, constraints, dt)
+
+    controller, plain = Counting(), WeightedQPController()
+    home = robot.arm_positions(home_configuration(robot))
+    frame, tasks, constraints = problem(robot, "velocity", rng, posture=home)
+    state = RobotState(robot, home_configuration(robot))
+    frame.set_target(state.frame_placement(frame.frame_index))
+    for _ in range(5):
+        command, _ = controller.compute_command(state, tasks, constraints, DT)
+        expected, _ = plain.compute_command(state, tasks, constraints, DT)
+        np.testing.assert_allclose(command.u, expected.u, rtol=0, atol=1e-12)
+    assert len(calls) == 5
+    assert plain._fast is not None and sum(plain._fast.solved) >= 3  # steady ticks

@@ -106,10 +106,13 @@ class WeightedQPController(QPController):
     """
 
     fast_path: bool = True
+    _plain: bool = False  # set per instance: _compute not overridden
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._fast: Any = None  # the workspace of the fast tick
+        # compute_command may skip _compute on a steady tick (not if overridden)
+        self._plain = type(self)._compute is WeightedQPController._compute
         _fast_module()  # numba and the kernel loaded here, not on the first tick
 
     def __getstate__(self) -> dict[str, Any]:
@@ -130,10 +133,11 @@ class WeightedQPController(QPController):
         A steady tick (a float dt in (0, inf), finite q and u, the fast
         tick's workspace matching the tasks and constraints) goes straight to
         the fast tick; any other tick, and one the fast tick cannot finish
-        (handed over with what it evaluated), takes the base class's path.
+        (handed over with what it evaluated), takes the base class's path. A
+        subclass that overrides ``_compute`` always takes the base path.
         """
         fast = self.__dict__.get("_fast")
-        if fast is not None and self.fast_path and fast.supported:
+        if fast is not None and self.fast_path and fast.supported and self._plain:
             start = _clock()
             try:
                 result = fast.steady_tick(self, state, tasks, constraints, dt)
