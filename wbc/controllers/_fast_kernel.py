@@ -348,6 +348,28 @@ def _search(
 
 
 @njit(cache=True)
+def _failed(
+    code: int,
+) -> tuple[  # pragma: no cover
+    int,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    float,
+    np.ndarray,
+    int,
+    np.ndarray,
+    np.ndarray,
+    int,
+]:
+    """What :func:`_weighted_tick` returns when the reference path must take it."""
+    empty = np.empty(0)
+    no_rows = np.empty(0, dtype=np.int64)
+    return code, empty, empty, empty, empty, 1.0, empty, 0, no_rows, no_rows, 0
+
+
+@njit(cache=True)
 def _weighted_tick(
     J: np.ndarray,
     b: np.ndarray,
@@ -423,7 +445,6 @@ def _weighted_tick(
     torque_level = n_m > 0
     dt = params[P_DT]
     empty = np.empty(0)
-    no_rows = np.empty(0, dtype=np.int64)
     # ---- torque level: T = [M* A_bar, N], Gamma_0 = M* n_bar
     T = np.empty((n_m, nz))
     offset = np.empty(n_m)
@@ -488,34 +509,10 @@ def _weighted_tick(
                 upper[r] = upper_raw[r] - s
     for r in range(m):  # NaN anywhere in the rows: the reference path says why
         if lower[r] != lower[r] or upper[r] != upper[r]:
-            return (
-                NOT_FINITE,
-                empty,
-                empty,
-                empty,
-                empty,
-                1.0,
-                empty,
-                0,
-                no_rows,
-                no_rows,
-                0,
-            )
+            return _failed(NOT_FINITE)
         for c in range(nz):
             if C[r, c] != C[r, c]:
-                return (
-                    NOT_FINITE,
-                    empty,
-                    empty,
-                    empty,
-                    empty,
-                    1.0,
-                    empty,
-                    0,
-                    no_rows,
-                    no_rows,
-                    0,
-                )
+                return _failed(NOT_FINITE)
     # ---- A = W^1/2 J, r = W^1/2 b, gram = A^T A
     A = np.empty((k, nu))
     rhs = np.empty(k)
@@ -597,10 +594,10 @@ def _weighted_tick(
     for i in range(nz):
         P[i, i] += weight
     if not bound <= CONDITION_LIMIT:
-        return NEEDS_SVD, empty, empty, empty, empty, 1.0, empty, 0, no_rows, no_rows, 0
+        return _failed(NEEDS_SVD)
     L = P.copy()
     if not _cholesky(L):
-        return NEEDS_SVD, empty, empty, empty, empty, 1.0, empty, 0, no_rows, no_rows, 0
+        return _failed(NEEDS_SVD)
     half = np.empty(nz)
     z_free = np.empty(nz)
     _forward(L, q, half)
@@ -640,24 +637,12 @@ def _weighted_tick(
             if n_found >= 0:
                 code = SEARCHED
     if code < 0:
-        return code, empty, empty, empty, empty, 1.0, empty, 0, found, found_side, 0
+        return _failed(code)
     total = 0.0
     for i in range(nz):
         total += z[i] * z[i]
     if not math.isfinite(total):
-        return (
-            NOT_FINITE,
-            empty,
-            empty,
-            empty,
-            empty,
-            1.0,
-            empty,
-            0,
-            no_rows,
-            no_rows,
-            0,
-        )
+        return _failed(NOT_FINITE)
     # ---- per block: largest excess, wrong-sign bounds
     excess = np.empty(nb)
     flags = np.zeros(nb)
@@ -675,19 +660,7 @@ def _weighted_tick(
             if not (upper_raw[r] >= 0.0 and lower_raw[r] <= 0.0):
                 flags[blk] = 1.0  # as given: a joint damper past its limit
         if worst > tolerance:
-            return (
-                BROKEN,
-                empty,
-                empty,
-                empty,
-                empty,
-                1.0,
-                empty,
-                0,
-                no_rows,
-                no_rows,
-                0,
-            )
+            return _failed(BROKEN)
         excess[blk] = worst
         if worst > -active_tolerance:
             n_active += 1
