@@ -37,8 +37,6 @@ from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 from wbc.tasks._so3 import (
     jacobian_rate,
-    left_jacobian_inverse,
-    right_jacobian_inverse,
     skew,
 )
 from wbc.tasks.task import Task
@@ -291,12 +289,15 @@ class FrameTask(Task):
                 e_p = R.T.dot(e_p)
             terms = self._memo = _FrameTerms(state, target, R, R_d, e_p)
         if rotation and terms.phi is None:
+            # J_r^-1(log3 E) = pin.Jlog3(E); J_l^-1(phi) = J_r^-1(phi)^T
             if self.local:
-                terms.phi = pin.log3(terms.R_d.T.dot(terms.R))
-                terms.J_inv = right_jacobian_inverse(terms.phi)
+                E = terms.R_d.T.dot(terms.R)
+                terms.phi = pin.log3(E)
+                terms.J_inv = pin.Jlog3(E)
             else:
-                terms.phi = pin.log3(terms.R.dot(terms.R_d.T))
-                terms.J_inv = left_jacobian_inverse(terms.phi)
+                E = terms.R.dot(terms.R_d.T)
+                terms.phi = pin.log3(E)
+                terms.J_inv = pin.Jlog3(E).T
         return terms
 
     def compute_full_error(self, state: RobotState) -> np.ndarray:
