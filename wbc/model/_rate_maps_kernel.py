@@ -105,6 +105,53 @@ def _d_entry(
     )
 
 
+@njit(cache=True)
+def _write_row(
+    x: float,
+    y: float,
+    z: float,
+    dx: float,
+    dy: float,
+    dz: float,
+    divisor: float,
+    identity: bool,
+    values: bool,
+    derive: bool,
+    moving: bool,
+    cols: np.ndarray,
+    dcols: np.ndarray,
+    index: np.ndarray,
+    e: int,
+    S: np.ndarray,
+    S_dot: np.ndarray,
+) -> int:  # pragma: no cover
+    """One wheel's row of the spin or castor map (and its rate) from entry e.
+
+    Returns the next entry.
+    """
+    if identity:  # Σ = I
+        if values:
+            S[index[e]] = -x / divisor
+            S[index[e + 1]] = -y / divisor
+            S[index[e + 2]] = -z / divisor
+        if derive:
+            S_dot[index[e]] = -dx / divisor
+            S_dot[index[e + 1]] = -dy / divisor
+            S_dot[index[e + 2]] = -dz / divisor
+        return e + 3
+    for j in range(cols.shape[0]):
+        if values:
+            S[index[e]] = _entry(x, y, z, cols, j, divisor)
+        if derive:
+            S_dot[index[e]] = (
+                _d_entry(x, y, z, dx, dy, dz, cols, dcols, j, divisor)
+                if moving
+                else _entry(dx, dy, dz, cols, j, divisor)
+            )
+        e += 1
+    return e
+
+
 _F1 = types.Array(types.float64, 1, "C", readonly=True)
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
 _P1 = types.Array(types.intp, 1, "C", readonly=True)
@@ -225,27 +272,25 @@ def fill(
         if derive and steered:
             rho = rates[k]
             dx, dy, dz = -rho * c, -rho * s, -rho * (ell * sb)
-        if identity:
-            if values:
-                S[index[e]] = -x / J2
-                S[index[e + 1]] = -y / J2
-                S[index[e + 2]] = -z / J2
-            if derive:
-                S_dot[index[e]] = -dx / J2
-                S_dot[index[e + 1]] = -dy / J2
-                S_dot[index[e + 2]] = -dz / J2
-            e += 3
-        else:
-            for j in range(n_cols):
-                if values:
-                    S[index[e]] = _entry(x, y, z, cols, j, J2)
-                if derive:
-                    S_dot[index[e]] = (
-                        _d_entry(x, y, z, dx, dy, dz, cols, dcols, j, J2)
-                        if moving
-                        else _entry(dx, dy, dz, cols, j, J2)
-                    )
-                e += 1
+        e = _write_row(
+            x,
+            y,
+            z,
+            dx,
+            dy,
+            dz,
+            J2,
+            identity,
+            values,
+            derive,
+            moving,
+            cols,
+            dcols,
+            index,
+            e,
+            S,
+            S_dot,
+        )
     # ---- castor map: -C1oc Σ / C2oc
     o = header[H_CASTORS]
     for w in range(header[H_N_CASTORS]):
@@ -258,24 +303,22 @@ def fill(
         if derive:
             rho = rates[k]
             dx, dy, dz = -rho * s, rho * c, rho * (ell * cb)
-        if identity:
-            if values:
-                S[index[e]] = -x / d
-                S[index[e + 1]] = -y / d
-                S[index[e + 2]] = -z / d
-            if derive:
-                S_dot[index[e]] = -dx / d
-                S_dot[index[e + 1]] = -dy / d
-                S_dot[index[e + 2]] = -dz / d
-            e += 3
-        else:
-            for j in range(n_cols):
-                if values:
-                    S[index[e]] = _entry(x, y, z, cols, j, d)
-                if derive:
-                    S_dot[index[e]] = (
-                        _d_entry(x, y, z, dx, dy, dz, cols, dcols, j, d)
-                        if moving
-                        else _entry(dx, dy, dz, cols, j, d)
-                    )
-                e += 1
+        e = _write_row(
+            x,
+            y,
+            z,
+            dx,
+            dy,
+            dz,
+            d,
+            identity,
+            values,
+            derive,
+            moving,
+            cols,
+            dcols,
+            index,
+            e,
+            S,
+            S_dot,
+        )
