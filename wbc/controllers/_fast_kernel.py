@@ -347,10 +347,8 @@ def _search(
     return -1
 
 
-@njit(cache=True)
-def _failed(
-    code: int,
-) -> tuple[  # pragma: no cover
+# what _weighted_tick returns (see its docstring)
+_TickResult = tuple[
     int,
     np.ndarray,
     np.ndarray,
@@ -362,7 +360,13 @@ def _failed(
     np.ndarray,
     np.ndarray,
     int,
-]:
+]
+
+
+@njit(cache=True)
+def _failed(
+    code: int,
+) -> _TickResult:  # pragma: no cover
     """What :func:`_weighted_tick` returns when the reference path must take it."""
     empty = np.empty(0)
     no_rows = np.empty(0, dtype=np.int64)
@@ -389,19 +393,7 @@ def _weighted_tick(
     params: np.ndarray,
     active: np.ndarray,
     side: np.ndarray,
-) -> tuple[  # pragma: no cover
-    int,
-    np.ndarray,
-    np.ndarray,
-    np.ndarray,
-    np.ndarray,
-    float,
-    np.ndarray,
-    int,
-    np.ndarray,
-    np.ndarray,
-    int,
-]:
+) -> _TickResult:  # pragma: no cover
     r"""One steady tick (see the module docstring); z is u, u_dot or (u_dot, gamma).
 
     Called through :func:`weighted_tick` (packed arguments).
