@@ -323,17 +323,23 @@ def test_kernel_constants_are_the_controllers():
     assert kernel.PROBE_THRESHOLD == weighted_qp._PROBE_THRESHOLD
 
 
+def tiago_at_home(rng):
+    """TIAGo at home, its tool's target where it is: (state, tasks, constraints)."""
+    robot = wbc.robots.load("tiago")
+    home = robot.arm_positions(home_configuration(robot))
+    frame, tasks, constraints = problem(robot, "velocity", rng, posture=home)
+    state = RobotState(robot, home_configuration(robot))
+    frame.set_target(state.frame_placement(frame.frame_index))
+    return state, tasks, constraints
+
+
 def test_a_controller_with_a_workspace_copies_and_pickles(rng):
     """deepcopy and pickle drop the workspace; the copy makes its own, same commands."""
     import copy
     import pickle
 
-    robot = wbc.robots.load("tiago")
     controller = WeightedQPController()
-    home = robot.arm_positions(home_configuration(robot))
-    frame, tasks, constraints = problem(robot, "velocity", rng, posture=home)
-    state = RobotState(robot, home_configuration(robot))
-    frame.set_target(state.frame_placement(frame.frame_index))
+    state, tasks, constraints = tiago_at_home(rng)
     for _ in range(3):
         first, _ = controller.compute_command(state, tasks, constraints, DT)
     assert controller._fast is not None
@@ -399,7 +405,6 @@ def test_working_set_changes_find_the_qp_optimum(rng):
 
 def test_a_subclass_that_overrides_compute_is_called_every_tick(rng):
     """The steady path skips _compute: not for a subclass that overrides it."""
-    robot = wbc.robots.load("tiago")
     calls = []
 
     class Counting(WeightedQPController):
@@ -408,10 +413,7 @@ def test_a_subclass_that_overrides_compute_is_called_every_tick(rng):
             return super()._compute(state, tasks, constraints, dt)
 
     controller, plain = Counting(), WeightedQPController()
-    home = robot.arm_positions(home_configuration(robot))
-    frame, tasks, constraints = problem(robot, "velocity", rng, posture=home)
-    state = RobotState(robot, home_configuration(robot))
-    frame.set_target(state.frame_placement(frame.frame_index))
+    state, tasks, constraints = tiago_at_home(rng)
     for _ in range(5):
         command, _ = controller.compute_command(state, tasks, constraints, DT)
         expected, _ = plain.compute_command(state, tasks, constraints, DT)
