@@ -43,7 +43,9 @@ from wbc.controllers._kernel_linalg import adaptive_damping as _adaptive_damping
 from wbc.controllers._kernel_linalg import backward as _backward
 from wbc.controllers._kernel_linalg import cholesky as _cholesky
 from wbc.controllers._kernel_linalg import forward as _forward
-from wbc.controllers.least_squares import FEASIBILITY_TOLERANCE, QP_REGULARIZATION
+from wbc.controllers._kernel_linalg import holds as _holds
+from wbc.controllers._kernel_linalg import matvec as _matvec
+from wbc.controllers.least_squares import QP_REGULARIZATION
 from wbc.controllers.qp_backend import (
     _FACTOR_RATIO,
     KKT_TOLERANCE,
@@ -101,42 +103,6 @@ def _within(
         if not v >= lower[i] - (tol + ROUNDING * abs(lower[i])):
             return False
     return True
-
-
-@njit(cache=True)
-def _holds(
-    value: np.ndarray, lower: np.ndarray, upper: np.ndarray
-) -> bool:  # pragma: no cover
-    """least_squares.holds on C z already computed."""
-    m = value.shape[0]
-    if m == 0:
-        return True
-    worst = -np.inf
-    for i in range(m):
-        e = max(value[i] - upper[i], lower[i] - value[i])
-        if not e <= worst:
-            worst = e
-            if e != e:
-                break
-    if worst <= 0.0:
-        return True
-    for i in range(m):
-        v = value[i]
-        if not v <= upper[i] + FEASIBILITY_TOLERANCE * (1.0 + abs(upper[i])):
-            return False
-        if not v >= lower[i] - FEASIBILITY_TOLERANCE * (1.0 + abs(lower[i])):
-            return False
-    return True
-
-
-@njit(cache=True)
-def _matvec(C: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
-    m, n = C.shape
-    for i in range(m):
-        s = 0.0
-        for j in range(n):
-            s += C[i, j] * z[j]
-        out[i] = s
 
 
 @njit(cache=True)

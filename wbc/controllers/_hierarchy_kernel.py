@@ -30,7 +30,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, types
 
-from wbc.controllers.least_squares import FEASIBILITY_TOLERANCE, QP_REGULARIZATION
+from wbc.controllers import _kernel_linalg as kernel_linalg
+from wbc.controllers.least_squares import QP_REGULARIZATION
 
 # the tolerances of the hierarchy (hierarchical_qp imports them from here)
 RANK_TOLERANCE = 1e-9  # singular values of a level below this leave its null space
@@ -379,19 +380,9 @@ def level_step(
             for j in range(nz):
                 acc += C[i, j] * basis[j, a]
             C_level[i, a] = acc
-    held = True  # least_squares.holds
-    for i in range(p):
-        v = 0.0
-        for a in range(n):
-            v += C_level[i, a] * free[a]
-        u, low = upper_level[i], lower_level[i]
-        if not v <= u + FEASIBILITY_TOLERANCE * (1.0 + abs(u)):
-            held = False
-            break
-        if not v >= low - FEASIBILITY_TOLERANCE * (1.0 + abs(low)):
-            held = False
-            break
-    if held:
+    at_free = np.empty(p)  # the rows at the free step
+    kernel_linalg.matvec(C_level, free, at_free)
+    if kernel_linalg.holds(at_free, lower_level, upper_level):
         _advance(z, basis, free)
         return 0
     if guess.shape[0] == 0 or guess.shape[0] > n:
@@ -586,19 +577,9 @@ def first_level_step(
         for i in range(m):
             acc += step_map[a, i] * b[i]
         free[a] = acc
-    held = True  # least_squares.holds
-    for i in range(p):
-        v = 0.0
-        for j in range(n):
-            v += C[i, j] * free[j]
-        u, low = upper[i], lower[i]
-        if not v <= u + FEASIBILITY_TOLERANCE * (1.0 + abs(u)):
-            held = False
-            break
-        if not v >= low - FEASIBILITY_TOLERANCE * (1.0 + abs(low)):
-            held = False
-            break
-    if held:
+    at_free = np.empty(p)  # the rows at the free step
+    kernel_linalg.matvec(C, free, at_free)
+    if kernel_linalg.holds(at_free, lower, upper):
         for j in range(n):
             z[j] = free[j]
         return 0

@@ -11,6 +11,8 @@ import math
 import numpy as np
 from numba import njit
 
+from wbc.controllers.least_squares import FEASIBILITY_TOLERANCE
+
 
 @njit(cache=True)
 def cholesky(a: np.ndarray) -> bool:  # pragma: no cover - compiled
@@ -62,3 +64,40 @@ def adaptive_damping(
     if damping <= 0.0 or threshold <= 0.0 or sigma >= threshold:
         return 0.0
     return damping**2 * (1.0 - (sigma / threshold) ** 2)
+
+
+@njit(cache=True)
+def holds(
+    value: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> bool:  # pragma: no cover
+    """least_squares.holds on C z already computed: every row within its bounds."""
+    m = value.shape[0]
+    if m == 0:
+        return True
+    worst = -np.inf
+    for i in range(m):
+        e = max(value[i] - upper[i], lower[i] - value[i])
+        if not e <= worst:
+            worst = e
+            if e != e:
+                break
+    if worst <= 0.0:
+        return True
+    for i in range(m):
+        v = value[i]
+        if not v <= upper[i] + FEASIBILITY_TOLERANCE * (1.0 + abs(upper[i])):
+            return False
+        if not v >= lower[i] - FEASIBILITY_TOLERANCE * (1.0 + abs(lower[i])):
+            return False
+    return True
+
+
+@njit(cache=True)
+def matvec(C: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """out = C z (row by row, each sum in column order)."""
+    m, n = C.shape
+    for i in range(m):
+        s = 0.0
+        for j in range(n):
+            s += C[i, j] * z[j]
+        out[i] = s

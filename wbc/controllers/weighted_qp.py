@@ -163,17 +163,17 @@ class WeightedQPController(QPController):
         module = _FAST or None
         fast = self.__dict__.get("_fast")
         use = module is not None and self.fast_path
+        # what this tick's steady_tick evaluated (its workspace matched), if any
         evaluated = self.__dict__.pop("_handed_over", None)
-        if evaluated is not None:  # from this tick's steady_tick (it matched)
-            pass
-        elif use and fast is not None and fast.matches(state, tasks, constraints):
-            if fast.supported:
-                result = fast.tick(self, state, tasks, constraints, dt)
-                if type(result) is tuple:  # (command, status)
-                    return result
-                evaluated = result  # what the reference path needs not call again
-        else:
-            fast = None
+        if evaluated is None:
+            if use and fast is not None and fast.matches(state, tasks, constraints):
+                if fast.supported:
+                    result = fast.tick(self, state, tasks, constraints, dt)
+                    if type(result) is tuple:  # (command, status)
+                        return result
+                    evaluated = result  # the reference path needs not call again
+            else:
+                fast = None
         f = Formulation(
             state,
             tasks,
