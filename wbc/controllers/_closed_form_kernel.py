@@ -106,6 +106,17 @@ SIGNATURE = types.int64(
 )
 
 
+@njit(types.boolean(_R1, _R1), cache=True)
+def finite(q: np.ndarray, u: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """True if every entry of q and u is finite (one numba call, ~0.2 us)."""
+    s = 0.0
+    for x in q:
+        s += x * 0.0  # NaN for a NaN or inf entry, 0 otherwise
+    for x in u:
+        s += x * 0.0
+    return s == 0.0
+
+
 @njit(cache=True)
 def _solve(L: np.ndarray, b: np.ndarray) -> None:  # pragma: no cover - compiled
     """b <- (L L^T)^-1 b in place."""
@@ -776,7 +787,10 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
         vel_excess = max(vel_excess, s - v_upper[i], v_lower[i] - s)
     for j in range(nu):
         u_dot[j] = v[j]
-        if not math.isfinite(v[j]):
+        if not (math.isfinite(v[j]) and math.isfinite(u_new[j])):
+            return NOT_FINITE
+    for i in range(n_m):
+        if not math.isfinite(torque[i]):
             return NOT_FINITE
     out[0], out[1], out[2] = alpha, tau_excess, vel_excess
     out[3], out[4], out[5] = joint_excess, acc_excess, wrong

@@ -118,6 +118,7 @@ from __future__ import annotations
 
 import math
 import operator
+import time
 import weakref
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -156,6 +157,7 @@ from wbc.model.robot_state import RobotState
 from wbc.tasks.potential import Potential
 from wbc.tasks.task import Task
 
+_clock = time.perf_counter  # as the base class's solve time
 VIOLATION_TOLERANCE = 1e-7  # [unit of the constraint] reported above this
 HOLD_TOLERANCE = 1e-9  # [unit of the constraint] a row within this of h holds
 PROJECTION_REGULARIZATION = 1e-6  # epsilon of stage 2, relative to tr(B^T B) / nu
@@ -689,6 +691,46 @@ def _status(
     )
 
 
+def _known_status(
+    blocks: list[tuple[Constraint, Bounds]],
+    slots: list[int],
+    values: list[float],
+    rows: list[tuple[str, np.ndarray, np.ndarray]],
+    x: np.ndarray,
+) -> Status:
+    """:func:`_status` where the compiled tick found every block's excess.
+
+    Every block has a slot in ``values`` and no joint is past its limit (the
+    dampers' bounds have the right sign); nothing saturated. The same status
+    as :func:`_status` (the worst excess of each name, in the blocks' order).
+    """
+    names = [constraint.name for constraint, _ in blocks]
+    excess = [values[slot] for slot in slots]
+    unique = len(set(names)) == len(names)
+    if unique and (not excess or max(excess) <= VIOLATION_TOLERANCE):  # common
+        low = -VIOLATION_TOLERANCE
+        active = tuple([n for n, e in zip(names, excess, strict=True) if e > low])
+        return Status(True, "", values[0], active, lambda: _residuals(rows, x))
+    worst: dict[str, float] = {}
+    for name, value in zip(names, excess, strict=True):
+        if name not in worst or value > worst[name]:
+            worst[name] = value
+    active_names: list[str] = []
+    broken: list[str] = []
+    for name, value in worst.items():
+        if value > -VIOLATION_TOLERANCE:
+            active_names.append(name)
+            if value > VIOLATION_TOLERANCE:
+                broken.append(f"closed form violates {name!r} by {value:.3g}")
+    return Status(
+        not broken,
+        "; ".join(broken),
+        values[0],
+        tuple(active_names),
+        lambda: _residuals(rows, x),  # computed when read
+    )
+
+
 class _VelocityPlan:
     """What the compiled velocity tick needs for one task and constraint list.
 
@@ -722,6 +764,8 @@ class _VelocityPlan:
         "box_of",
         "last_box",
         "counts",
+        "views",
+        "robot",
     )
 
     def __init__(
@@ -755,6 +799,11 @@ class _VelocityPlan:
         self.rating = ws[layout["rating"]]
         self.rating_of: np.ndarray | None = None  # the rate_max rating holds
         self.B = ws[layout["B"]].reshape(k, nu)
+        # per task: (task, its rows of B and z (views), its index, row count)
+        self.views = [
+            (task, self.B[first:end], self.z[first:end], index, end - first)
+            for task, first, end, index in rows
+        ]
         m = min(k, nu)
         self.gram = ws[layout["gram"]].reshape(m, m)
         self.joint, self.motor = joint, motor  # their index in constraints, or -1
@@ -764,8 +813,9 @@ class _VelocityPlan:
         # the last read-only joint rows and their box (all rows one-joint)
         self.box_of: np.ndarray | None = None
         self.last_box = _NO_BOX
+        self.robot: MobileManipulator | None = None  # set by the controller
 
-    def matches(self, tasks: list[Task], constraints: list[Constraint]) -> bool:
+    def matches(self, tasks: Sequence[Task], constraints: Sequence[Constraint]) -> bool:
         """The same tasks and constraints (the same objects, in order)?"""
         old_tasks, old_constraints = self.tasks, self.constraints
         return (
@@ -775,8 +825,9 @@ class _VelocityPlan:
             and all(map(operator.is_, constraints, old_constraints))
         )
 
-    def set_weight(self, index: int, first: int, end: int, weight: np.ndarray) -> None:
-        """root[first:end] <- sqrt(weight), kept while the same read-only array."""
+    def set_weight(self, index: int, weight: np.ndarray) -> None:
+        """Its task's rows of root <- sqrt(weight), kept while the same read-only."""
+        _, first, end, _ = self.rows[index]
         self.root[first:end] = np.sqrt(weight)
         writeable = type(weight) is not np.ndarray or weight.flags.writeable
         self.weights[index] = None if writeable else weight
@@ -836,6 +887,7 @@ class _TorquePlan:
         "empty",
         "no_torque_limit",
         "default_weight",
+        "robot",
     )
 
     def __init__(
@@ -881,8 +933,9 @@ class _TorquePlan:
         self.empty = np.zeros((0, nu))
         self.no_torque_limit = (_infinite(n_m, -1.0), _infinite(n_m, 1.0))
         self.default_weight = default_weight  # 1 / torque_max^2
+        self.robot: MobileManipulator | None = None  # set by the controller
 
-    def matches(self, tasks: list[Task], constraints: list[Constraint]) -> bool:
+    def matches(self, tasks: Sequence[Task], constraints: Sequence[Constraint]) -> bool:
         """The same tasks and constraints (the same objects, in order)?"""
         old_tasks, old_constraints = self.tasks, self.constraints
         return (
@@ -892,8 +945,9 @@ class _TorquePlan:
             and all(map(operator.is_, constraints, old_constraints))
         )
 
-    def set_weight(self, index: int, first: int, end: int, weight: np.ndarray) -> None:
-        """root[first:end] <- sqrt(weight), kept while the same read-only array."""
+    def set_weight(self, index: int, weight: np.ndarray) -> None:
+        """Its task's rows of root <- sqrt(weight), kept while the same read-only."""
+        _, first, end, _ = self.rows[index]
         self.root[first:end] = np.sqrt(weight)
         writeable = type(weight) is not np.ndarray or weight.flags.writeable
         self.weights[index] = None if writeable else weight
@@ -955,6 +1009,8 @@ class ClosedFormController(Controller):
         ControllerDefinitionError: for bad parameters.
     """
 
+    _plain: bool = False  # set per instance: nothing the steady path skips overridden
+
     def __init__(
         self,
         level: Level = "velocity",
@@ -1004,6 +1060,83 @@ class ClosedFormController(Controller):
             tuple[tuple[int, ...], tuple[np.ndarray, ...], np.ndarray, np.ndarray, bool]
             | None
         ) = None
+        # compute_command may go straight to the compiled ticks (not if a
+        # subclass overrides what they stand for)
+        cls = type(self)
+        self._plain = all(
+            getattr(cls, name) is getattr(ClosedFormController, name)
+            for name in ("_compute", "_check_inputs", "_velocity_tick", "_torque_tick")
+        )
+
+    def compute_command(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status]:
+        """See :meth:`Controller.compute_command`.
+
+        A steady tick (a float dt in (0, inf), finite q and u, the compiled
+        tick's plan made for these robot, tasks and constraints) goes
+        straight to the compiled tick; any other tick, and one the compiled
+        tick hands over (the reference path must take it) or fails, takes
+        the base class's path, whose checks and fallbacks say what went
+        wrong. A subclass that overrides ``_compute``, ``_check_inputs`` or
+        the compiled ticks always takes the base path.
+        """
+        if self._plain:
+            start = _clock()
+            try:
+                result = self._steady_tick(state, tasks, constraints, dt)
+            except Exception:  # the base class's path says what went wrong
+                result = None
+            if result is not None:
+                if type(result) is tuple:  # (command, status), checked finite
+                    result[1]._with_solve_time(_clock() - start)
+                    return result
+                self._handed_over = True  # _compute needs not run the kernel again
+                try:
+                    return super().compute_command(state, tasks, constraints, dt)
+                finally:
+                    self.__dict__.pop("_handed_over", None)  # never kept past the tick
+        return super().compute_command(state, tasks, constraints, dt)
+
+    def _steady_tick(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status] | bool | None:
+        """The compiled tick of a steady tick: (command, status), or False or None.
+
+        None: not a steady tick (nothing evaluated); False: the compiled tick
+        ran and handed the tick over to the reference path. A command
+        returned is finite (the kernels check it).
+        """
+        if type(dt) is not float or not 0.0 < dt < math.inf:
+            return None
+        if self.level == "velocity":
+            if not self._fast:
+                return None
+            plan: _VelocityPlan | _TorquePlan | None = self._plan
+        else:
+            if not self._fast_torque:
+                return None
+            plan = self._torque_plan
+        if (
+            plan is None
+            or state.robot is not plan.robot
+            or not plan.matches(tasks, constraints)
+            or not kernel.finite(state.q, state.u)
+        ):
+            return None
+        if isinstance(plan, _VelocityPlan):
+            result = self._velocity_tick(state, tasks, constraints, dt, plan)
+        else:
+            result = self._torque_tick(state, tasks, constraints, dt, plan=plan)
+        return False if result is None else result
 
     # ------------------------------------------------------------ pieces
     def _sqrt_weights(
@@ -1060,7 +1193,9 @@ class ClosedFormController(Controller):
         constraints: list[Constraint],
         dt: float,
     ) -> tuple[Command, Status]:
-        if self._fast and self.level == "velocity":
+        if self.__dict__.pop("_handed_over", False):
+            pass  # the compiled tick ran in compute_command and handed it over
+        elif self._fast and self.level == "velocity":
             compiled = self._velocity_tick(state, tasks, constraints, dt)
             if compiled is not None:
                 return compiled
@@ -1264,7 +1399,10 @@ class ClosedFormController(Controller):
 
     # ------------------------------------------------------------ fast path
     def _velocity_plan(
-        self, state: RobotState, tasks: list[Task], constraints: list[Constraint]
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
     ) -> _VelocityPlan | None:
         """The plan of the compiled tick, or None where it does not apply.
 
@@ -1300,38 +1438,42 @@ class ClosedFormController(Controller):
             motor,
             robot.n_motors,
         )
+        plan.robot = robot
         self._plan = plan
         return plan
 
     def _velocity_tick(
         self,
         state: RobotState,
-        tasks: list[Task],
-        constraints: list[Constraint],
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
         dt: float,
+        plan: _VelocityPlan | None = None,
     ) -> tuple[Command, Status] | None:
         r"""The velocity-level tick by :func:`~._closed_form_kernel.velocity_tick`.
 
         The same command and status as the reference path (the rest of
         :meth:`_compute`), tested against it; None when the kernel does not
-        apply (the reference path then runs).
+        apply (the reference path then runs). ``plan``: the plan, already
+        known to match the tasks and constraints.
         """
-        plan = self._velocity_plan(state, tasks, constraints)
         if plan is None:
-            return None
-        B, z, weights = plan.B, plan.z, plan.weights
+            plan = self._velocity_plan(state, tasks, constraints)
+            if plan is None:
+                return None
+        weights = plan.weights
         rows: list[tuple[str, np.ndarray, np.ndarray]] = []  # for the residuals
-        for task, first, end, index in plan.rows:
+        for task, B_rows, z_rows, index, k in plan.views:
             J = task.compute_jacobian(state)
             b = task.compute_desired_velocity(state)
-            if J.shape[0] != end - first:
+            if J.shape[0] != k:
                 self._plan = None
                 return None
-            B[first:end] = J
-            z[first:end] = b
+            B_rows[...] = J
+            z_rows[...] = b
             w = task.weight
             if w is not weights[index]:
-                plan.set_weight(index, first, end, w)
+                plan.set_weight(index, w)
             rows.append((task.name, J, b))
         n_project = 0
         if plan.potentials:
@@ -1348,24 +1490,25 @@ class ClosedFormController(Controller):
         slots: list[int] = []  # of each block's excess in out (-1: not there)
         joint_bounds = motor_bounds = None
         joint, motor = plan.joint, plan.motor
-        for index, constraint in enumerate(constraints):
+        index = 0
+        for constraint in constraints:
             bounds = constraint.compute_bounds(state, dt)
-            if bounds is None or bounds[3] == "torque" or bounds[0].shape[0] == 0:
-                continue
-            if index == joint:
-                joint_bounds = bounds
-                slots.append(1)
-            elif index == motor:
-                motor_bounds = bounds
-                slots.append(2)
-            else:
-                slots.append(-1)
-            blocks.append((constraint, bounds))
+            if bounds is not None and bounds[3] != "torque" and bounds[0].shape[0]:
+                if index == joint:
+                    joint_bounds = bounds
+                    slots.append(1)
+                elif index == motor:
+                    motor_bounds = bounds
+                    slots.append(2)
+                else:
+                    slots.append(-1)
+                blocks.append((constraint, bounds))
+            index += 1
         box, j_lower, j_upper = _NO_BOX, _NO_VALUES, _NO_VALUES
         if joint_bounds is not None:
-            if joint_bounds.variable != "u":
+            C, j_lower, j_upper, variable = joint_bounds
+            if variable != "u":
                 return None
-            C = joint_bounds.C
             if C is plan.box_of:  # the same read-only rows as last tick
                 box = plan.last_box
             else:
@@ -1374,12 +1517,11 @@ class ClosedFormController(Controller):
                     return None
                 if not C.flags.writeable:
                     plan.box_of, plan.last_box = C, box
-            j_lower, j_upper = joint_bounds.lower, joint_bounds.upper
         C_motor, m_lower, m_upper, n_m = _NO_MATRIX, _NO_VALUES, _NO_VALUES, 0
         if motor_bounds is not None:
-            if motor_bounds.variable != "u":
+            C_motor, m_lower, m_upper, variable = motor_bounds
+            if variable != "u":
                 return None
-            C_motor = motor_bounds.C
             limit = constraints[motor]
             assert isinstance(limit, MotorVelocityLimit)
             rating = limit.rate_max
@@ -1387,8 +1529,7 @@ class ClosedFormController(Controller):
                 plan.rating[:] = rating
                 plan.rating_of = None if rating.flags.writeable else rating
             n_m = plan.n_motors
-            m_lower, m_upper = motor_bounds.lower, motor_bounds.upper
-        if (n_m, n_project) != plan.counts:  # as in ints[2:4]
+        if n_m != plan.counts[0] or n_project != plan.counts[1]:  # ints[2:4]
             plan.ints[2], plan.ints[3] = n_m, n_project
             plan.counts = (n_m, n_project)
         code = kernel.NOT_FINITE
@@ -1402,9 +1543,12 @@ class ClosedFormController(Controller):
             return None
         values = plan.out.tolist()  # alpha_s, joint, motor excess, wrong sign
         u_new = plan.u.copy()
-        command = Command(u=u_new, level="velocity")
+        command = Command(u_new, "velocity")
         if plan.potentials:
             rows = _task_rows(rows, plan.potentials, state, False)
+        past = values[3] > 0.0
+        if not past and -1 not in slots:  # every block's excess found
+            return command, _known_status(blocks, slots, values, rows, u_new)
         return command, _status(
             blocks,
             slots,
@@ -1416,17 +1560,18 @@ class ClosedFormController(Controller):
             values[0],
             rows,
             u_new,
-            past=values[3] > 0.0,
+            past=past,
             u_prev=state.u,
         )
 
     def _torque_tick(
         self,
         state: RobotState,
-        tasks: list[Task],
-        constraints: list[Constraint],
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
         dt: float,
         retry: bool = True,
+        plan: _TorquePlan | None = None,
     ) -> tuple[Command, Status] | None:
         r"""The torque-level tick by :func:`~._closed_form_kernel.torque_tick`.
 
@@ -1437,7 +1582,8 @@ class ClosedFormController(Controller):
         :meth:`_compute`), tested against it; None otherwise (the reference
         path then runs, stages 2 and 3 included).
         """
-        plan = self._torque_plan
+        if plan is None:
+            plan = self._torque_plan
         if plan is None or not plan.matches(tasks, constraints):
             kinds = [_kind(c) for c in constraints]
             if any(kinds.count(k) > 1 for k in _LIMIT_KINDS):
@@ -1459,7 +1605,7 @@ class ClosedFormController(Controller):
             z[first:end] = b
             w = task.weight
             if w is not weights[index]:
-                plan.set_weight(index, first, end, w)
+                plan.set_weight(index, w)
             named.append((task.name, J, b))
         dyn = fast_reduced_dynamics(state)
         n_bar_c = dyn.n_bar
@@ -1581,8 +1727,11 @@ class ClosedFormController(Controller):
         values = plan.out.tolist()  # alpha_s, the excess by kind, wrong sign
         u_dot, torque = plan.u_dot.copy(), plan.torque.copy()
         u_new = plan.u_new.copy()  # u + dt u_dot
-        command = Command(u=u_new, level="torque", u_dot=u_dot, torque=torque)
+        command = Command(u_new, "torque", u_dot, torque)
         rows = _task_rows(named, potentials, state, True) if potentials else named
+        past = values[5] > 0.0
+        if not past and -1 not in slots:  # every block's excess found
+            return command, _known_status(blocks, slots, values, rows, u_dot)
         return command, _status(
             blocks,
             slots,
@@ -1594,14 +1743,14 @@ class ClosedFormController(Controller):
             values[0],
             rows,
             u_dot,
-            past=values[5] > 0.0,
+            past=past,
         )
 
     def _new_torque_plan(
         self,
         state: RobotState,
-        tasks: list[Task],
-        constraints: list[Constraint],
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
         kinds: list[int],
     ) -> _TorquePlan:
         """The compiled torque tick's plan for these tasks (their rows now)."""
@@ -1623,6 +1772,7 @@ class ClosedFormController(Controller):
             robot.n_motors,
             _robot_terms(robot).default_weight,
         )
+        plan.robot = robot
         self._torque_plan = plan
         return plan
 
