@@ -26,6 +26,7 @@ the same set).
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, NamedTuple
 
@@ -154,5 +155,20 @@ class Constraint(abc.ABC):
             return None
         return Bounds(ineq.G, np.full(ineq.h.shape, -np.inf), ineq.h, ineq.variable)
 
+    def _bounds_writer(self) -> BoundsWriter | None:
+        """A function writing this constraint's bounds in place, or None.
+
+        For the controllers' steady ticks: ``writer(state, dt, lower_out,
+        upper_out)`` writes :meth:`compute_bounds`' lower and upper, bit for
+        bit, for a constraint whose rows always have the same C (filled from
+        :meth:`compute_bounds` once), variable and count. None (the default)
+        means the controller calls :meth:`compute_bounds`.
+        """
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, priority={self.priority})"
+
+
+# writer(state, dt [s], lower_out (m,), upper_out (m,)): see Constraint._bounds_writer
+BoundsWriter = Callable[["RobotState", float, np.ndarray, np.ndarray], None]

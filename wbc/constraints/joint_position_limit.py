@@ -56,7 +56,7 @@ from wbc.constraints._braking import (
     viable_speed,
 )
 from wbc.constraints._limits import motor_limits
-from wbc.constraints.constraint import Bounds, Constraint, Inequality
+from wbc.constraints.constraint import Bounds, BoundsWriter, Constraint, Inequality
 from wbc.exceptions import ConstraintDefinitionError, JointNotFound
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
@@ -307,6 +307,27 @@ class JointPositionLimit(Constraint):
             np.maximum(viable_speed(distance, brake, k, dt), reach), k * d
         )
         return Bounds(self._E, -bound[n:], bound[:n], "u")
+
+    def _bounds_writer(self) -> BoundsWriter | None:
+        """:meth:`_write_bounds` (see Constraint): C is always the same E."""
+        return self._write_bounds if type(self) is JointPositionLimit else None
+
+    def _write_bounds(
+        self, state: RobotState, dt: float, lower_out: np.ndarray, upper_out: np.ndarray
+    ) -> None:
+        """:meth:`compute_bounds`' lower and upper, in place (the same operations)."""
+        dynamics = state.computed_dynamics if self.torque_aware else None
+        if dynamics is not None or self.deceleration is not None or not dt > 0:
+            bounds = self.compute_bounds(state, dt)
+            np.copyto(lower_out, bounds.lower)
+            np.copyto(upper_out, bounds.upper)
+            return
+        k = min(self.gain, 1.0 / dt)
+        q = state.arm_positions[self._index]
+        np.subtract(q, self.lower, out=lower_out)
+        lower_out *= -k  # (-k) d, as -k * (q - lower)
+        np.subtract(self.upper, q, out=upper_out)
+        upper_out *= k
 
     def past_limits(self, state: RobotState) -> str:
         """The joints beyond their limits (minus the margin), for a status.

@@ -69,6 +69,7 @@ _EMPTY_2 = np.zeros((0, 0))
 _NO_GUESS_INTS = np.array([1, -1, -1], dtype=np.int64)  # a = 1, active = side = -1
 _SKIP = -1  # a constraint block that does not apply (torque rows at velocity level)
 _ABSENT = -2  # a constraint that gave no rows when the workspace was made
+_WRITTEN = object()  # a task's rows or constraint's bounds written in place
 
 
 def _residuals(tasks: tuple[Task, ...], norms: list[float]) -> Any:
@@ -183,6 +184,74 @@ class FastTick:
         self.unique_names = len(set(names)) == len(names)
         self.settings: tuple[float, ...] = ()
         self.guess: object = None
+        self._make_writers(f)
+
+    def _make_writers(self, f: Formulation) -> None:
+        """The tasks and constraints that write their rows in place (velocity level).
+
+        Their constant parts (a constraint's C, a posture's J) are copied here
+        once, from the reference tick; per tick only what changes is written.
+        """
+        # per task (writer, J rows, b rows) or None; per constraint
+        # (writer, lower, upper, C) or None; () when none writes
+        self.task_writers: tuple[Any, ...] = ()
+        self.bound_writers: tuple[Any, ...] = ()
+        if self.torque:
+            return
+        task_writers: list[Any] = []
+        for task, rows, (_, _, _, where) in zip(
+            self.tasks, f.tasks, self.task_plan, strict=True
+        ):
+            writer = task._velocity_row_writer()
+            if writer is not None:
+                self.J[where] = rows.jacobian  # as the reference gave it (constant?)
+                task_writers.append((writer, self.J[where], self.b[where]))
+            else:
+                task_writers.append(None)
+        if any(task_writers):
+            self.task_writers = tuple(task_writers)
+        bound_writers: list[Any] = []
+        block = 0
+        for constraint, bounds, (kind, *_) in zip(
+            self.constraints, f.all_bounds, self.expected, strict=True
+        ):
+            if kind in (_SKIP, _ABSENT):
+                bound_writers.append(None)
+                continue
+            bound_writer = constraint._bounds_writer() if kind == kernel.AS_IS else None
+            where = self.block_slices[block]
+            block += 1
+            if bound_writer is None:
+                bound_writers.append(None)
+                continue
+            assert bounds is not None
+            self.C_raw[where, : self.nu] = bounds.C
+            lower, upper = self.lower_raw[where], self.upper_raw[where]
+            bound_writers.append((bound_writer, lower, upper, bounds.C))
+        if any(bound_writers):
+            self.bound_writers = tuple(bound_writers)
+
+    def _evaluated(
+        self,
+        wrenches: tuple[ExternalWrench, ...] | None,
+        values: list[Any],
+        bounds: list[Any],
+    ) -> Evaluated:
+        """What the tick evaluated, for the reference path (written rows copied)."""
+        if self.task_writers:
+            values = [
+                (J.copy(), b.copy()) if value is _WRITTEN else value
+                for value, (_, _, _, where) in zip(values, self.task_plan, strict=True)
+                for J, b in [(self.J[where], self.b[where])]
+            ]
+        if self.bound_writers:
+            bounds = [
+                Bounds(writer[3], writer[1].copy(), writer[2].copy(), "u")
+                if found is _WRITTEN
+                else found
+                for found, writer in zip(bounds, self.bound_writers, strict=True)
+            ]
+        return Evaluated(wrenches, values, bounds)
 
     def _kind(self, var: str, C: np.ndarray) -> int:
         if not self.torque:
@@ -250,6 +319,7 @@ class FastTick:
         """
         torque = self.torque
         wrenches: tuple[ExternalWrench, ...] | None = None
+        values: list[Any]  # (J, b) per task, or _WRITTEN
         if torque:
             terms = self.terms
             given = controller.torque_weight
@@ -268,15 +338,33 @@ class FastTick:
                 J = task.compute_jacobian(state)
                 b = task.compute_desired_acceleration(state) - task.compute_drift(state)
                 values.append((J, b))
+        elif self.task_writers:
+            values = []
+            for task, writer in zip(tasks, self.task_writers, strict=True):
+                if writer is None:
+                    J = task.compute_jacobian(state)
+                    values.append((J, task.compute_desired_velocity(state)))
+                else:
+                    writer[0](state, writer[1], writer[2])
+                    values.append(_WRITTEN)
         else:
             values = [
                 (task.compute_jacobian(state), task.compute_desired_velocity(state))
                 for task in tasks
             ]
-        bounds = [c.compute_bounds(state, dt) for c in constraints]
+        if self.bound_writers:
+            bounds: list[Any] = []
+            for constraint, writer in zip(constraints, self.bound_writers, strict=True):
+                if writer is None:
+                    bounds.append(constraint.compute_bounds(state, dt))
+                else:
+                    writer[0](state, dt, writer[1], writer[2])
+                    bounds.append(_WRITTEN)
+        else:
+            bounds = [c.compute_bounds(state, dt) for c in constraints]
         if not self._pack(tasks, values, bounds):
             self.stale = True
-            return Evaluated(wrenches, values, bounds)
+            return self._evaluated(wrenches, values, bounds)
         u = state.u
         params = self.params
         settings = (
@@ -299,7 +387,7 @@ class FastTick:
             M_star, N = actuation(terms, self.robot, dyn.M_bar, weight)
             if N.shape[1] != self.nz - self.nu:  # M_bar's rank changed
                 self.stale = True
-                return Evaluated(wrenches, values, bounds)
+                return self._evaluated(wrenches, values, bounds)
             M_star, N = np.ascontiguousarray(M_star), np.ascontiguousarray(N)
             n_bar = dyn.n_bar
             if wrenches:
@@ -333,10 +421,10 @@ class FastTick:
                 out,
             )
         except TypeError:  # an array of another layout: the reference path
-            return Evaluated(wrenches, values, bounds)
+            return self._evaluated(wrenches, values, bounds)
         if code < 0 or (torque and not math.isfinite(torques.dot(torques))):
             self.handed_over += 1  # the kernel checked z (so u), not the torques
-            return Evaluated(wrenches, values, bounds)
+            return self._evaluated(wrenches, values, bounds)
         self.solved[code] += 1
         nb = self.nb
         if code == kernel.HOT:
@@ -417,26 +505,38 @@ class FastTick:
         the same read-only array as last tick.
         """
         J_all, J_sources = self.J, self.J_sources
+        written = bool(self.task_writers)
         try:
             i = 0
-            for task, (J, b), (weight, shape, length, where) in zip(
+            for task, value, (weight, shape, length, where) in zip(
                 tasks, values, self.task_plan, strict=True
             ):
-                if task.weight is not weight or J.shape != shape or b.shape != length:
+                if task.weight is not weight:
                     return False
-                if J is not J_sources[i] or J.flags.writeable:
-                    J_all[where] = J
-                    J_sources[i] = J
                 i += 1
-            if len(values) == 1:
-                self.b[...] = values[0][1]
-            elif values:
-                np.concatenate([v[1] for v in values], out=self.b)
+                if value is _WRITTEN:
+                    continue
+                J, b = value
+                if J.shape != shape or b.shape != length:
+                    return False
+                if J is not J_sources[i - 1] or J.flags.writeable:
+                    J_all[where] = J
+                    J_sources[i - 1] = J
+                if written:  # the other tasks' b are in place
+                    self.b[where] = b
+            if not written:
+                if len(values) == 1:
+                    self.b[...] = values[0][1]
+                elif values:
+                    np.concatenate([v[1] for v in values], out=self.b)
             block = 0
             sources = self.bound_sources
             for found, (kind, rows, var, span) in zip(
                 bounds, self.expected, strict=True
             ):
+                if found is _WRITTEN:
+                    block += 1
+                    continue
                 if found is None or found.C.shape[0] == 0:
                     if kind != _ABSENT:
                         return False

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -40,6 +41,9 @@ from wbc.tasks._so3 import (
     skew,
 )
 from wbc.tasks.task import Task
+
+if TYPE_CHECKING:
+    from wbc.tasks.task import RowWriter
 
 AXIS_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 _PRESETS = {
@@ -146,6 +150,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _IDENTITY3 = np.eye(3)
 _IDENTITY3.setflags(write=False)
 
@@ -324,6 +329,42 @@ class FrameTask(Task):
             parts = self._target_parts(self._require_target())
         H = state.frame_pose_matrix(self.frame_index)
         return self.target_velocity[:3] - self.gain * (H[:3, 3] - parts[2])
+
+    def _velocity_row_writer(self) -> RowWriter | None:
+        """:meth:`_write_position_rows` for world position rows (see Task)."""
+        if type(self) is not FrameTask or not self._all_position or self.local:
+            return None
+        from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
+
+        self._position_rows = _rows_kernel.position_rows
+        return self._write_position_rows
+
+    def _write_position_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        r"""World position rows in place: :math:`\bar J_{1:3}`, :math:`\dot p_d - Ke`.
+
+        As :meth:`compute_jacobian` and :meth:`compute_desired_velocity` give
+        them, e = p - p_d [m], in one compiled call
+        (:func:`wbc.tasks._rows_kernel.position_rows`).
+        """
+        target = self.target
+        parts = self._target_arrays
+        if parts is None or parts[0] is not target:
+            parts = self._target_parts(self._require_target())
+        fid = self.frame_index
+        model = self.robot.model
+        data = state._kinematics()
+        self._position_rows(
+            pin.getFrameJacobian(model, data, fid, _LWA),
+            state.S,
+            pin.updateFramePlacement(model, data, fid).translation,
+            parts[2],
+            self.target_velocity,
+            self.gain,
+            J_out,
+            b_out,
+        )
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`\ddot\xi_{ref} - K_p e - K_d \dot e` [m/s², rad/s²], shape (k,)."""

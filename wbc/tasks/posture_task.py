@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -16,6 +17,9 @@ from wbc.exceptions import JointNotFound, TaskDefinitionError
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
+
+if TYPE_CHECKING:
+    from wbc.tasks.task import RowWriter
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
@@ -145,6 +149,22 @@ class PostureTask(Task):
         if type(self).compute_reference_velocity is not Task.compute_reference_velocity:
             return super().compute_desired_velocity(state)
         return -self.gain * self.compute_error(state)
+
+    def _velocity_row_writer(self) -> RowWriter | None:
+        """:meth:`_write_rows` (see Task): J is constant; no continuous joints."""
+        if type(self) is not PostureTask or self._any_continuous:
+            return None
+        return self._write_rows
+
+    def _write_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        r""":math:`-K (q_m - q_{m,d})` into ``b_out``; ``J_out`` is left as it is."""
+        q_m = state.arm_positions
+        if not self._all_joints:
+            q_m = q_m[self._index]
+        np.subtract(q_m, self.target, out=b_out)
+        b_out *= -self.gain
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`-K_p e - K_d \dot q_m` [rad/s² or m/s²], shape (k,).

@@ -31,8 +31,13 @@ import numpy.typing as npt
 from wbc.exceptions import TaskDefinitionError
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from wbc.model.dynamics import ExternalWrench
     from wbc.model.robot_state import RobotState
+
+    # writer(state, J_out (k, nu), b_out (k,)): see Task._velocity_row_writer
+    RowWriter = Callable[[RobotState, np.ndarray, np.ndarray], None]
 
 
 def _check_gain(value: float | None, name: str, unit: str) -> float | None:
@@ -196,6 +201,19 @@ class Task(abc.ABC):
         return (
             self.compute_reference_acceleration(state) - self.kp * e - self.kd * e_dot
         )
+
+    # ------------------------------------------------------------ fast path
+    def _velocity_row_writer(self) -> RowWriter | None:
+        r"""A function writing this task's velocity-level rows in place, or None.
+
+        For the controllers' steady ticks: ``writer(state, J_out, b_out)``
+        writes :meth:`compute_desired_velocity` into ``b_out`` (k,) and
+        :meth:`compute_jacobian` into ``J_out`` (k, nu), bit for bit, or
+        leaves ``J_out`` as it is when the Jacobian is constant (it was
+        filled from :meth:`compute_jacobian` once). None (the default) means
+        the controller calls the two methods.
+        """
+        return None
 
     def external_wrenches(self, state: RobotState) -> tuple[ExternalWrench, ...]:
         r"""Contact wrenches this task models (the :math:`\bar B^T f_c` term); none."""

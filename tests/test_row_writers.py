@@ -1,0 +1,129 @@
+"""The in-place row writers of the steady ticks give the tasks' and limits' values.
+
+A writer (``Task._velocity_row_writer``, ``Constraint._bounds_writer``)
+replaces, on a controller's steady tick, the calls to ``compute_jacobian`` /
+``compute_desired_velocity`` or ``compute_bounds``. Each is checked here
+against those methods on random states of every preset and Campion type
+(the methods are themselves checked against finite differences in
+test_tasks.py and test_constraints.py), and against an independent
+computation (pinocchio's frame Jacobian times S, the damper bound).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import wbc.robots
+from wbc.constraints import JointPositionLimit, MotorVelocityLimit
+from wbc.model import RobotState
+from wbc.tasks import FrameTask, PostureTask
+
+PRESETS = sorted(wbc.robots.PRESETS)
+
+
+@pytest.fixture(scope="module", params=PRESETS)
+def preset(request: pytest.FixtureRequest):
+    return wbc.robots.load(request.param)
+
+
+def states(robot, rng, n=20):
+    for _ in range(n):
+        q = robot.random_configuration(rng)
+        yield RobotState(robot, q, rng.normal(size=robot.nu))
+
+
+def written(writer, state, k, nu, J0=None):
+    J_out = np.full((k, nu), np.nan) if J0 is None else J0.copy()
+    b_out = np.full(k, np.nan)
+    writer(state, J_out, b_out)
+    return J_out, b_out
+
+
+def test_world_position_rows(preset, rng):
+    frame = wbc.robots.PRESETS[preset.name].end_effector
+    task = FrameTask(preset, frame, axes="position", gain=3.0)
+    writer = task._velocity_row_writer()
+    assert writer is not None
+    for state in states(preset, rng):
+        target = state.frame_placement(frame).translation + rng.normal(size=3)
+        task.set_target(target, velocity=rng.normal(size=3))
+        J_out, b_out = written(writer, state, 3, preset.nu)
+        # independent: pinocchio's Jacobian (world axes) times S, the error
+        J = pin.getFrameJacobian(
+            preset.model, state.data, preset.frame_id(frame), pin.LOCAL_WORLD_ALIGNED
+        )
+        scale = 1.0 + np.abs(J).max()
+        np.testing.assert_allclose(J_out, (J @ state.S)[:3], rtol=0, atol=1e-14 * scale)
+        p = state.frame_placement(frame).translation
+        np.testing.assert_allclose(
+            b_out, task.target_velocity[:3] - 3.0 * (p - target), rtol=0, atol=1e-14
+        )
+        # and the task's own methods (the reference path's values)
+        np.testing.assert_allclose(
+            J_out, task.compute_jacobian(state), rtol=0, atol=1e-14 * scale
+        )
+        np.testing.assert_array_equal(b_out, task.compute_desired_velocity(state))
+
+
+def test_only_plain_world_position_tasks_write(preset):
+    frame = wbc.robots.PRESETS[preset.name].end_effector
+
+    class Mine(FrameTask):
+        pass
+
+    assert FrameTask(preset, frame, axes="pose")._velocity_row_writer() is None
+    assert FrameTask(preset, frame, axes="x")._velocity_row_writer() is None
+    local = FrameTask(preset, frame, axes="position", local=True)
+    assert local._velocity_row_writer() is None
+    assert Mine(preset, frame, axes="position")._velocity_row_writer() is None
+
+
+def test_posture_rows(preset, rng):
+    joints = list(preset.arm_joint_names)
+    for chosen in (None, joints[1::2]):
+        task = PostureTask(preset, joints=chosen, gain=2.0)
+        writer = task._velocity_row_writer()
+        if task._any_continuous:
+            assert writer is None
+            continue
+        assert writer is not None
+        k = task.dimension
+        J0 = task.compute_jacobian(RobotState(preset, preset.neutral()))
+        for state in states(preset, rng):
+            task.set_target(rng.normal(size=k))
+            J_out, b_out = written(writer, state, k, preset.nu, J0)
+            np.testing.assert_array_equal(J_out, J0)  # constant: left as it was
+            np.testing.assert_array_equal(b_out, task.compute_desired_velocity(state))
+            index = [joints.index(j) for j in task.joints]
+            expected = -2.0 * (state.arm_positions[index] - task.target)
+            np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-15)
+
+
+def test_joint_position_limit_bounds(preset, rng):
+    for options in ({}, {"deceleration": 5.0}, {"gain": 2000.0}, {"margin": 0.05}):
+        limit = JointPositionLimit(preset, **options)
+        writer = limit._bounds_writer()
+        assert writer is not None
+        for state in states(preset, rng, n=10):
+            for dt in (1e-3, 1e-2):
+                bounds = limit.compute_bounds(state, dt)
+                lower = np.full(bounds.lower.shape, np.nan)
+                upper = np.full(bounds.upper.shape, np.nan)
+                writer(state, dt, lower, upper)
+                np.testing.assert_array_equal(lower, bounds.lower)
+                np.testing.assert_array_equal(upper, bounds.upper)
+                if options in ({}, {"margin": 0.05}):  # the damper alone
+                    k = min(limit.gain, 1.0 / dt)
+                    q = state.arm_positions[limit._index]
+                    np.testing.assert_allclose(upper, k * (limit.upper - q), atol=1e-12)
+                    np.testing.assert_allclose(lower, k * (limit.lower - q), atol=1e-12)
+
+
+def test_other_constraints_do_not_write(preset):
+    class Mine(JointPositionLimit):
+        pass
+
+    assert Mine(preset)._bounds_writer() is None
+    assert MotorVelocityLimit(preset)._bounds_writer() is None

@@ -1,0 +1,52 @@
+r"""Compiled rows of the common tasks, written in place (the controllers' steady ticks).
+
+:func:`position_rows` gives a world-position :class:`~wbc.tasks.FrameTask`'s
+velocity-level rows (eq. 16–18) in one call: :math:`\bar J = J_{1:3} S` and
+:math:`\dot p_{ref} - K (p - p_d)`, from pinocchio's frame Jacobian and the
+frame's position. The same operations as the task's numpy methods, in the
+order of a plain dot product (the last bit of :math:`\bar J` may differ from
+numpy's BLAS). Compiled (or loaded from numba's on-disk cache) on import.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, types
+
+_R2 = types.Array(types.float64, 2, "C", readonly=True)  # writeable ones convert
+_R1 = types.Array(types.float64, 1, "C", readonly=True)
+_W2 = types.Array(types.float64, 2, "C")
+_W1 = types.Array(types.float64, 1, "C")
+
+
+@njit((_R2, _R2, _R1, _R1, _R1, types.float64, _W2, _W1), cache=True)
+def position_rows(
+    J: np.ndarray,
+    S: np.ndarray,
+    p: np.ndarray,
+    p_d: np.ndarray,
+    v_d: np.ndarray,
+    gain: float,
+    J_out: np.ndarray,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r"""World position rows of a frame task, in place.
+
+    Args:
+        J: Frame Jacobian on v, LOCAL_WORLD_ALIGNED, shape (6, nv).
+        S: S(q), shape (nv, nu).
+        p: Frame position in the world [m], (3,).
+        p_d: Target position [m], (3,).
+        v_d: Target twist [m/s; rad/s], (6,) (its linear part is read).
+        gain: K [1/s].
+        J_out: Receives :math:`J_{1:3} S`, shape (3, nu).
+        b_out: Receives :math:`v_{d} - K (p - p_d)` [m/s], (3,).
+    """
+    nv, nu = S.shape
+    for i in range(3):
+        for j in range(nu):
+            total = 0.0
+            for c in range(nv):
+                total += J[i, c] * S[c, j]
+            J_out[i, j] = total
+        b_out[i] = v_d[i] - gain * (p[i] - p_d[i])
