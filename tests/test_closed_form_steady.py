@@ -183,3 +183,38 @@ def test_a_handed_over_tick_runs_the_kernel_once(
             np.testing.assert_allclose(c1.u, c2.u, rtol=0, atol=1e-9)
         q, u = _step(robot, state, c1, level)
     assert calls.count(kernel.SOLVED) == 30
+
+
+def test_the_known_status_is_the_generic_status() -> None:
+    """_known_status == _status for blocks whose excess the kernel found.
+
+    Every combination of one or two blocks (names equal or not), each row
+    inactive, active or violated: the same ok, message and active names.
+    """
+    from wbc.constraints.constraint import Bounds
+    from wbc.controllers import closed_form
+
+    robot = wbc.robots.load("tiago")
+    motor, joint = MotorVelocityLimit(robot), JointPositionLimit(robot)
+    twin = JointPositionLimit(robot, name=motor.name)  # a repeated name
+    empty = Bounds(np.zeros((1, robot.nu)), np.zeros(1), np.zeros(1))
+    levels = (-1.0, -1e-8, 0.0, 1e-3)  # inactive, active, active, violated
+    x, checked = np.zeros(robot.nu), 0
+    for pair in ((motor,), (motor, joint), (joint, motor), (motor, twin)):
+        for first in levels:
+            for second in levels[: 4 if len(pair) == 2 else 1]:
+                values = [0.5, first, second, -np.inf]
+                blocks: list = [(c, empty) for c in pair]
+                slots = [1, 2][: len(pair)]
+                a = closed_form._known_status(blocks, slots, values, [], x)
+                b = closed_form._status(
+                    blocks, slots, values, x, None, x, DT, 0.5, [], x, past=False
+                )
+                assert (a.ok, a.message, a.active_constraints, a.alpha_s) == (
+                    b.ok,
+                    b.message,
+                    b.active_constraints,
+                    b.alpha_s,
+                )
+                checked += 1
+    assert checked == 4 + 3 * 16

@@ -704,23 +704,27 @@ def _known_status(
     dampers' bounds have the right sign); nothing saturated. The same status
     as :func:`_status` (the worst excess of each name, in the blocks' order).
     """
-    names = [constraint.name for constraint, _ in blocks]
-    excess = [values[slot] for slot in slots]
-    unique = len(set(names)) == len(names)
-    if unique and (not excess or max(excess) <= VIOLATION_TOLERANCE):  # common
-        low = -VIOLATION_TOLERANCE
-        active = tuple([n for n, e in zip(names, excess, strict=True) if e > low])
-        return Status(True, "", values[0], active, lambda: _residuals(rows, x))
+    low, high = -VIOLATION_TOLERANCE, VIOLATION_TOLERANCE
+    if len(blocks) == 2:  # the common case, unrolled (a loop costs ~2 us)
+        a, b = values[slots[0]], values[slots[1]]
+        name_a, name_b = blocks[0][0].name, blocks[1][0].name
+        if a <= high and b <= high and name_a != name_b:  # none violated
+            if a > low:
+                active: tuple[str, ...] = (name_a, name_b) if b > low else (name_a,)
+            else:
+                active = (name_b,) if b > low else ()
+            return Status(True, "", values[0], active, lambda: _residuals(rows, x))
     worst: dict[str, float] = {}
-    for name, value in zip(names, excess, strict=True):
+    for (constraint, _), slot in zip(blocks, slots, strict=True):
+        name, value = constraint.name, values[slot]
         if name not in worst or value > worst[name]:
             worst[name] = value
     active_names: list[str] = []
     broken: list[str] = []
     for name, value in worst.items():
-        if value > -VIOLATION_TOLERANCE:
+        if value > low:
             active_names.append(name)
-            if value > VIOLATION_TOLERANCE:
+            if value > high:
                 broken.append(f"closed form violates {name!r} by {value:.3g}")
     return Status(
         not broken,
