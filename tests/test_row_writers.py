@@ -127,3 +127,53 @@ def test_other_constraints_do_not_write(preset):
 
     assert Mine(preset)._bounds_writer() is None
     assert MotorVelocityLimit(preset)._bounds_writer() is None
+
+
+def test_world_position_rows_at_torque_level(preset, rng):
+    frame = wbc.robots.PRESETS[preset.name].end_effector
+    for options in ({"gain": 3.0}, {"kp": 40.0, "kd": 3.0}):
+        task = FrameTask(preset, frame, axes="position", **options)
+        writer = task._torque_row_writer()
+        assert writer is not None
+        for state in states(preset, rng, n=10):
+            target = state.frame_placement(frame).translation + rng.normal(size=3)
+            task.set_target(
+                target, velocity=rng.normal(size=3), acceleration=rng.normal(size=3)
+            )
+            J_out, b_out = written(writer, state, 3, preset.nu)
+            J = task.compute_jacobian(state)
+            scale = 1.0 + np.abs(J).max()
+            np.testing.assert_allclose(J_out, J, rtol=0, atol=1e-14 * scale)
+            b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+            size = 1.0 + np.abs(b).max() + task.kd * np.abs(J @ state.u).max()
+            np.testing.assert_allclose(b_out, b, rtol=0, atol=1e-14 * size)
+            # independent: the frame's acceleration at u_dot = 0 by pinocchio
+            p = state.frame_placement(frame).translation
+            e_dot = J @ state.u - task.target_velocity[:3]
+            drift = state.frame_drift_acceleration(frame)[:3]
+            expected = (
+                task.target_acceleration[:3]
+                - task.kp * (p - target)
+                - task.kd * e_dot
+                - drift
+            )
+            np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-12 * size)
+    assert FrameTask(preset, frame, axes="pose")._torque_row_writer() is None
+
+
+def test_posture_rows_at_torque_level(preset, rng):
+    task = PostureTask(preset, kp=30.0)
+    writer = task._torque_row_writer()
+    if task._any_continuous:
+        assert writer is None
+        return
+    J0 = task.compute_jacobian(RobotState(preset, preset.neutral()))
+    for state in states(preset, rng):
+        task.set_target(rng.normal(size=task.dimension))
+        J_out, b_out = written(writer, state, task.dimension, preset.nu, J0)
+        np.testing.assert_array_equal(J_out, J0)
+        b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+        np.testing.assert_array_equal(b_out, b)
+        q_m = state.arm_positions
+        expected = -30.0 * (q_m - task.target) - task.kd * (J0 @ state.u)
+        np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-12)

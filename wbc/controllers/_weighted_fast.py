@@ -196,20 +196,25 @@ class FastTick:
         # (writer, lower, upper, C) or None; () when none writes
         self.task_writers: tuple[Any, ...] = ()
         self.bound_writers: tuple[Any, ...] = ()
-        if self.torque:
-            return
         task_writers: list[Any] = []
         for task, rows, (_, _, _, where) in zip(
             self.tasks, f.tasks, self.task_plan, strict=True
         ):
-            writer = task._velocity_row_writer()
+            writer = (
+                task._torque_row_writer()
+                if self.torque
+                else task._velocity_row_writer()
+            )
             if writer is not None:
                 self.J[where] = rows.jacobian  # as the reference gave it (constant?)
                 task_writers.append((writer, self.J[where], self.b[where]))
             else:
                 task_writers.append(None)
+        self.no_writers = (None,) * len(task_writers)
         if any(task_writers):
             self.task_writers = tuple(task_writers)
+        if self.torque:  # the limits' rows on u or u_dot: no writers yet
+            return
         bound_writers: list[Any] = []
         block = 0
         for constraint, bounds, (kind, *_) in zip(
@@ -334,10 +339,16 @@ class FastTick:
                     found.extend(more)
             wrenches = tuple(found)
             values = []
-            for task in tasks:
-                J = task.compute_jacobian(state)
-                b = task.compute_desired_acceleration(state) - task.compute_drift(state)
-                values.append((J, b))
+            for task, writer in zip(
+                tasks, self.task_writers or self.no_writers, strict=True
+            ):
+                if writer is None:
+                    J = task.compute_jacobian(state)
+                    acceleration = task.compute_desired_acceleration(state)
+                    values.append((J, acceleration - task.compute_drift(state)))
+                else:
+                    writer[0](state, writer[1], writer[2])
+                    values.append(_WRITTEN)
         elif self.task_writers:
             values = []
             for task, writer in zip(tasks, self.task_writers, strict=True):

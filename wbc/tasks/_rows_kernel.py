@@ -50,3 +50,52 @@ def position_rows(
                 total += J[i, c] * S[c, j]
             J_out[i, j] = total
         b_out[i] = v_d[i] - gain * (p[i] - p_d[i])
+
+
+@njit(
+    (_R2, _R2, _R1, _R1, _R1, _R1, _R1, _R1, types.float64, types.float64, _W2, _W1),
+    cache=True,
+)
+def position_torque_rows(
+    J: np.ndarray,
+    S: np.ndarray,
+    p: np.ndarray,
+    p_d: np.ndarray,
+    v_d: np.ndarray,
+    a_d: np.ndarray,
+    u: np.ndarray,
+    drift: np.ndarray,
+    kp: float,
+    kd: float,
+    J_out: np.ndarray,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r"""World position rows of a frame task at torque level (eq. 25–26), in place.
+
+    Args:
+        J: Frame Jacobian on v, LOCAL_WORLD_ALIGNED, shape (6, nv).
+        S: S(q), shape (nv, nu).
+        p: Frame position in the world [m], (3,).
+        p_d: Target position [m], (3,).
+        v_d: Target twist [m/s; rad/s], (6,) (its linear part is read).
+        a_d: Target acceleration [m/s²; rad/s²], (6,) (its linear part is read).
+        u: Reduced velocity, (nu,).
+        drift: The frame's classical acceleration at :math:`\dot u = 0`, (6,).
+        kp: :math:`K_p` [1/s²].
+        kd: :math:`K_d` [1/s].
+        J_out: Receives :math:`\bar J = J_{1:3} S`, shape (3, nu).
+        b_out: Receives :math:`\ddot p_d - K_p e - K_d \dot e - \dot{\bar J} u`
+            [m/s²], :math:`\dot e = \bar J u - \dot p_d`, (3,).
+    """
+    nv, nu = S.shape
+    for i in range(3):
+        for j in range(nu):
+            total = 0.0
+            for c in range(nv):
+                total += J[i, c] * S[c, j]
+            J_out[i, j] = total
+        rate = 0.0
+        for j in range(nu):
+            rate += J_out[i, j] * u[j]
+        e_dot = rate - v_d[i]
+        b_out[i] = a_d[i] - kp * (p[i] - p_d[i]) - kd * e_dot - drift[i]

@@ -366,6 +366,49 @@ class FrameTask(Task):
             b_out,
         )
 
+    def _torque_row_writer(self) -> RowWriter | None:
+        """:meth:`_write_position_torque_rows` for world position rows (see Task)."""
+        if type(self) is not FrameTask or not self._all_position or self.local:
+            return None
+        from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
+
+        self._position_torque_rows = _rows_kernel.position_torque_rows
+        return self._write_position_torque_rows
+
+    def _write_position_torque_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        r"""World position rows at torque level in place (one compiled call).
+
+        :math:`\bar J_{1:3}` and :meth:`compute_desired_acceleration` minus
+        :meth:`compute_drift`, as the controllers stack them
+        (:func:`wbc.tasks._rows_kernel.position_torque_rows`).
+        """
+        target = self.target
+        parts = self._target_arrays
+        if parts is None or parts[0] is not target:
+            parts = self._target_parts(self._require_target())
+        fid = self.frame_index
+        model = self.robot.model
+        drift = state.frame_drift_acceleration(fid)  # second-order kinematics
+        data = state._kinematics()
+        kp = self.kp
+        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
+        self._position_torque_rows(
+            pin.getFrameJacobian(model, data, fid, _LWA),
+            state.S,
+            pin.updateFramePlacement(model, data, fid).translation,
+            parts[2],
+            self.target_velocity,
+            self.target_acceleration,
+            state.u,
+            drift,
+            kp,
+            kd,
+            J_out,
+            b_out,
+        )
+
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`\ddot\xi_{ref} - K_p e - K_d \dot e` [m/s², rad/s²], shape (k,)."""
         if not self._all_position or self.local:

@@ -166,6 +166,29 @@ class PostureTask(Task):
         np.subtract(q_m, self.target, out=b_out)
         b_out *= -self.gain
 
+    def _torque_row_writer(self) -> RowWriter | None:
+        """:meth:`_write_torque_rows` (see Task): J is constant, no drift."""
+        if type(self) is not PostureTask or self._any_continuous:
+            return None
+        return self._write_torque_rows
+
+    def _write_torque_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        r""":math:`-K_p e - K_d \dot q_m` into ``b_out``; ``J_out`` is left as it is.
+
+        As :meth:`compute_desired_acceleration` minus the zero drift (the
+        same operations, the same bits).
+        """
+        q_m = state.arm_positions
+        if not self._all_joints:
+            q_m = q_m[self._index]
+        kp = self.kp
+        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
+        np.subtract(q_m, self.target, out=b_out)
+        b_out *= -kp
+        b_out -= kd * state.u[self._u_slice]  # minus a zero drift: the same bits
+
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`-K_p e - K_d \dot q_m` [rad/s² or m/s²], shape (k,).
 

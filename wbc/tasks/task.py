@@ -215,6 +215,15 @@ class Task(abc.ABC):
         """
         return None
 
+    def _torque_row_writer(self) -> RowWriter | None:
+        """As :meth:`_velocity_row_writer` at torque level.
+
+        ``b_out`` receives :meth:`compute_desired_acceleration` minus
+        :meth:`compute_drift` (the rows the controllers stack); None (the
+        default) means the controller calls the methods.
+        """
+        return None
+
     def external_wrenches(self, state: RobotState) -> tuple[ExternalWrench, ...]:
         r"""Contact wrenches this task models (the :math:`\bar B^T f_c` term); none."""
         return ()
