@@ -150,6 +150,7 @@ class JointPositionLimit(Constraint):
             margin, "margin", ConstraintDefinitionError, strict=False
         )
         self._index = index[finite]
+        self._robot = robot
         self.joints = tuple(arm[i] for i in self._index)
         self.lower = lo[self._index] + self.margin
         self.upper = hi[self._index] - self.margin
@@ -310,24 +311,43 @@ class JointPositionLimit(Constraint):
 
     def _bounds_writer(self) -> BoundsWriter | None:
         """:meth:`_write_bounds` (see Constraint): C is always the same E."""
-        return self._write_bounds if type(self) is JointPositionLimit else None
+        if type(self) is not JointPositionLimit:
+            return None
+        model, arm = self._robot.model, self._robot.arm_joint_ids
+        joints = [model.joints[arm[i]] for i in self._index]
+        if any(joint.nq != 1 for joint in joints):
+            return None  # an angle read from (cos, sin): compute_bounds
+        from wbc.constraints import _bounds_kernel  # numba: with the first workspace
+
+        self._damper_bounds = _bounds_kernel.damper_bounds
+        self._q_index = np.array([joint.idx_q for joint in joints], dtype=np.int64)
+        return self._write_bounds
 
     def _write_bounds(
         self, state: RobotState, dt: float, lower_out: np.ndarray, upper_out: np.ndarray
     ) -> None:
-        """:meth:`compute_bounds`' lower and upper, in place (the same operations)."""
+        """:meth:`compute_bounds`' lower and upper, in place (the same operations).
+
+        The damper alone in one compiled call
+        (:func:`wbc.constraints._bounds_kernel.damper_bounds`); the braking
+        cases through :meth:`compute_bounds`.
+        """
         dynamics = state.computed_dynamics if self.torque_aware else None
         if dynamics is not None or self.deceleration is not None or not dt > 0:
             bounds = self.compute_bounds(state, dt)
             np.copyto(lower_out, bounds.lower)
             np.copyto(upper_out, bounds.upper)
             return
-        k = min(self.gain, 1.0 / dt)
-        q = state.arm_positions[self._index]
-        np.subtract(q, self.lower, out=lower_out)
-        lower_out *= -k  # (-k) d, as -k * (q - lower)
-        np.subtract(self.upper, q, out=upper_out)
-        upper_out *= k
+        gain = self.gain
+        self._damper_bounds(
+            state.q,
+            self._q_index,
+            self.lower,
+            self.upper,
+            gain if gain < 1.0 / dt else 1.0 / dt,  # min(gain, 1 / dt)
+            lower_out,
+            upper_out,
+        )
 
     def past_limits(self, state: RobotState) -> str:
         """The joints beyond their limits (minus the margin), for a status.
