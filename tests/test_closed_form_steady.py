@@ -206,9 +206,9 @@ def test_the_known_status_is_the_generic_status() -> None:
                 values = [0.5, first, second, -np.inf]
                 blocks: list = [(c, empty) for c in pair]
                 slots = [1, 2][: len(pair)]
-                a = closed_form._known_status(blocks, slots, values, [], x)
+                a = closed_form._known_status(blocks, slots, values, dict)
                 b = closed_form._status(
-                    blocks, slots, values, x, None, x, DT, 0.5, [], x, past=False
+                    blocks, slots, values, x, None, x, DT, 0.5, dict, past=False
                 )
                 assert (a.ok, a.message, a.active_constraints, a.alpha_s) == (
                     b.ok,

@@ -59,16 +59,21 @@ _I1 = types.Array(types.int64, 1, "C", readonly=True)
 # rows and bounds the constraints give each tick
 P_DAMPING, P_THRESHOLD, P_ALPHA_MAX = 0, 1, 2  # ws[0:3]: parameters
 OUT = 3  # ws[3:7]: [alpha_s, joint excess, motor excess, joint wrong sign]
-I_K, I_NU, I_N_M, I_N_PROJECT, I_N_MOTORS = range(5)  # the int header
+I_K, I_NU, I_N_M, I_N_PROJECT, I_N_MOTORS, I_N_TASKS = range(6)  # the int header
+I_ENDS = 6  # ints[6:6 + n_tasks]: the end row of each task in B
 
 
-def velocity_layout(k: int, nu: int, n_motors: int) -> dict[str, slice]:
+def velocity_layout(
+    k: int, nu: int, n_motors: int, n_tasks: int = 0
+) -> dict[str, slice]:
     """Slices of the velocity tick's workspace ws (k task rows, nu, n_motors).
 
     params (damping, threshold, alpha_s_max), out (4), u, g (the potentials'
     gradient term), z, root (square roots of the weights), rating (the
-    motor velocity limit's rate_max), B (k * nu, row-major), gram and
-    factor (m * m each, m = min(k, nu)); the kernel cuts the same slices.
+    motor velocity limit's rate_max), B (k * nu, row-major; the task rows
+    as given, left as they are), gram and factor (m * m each, m = min(k,
+    nu)), Bs and zs (the rows scaled by root), norms (n_tasks: each task's
+    residual at u); the kernel cuts the same slices.
     """
     m = min(k, nu)
     sizes = (
@@ -82,6 +87,9 @@ def velocity_layout(k: int, nu: int, n_motors: int) -> dict[str, slice]:
         ("B", k * nu),
         ("gram", m * m),
         ("factor", m * m),
+        ("Bs", k * nu),
+        ("zs", k),
+        ("norms", n_tasks),
     )
     out, start = {}, 0
     for name, size in sizes:
@@ -94,8 +102,8 @@ def velocity_layout(k: int, nu: int, n_motors: int) -> dict[str, slice]:
 SIGNATURE = types.int64(
     _F1,  # ws: the workspace (velocity_layout), u and out written in place
     _I1,  # ints: [k, nu, n_m (0 without a MotorVelocityLimit block), n_project,
-    #         n_motors]; n_project 0: no potential, 1: c_red = P(-g),
-    #         2: c_red = P(-P^T g)
+    #         n_motors, n_tasks, the end row of each task]; n_project 0: no
+    #         potential, 1: c_red = P(-g), 2: c_red = P(-P^T g)
     _R2,  # box (3, n_j): rows, columns (as floats) and entries of the joint
     #       dampers' one-joint rows
     _R2,  # M (rows, nu): the MotorVelocityLimit's rows, the n_m motor rows first
@@ -147,6 +155,18 @@ def _scale_rows(
         z[r] *= w
         for j in range(B.shape[1]):
             B[r, j] *= w
+
+
+@njit(cache=True)
+def _scaled_rows(  # pragma: no cover - compiled
+    B: np.ndarray, z: np.ndarray, root: np.ndarray, Bs: np.ndarray, zs: np.ndarray
+) -> None:
+    """Bs, zs <- the task rows scaled by the square roots of their weights."""
+    for r in range(B.shape[0]):
+        w = root[r]
+        zs[r] = z[r] * w
+        for j in range(B.shape[1]):
+            Bs[r, j] = B[r, j] * w
 
 
 @njit(cache=True)
@@ -350,9 +370,11 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
 ) -> int:
     """The closed form's velocity tick (see the module docstring); u and out filled.
 
-    The workspace's B and z are scaled in place.
+    The workspace's B and z (the rows as given) are left as they are: the
+    scaled rows go to Bs and zs, each task's residual at u to norms.
     """
     k, nu, n_m, n_project, n_motors = ints[0], ints[1], ints[2], ints[3], ints[4]
+    n_tasks = ints[5]
     m = min(k, nu)
     damping, threshold, alpha_max = ws[0], ws[1], ws[2]
     o = 3
@@ -373,6 +395,13 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     gram = ws[o : o + m * m].reshape((m, m))
     o += m * m
     factor = ws[o : o + m * m].reshape((m, m))
+    o += m * m
+    B_raw, z_raw = B, z  # the rows as given (left as they are)
+    B = ws[o : o + k * nu].reshape((k, nu))  # scaled by root
+    o += k * nu
+    z = ws[o : o + k]
+    o += k
+    norms = ws[o : o + n_tasks]
     n_j = box.shape[1]
     joint_rows = np.empty(n_j, dtype=np.int64)
     joint_columns = np.empty(n_j, dtype=np.int64)
@@ -382,7 +411,7 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     joint_entries = box[2]
     out[0] = alpha_max
     wide = k <= nu
-    _scale_rows(B, z, root)
+    _scaled_rows(B_raw, z_raw, root, B, z)
     if not _damped_factor(B, gram, factor, damping, threshold):
         return NEEDS_SVD
     _apply(B, factor, wide, z, u)  # c_op = B* z into u
@@ -446,6 +475,18 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     for j in range(nu):
         if not math.isfinite(u[j]):
             return NOT_FINITE
+    start = 0  # each task's residual |J u - b| (rows as given)
+    for t in range(n_tasks):
+        end = ints[I_ENDS + t]
+        s = 0.0
+        for r in range(start, end):
+            e = 0.0
+            for j in range(nu):
+                e += B_raw[r, j] * u[j]
+            e -= z_raw[r]
+            s += e * e
+        norms[t] = math.sqrt(s)
+        start = end
     return SOLVED
 
 

@@ -595,20 +595,46 @@ def _joints_past_their_limits(
     return out
 
 
-def _residuals(
-    rows: list[tuple[str, np.ndarray, np.ndarray]], x: np.ndarray
-) -> dict[str, float]:
-    r"""Task name -> :math:`\|J x - b\|` (a repeated name gets ``#2``, ``#3``...)."""
+def _named(names: Sequence[str], norms: Sequence[float]) -> dict[str, float]:
+    """Task name -> residual, in order (a repeated name gets ``#2``, ``#3``...)."""
     residuals: dict[str, float] = {}
-    for name, J, b in rows:
+    for name, value in zip(names, norms, strict=True):
         if name in residuals:
             k = 2
             while f"{name}#{k}" in residuals:
                 k += 1
             name = f"{name}#{k}"
-        r = J @ x - b
-        residuals[name] = math.sqrt(float(r @ r))
+        residuals[name] = value
     return residuals
+
+
+def _norms(
+    rows: list[tuple[str, np.ndarray, np.ndarray]], x: np.ndarray
+) -> list[float]:
+    r""":math:`\|J x - b\|` of each row block."""
+    out = []
+    for _, J, b in rows:
+        r = J @ x - b
+        out.append(math.sqrt(float(r @ r)))
+    return out
+
+
+def _residuals(
+    rows: list[tuple[str, np.ndarray, np.ndarray]], x: np.ndarray
+) -> dict[str, float]:
+    r"""Task name -> :math:`\|J x - b\|` (a repeated name gets ``#2``, ``#3``...)."""
+    return _named([row[0] for row in rows], _norms(rows, x))
+
+
+def _compiled_residuals(
+    tasks: Sequence[Task],
+    norms: list[float],
+    potentials: list[tuple[str, np.ndarray, np.ndarray]],
+    x: np.ndarray,
+) -> dict[str, float]:
+    """Task name -> residual: the tasks' as the kernel found them, then potentials'."""
+    names = [task.name for task in tasks] + [row[0] for row in potentials]
+    return _named(names, norms + _norms(potentials, x))
 
 
 def _task_rows(
@@ -637,8 +663,7 @@ def _status(
     torque: np.ndarray,
     dt: float,
     alpha: float,
-    rows: list[tuple[str, np.ndarray, np.ndarray]],
-    x: np.ndarray,
+    residuals: Callable[[], dict[str, float]],
     saturated: str = "",
     past: bool = True,
     u_prev: np.ndarray | None = None,
@@ -687,7 +712,7 @@ def _status(
         message="; ".join(broken),
         alpha_s=alpha,
         active_constraints=tuple(active),
-        task_residuals=lambda: _residuals(rows, x),  # computed when read
+        task_residuals=residuals,  # computed when read
     )
 
 
@@ -695,8 +720,7 @@ def _known_status(
     blocks: list[tuple[Constraint, Bounds]],
     slots: list[int],
     values: list[float],
-    rows: list[tuple[str, np.ndarray, np.ndarray]],
-    x: np.ndarray,
+    residuals: Callable[[], dict[str, float]],
 ) -> Status:
     """:func:`_status` where the compiled tick found every block's excess.
 
@@ -713,7 +737,7 @@ def _known_status(
                 active: tuple[str, ...] = (name_a, name_b) if b > low else (name_a,)
             else:
                 active = (name_b,) if b > low else ()
-            return Status(True, "", values[0], active, lambda: _residuals(rows, x))
+            return Status(True, "", values[0], active, residuals)
     worst: dict[str, float] = {}
     for (constraint, _), slot in zip(blocks, slots, strict=True):
         name, value = constraint.name, values[slot]
@@ -731,7 +755,7 @@ def _known_status(
         "; ".join(broken),
         values[0],
         tuple(active_names),
-        lambda: _residuals(rows, x),  # computed when read
+        residuals,  # computed when read
     )
 
 
@@ -770,6 +794,10 @@ class _VelocityPlan:
         "counts",
         "views",
         "robot",
+        "task_list",
+        "norms",
+        "joint_written",
+        "joint_tried",
     )
 
     def __init__(
@@ -782,6 +810,7 @@ class _VelocityPlan:
         joint: int,
         motor: int,
         n_motors: int,
+        jacobians: list[np.ndarray] | None = None,
     ) -> None:
         self.tasks, self.constraints = tasks, constraints
         self.rows = rows  # (task, first row, end row in B, its index in weights)
@@ -790,9 +819,14 @@ class _VelocityPlan:
         self.weights: list[np.ndarray | None] = [None] * len(rows)
         self.potentials = potentials
         k = rows[-1][2] if rows else 0
-        layout = kernel.velocity_layout(k, nu, n_motors)
+        layout = kernel.velocity_layout(k, nu, n_motors, len(rows))
         self.ws = ws = np.zeros(layout["all"].stop)
-        self.ints = np.array([k, nu, 0, 0, n_motors], dtype=np.int64)
+        self.ints = np.array(
+            [k, nu, 0, 0, n_motors, len(rows)] + [end for _, _, end, _ in rows],
+            dtype=np.int64,
+        )
+        self.task_list = tuple(row[0] for row in rows)  # for the residuals' names
+        self.norms = ws[layout["norms"]]  # each task's residual at u
         self.counts = (0, 0)  # n_m, n_project as in ints[2:4]
         self.params: tuple[float, float, float] | None = None  # as in ws[0:3]
         self.out = ws[layout["out"]]
@@ -803,11 +837,18 @@ class _VelocityPlan:
         self.rating = ws[layout["rating"]]
         self.rating_of: np.ndarray | None = None  # the rate_max rating holds
         self.B = ws[layout["B"]].reshape(k, nu)
-        # per task: (task, its rows of B and z (views), its index, row count)
-        self.views = [
-            (task, self.B[first:end], self.z[first:end], index, end - first)
-            for task, first, end, index in rows
-        ]
+        # per task: (task, its rows of B and z (views), its index, row count,
+        # the function writing its rows in place or None); a writer that
+        # leaves a constant J as it is finds it here, from ``jacobians``
+        self.views: list[tuple[Task, np.ndarray, np.ndarray, int, int, Any]] = []
+        for task, first, end, index in rows:
+            writer = task._velocity_row_writer() if jacobians is not None else None
+            if writer is not None:
+                assert jacobians is not None
+                self.B[first:end] = jacobians[index]
+            self.views.append(
+                (task, self.B[first:end], self.z[first:end], index, end - first, writer)
+            )
         m = min(k, nu)
         self.gram = ws[layout["gram"]].reshape(m, m)
         self.joint, self.motor = joint, motor  # their index in constraints, or -1
@@ -818,6 +859,10 @@ class _VelocityPlan:
         self.box_of: np.ndarray | None = None
         self.last_box = _NO_BOX
         self.robot: MobileManipulator | None = None  # set by the controller
+        # the joint damper's bounds written in place: (writer, its Bounds with
+        # the arrays written, the kernel's box), once its first tick ran
+        self.joint_written: tuple[Any, Bounds, np.ndarray] | None = None
+        self.joint_tried = False  # whether its writer was asked for
 
     def matches(self, tasks: Sequence[Task], constraints: Sequence[Constraint]) -> bool:
         """The same tasks and constraints (the same objects, in order)?"""
@@ -1394,8 +1439,7 @@ class ClosedFormController(Controller):
             torque,
             dt,
             alpha,
-            rows,
-            x_u,
+            lambda: _residuals(rows, x_u),
             saturated,
             u_prev=state.u,
         )
@@ -1418,12 +1462,15 @@ class ClosedFormController(Controller):
         if plan is not None and plan.matches(tasks, constraints):
             return plan
         rows: list[tuple[Task, int, int, int]] = []
+        jacobians: list[np.ndarray] = []
         start = 0
         for task in tasks:
             if isinstance(task, Potential):
                 continue
-            k = int(np.shape(task.compute_jacobian(state))[0])
+            J = task.compute_jacobian(state)
+            k = int(np.shape(J)[0])
             rows.append((task, start, start + k, len(rows)))
+            jacobians.append(J)
             start += k
         kinds = [_kind(c) for c in constraints]
         if kinds.count(_JOINT) > 1 or kinds.count(_MOTOR_VELOCITY) > 1:
@@ -1441,6 +1488,7 @@ class ClosedFormController(Controller):
             joint,
             motor,
             robot.n_motors,
+            jacobians,
         )
         plan.robot = robot
         self._plan = plan
@@ -1459,26 +1507,29 @@ class ClosedFormController(Controller):
         The same command and status as the reference path (the rest of
         :meth:`_compute`), tested against it; None when the kernel does not
         apply (the reference path then runs). ``plan``: the plan, already
-        known to match the tasks and constraints.
+        known to match the tasks and constraints. Tasks and a joint damper
+        that write their rows in place (``_velocity_row_writer``,
+        ``_bounds_writer``) write them into the workspace.
         """
         if plan is None:
             plan = self._velocity_plan(state, tasks, constraints)
             if plan is None:
                 return None
         weights = plan.weights
-        rows: list[tuple[str, np.ndarray, np.ndarray]] = []  # for the residuals
-        for task, B_rows, z_rows, index, k in plan.views:
-            J = task.compute_jacobian(state)
-            b = task.compute_desired_velocity(state)
-            if J.shape[0] != k:
-                self._plan = None
-                return None
-            B_rows[...] = J
-            z_rows[...] = b
+        for task, B_rows, z_rows, index, k, writer in plan.views:
+            if writer is not None:
+                writer(state, B_rows, z_rows)
+            else:
+                J = task.compute_jacobian(state)
+                b = task.compute_desired_velocity(state)
+                if J.shape[0] != k:
+                    self._plan = None
+                    return None
+                B_rows[...] = J
+                z_rows[...] = b
             w = task.weight
             if w is not weights[index]:
                 plan.set_weight(index, w)
-            rows.append((task.name, J, b))
         n_project = 0
         if plan.potentials:
             gradient = plan.gradient
@@ -1494,8 +1545,16 @@ class ClosedFormController(Controller):
         slots: list[int] = []  # of each block's excess in out (-1: not there)
         joint_bounds = motor_bounds = None
         joint, motor = plan.joint, plan.motor
+        written = plan.joint_written
         index = 0
         for constraint in constraints:
+            if index == joint and written is not None:
+                written[0](state, dt, written[1].lower, written[1].upper)
+                joint_bounds = written[1]
+                slots.append(1)
+                blocks.append((constraint, joint_bounds))
+                index += 1
+                continue
             bounds = constraint.compute_bounds(state, dt)
             if bounds is not None and bounds[3] != "torque" and bounds[0].shape[0]:
                 if index == joint:
@@ -1509,7 +1568,9 @@ class ClosedFormController(Controller):
                 blocks.append((constraint, bounds))
             index += 1
         box, j_lower, j_upper = _NO_BOX, _NO_VALUES, _NO_VALUES
-        if joint_bounds is not None:
+        if written is not None:
+            box, j_lower, j_upper = written[2], written[1].lower, written[1].upper
+        elif joint_bounds is not None:
             C, j_lower, j_upper, variable = joint_bounds
             if variable != "u":
                 return None
@@ -1521,6 +1582,9 @@ class ClosedFormController(Controller):
                     return None
                 if not C.flags.writeable:
                     plan.box_of, plan.last_box = C, box
+            if not plan.joint_tried:  # from the next tick: bounds written in place
+                plan.joint_tried = True
+                self._write_joint_bounds(plan, constraints[joint], joint_bounds, box)
         C_motor, m_lower, m_upper, n_m = _NO_MATRIX, _NO_VALUES, _NO_VALUES, 0
         if motor_bounds is not None:
             C_motor, m_lower, m_upper, variable = motor_bounds
@@ -1548,11 +1612,16 @@ class ClosedFormController(Controller):
         values = plan.out.tolist()  # alpha_s, joint, motor excess, wrong sign
         u_new = plan.u.copy()
         command = Command(u_new, "velocity")
-        if plan.potentials:
-            rows = _task_rows(rows, plan.potentials, state, False)
+        norms = plan.norms.tolist()
+        extra = _task_rows([], plan.potentials, state, False) if plan.potentials else []
+        task_list = plan.task_list
+
+        def residuals() -> dict[str, float]:
+            return _compiled_residuals(task_list, norms, extra, u_new)
+
         past = values[3] > 0.0
         if not past and -1 not in slots:  # every block's excess found
-            return command, _known_status(blocks, slots, values, rows, u_new)
+            return command, _known_status(blocks, slots, values, residuals)
         return command, _status(
             blocks,
             slots,
@@ -1562,11 +1631,26 @@ class ClosedFormController(Controller):
             _NO_VALUES,
             dt,
             values[0],
-            rows,
-            u_new,
+            residuals,
             past=past,
             u_prev=state.u,
         )
+
+    @staticmethod
+    def _write_joint_bounds(
+        plan: _VelocityPlan, damper: Constraint, bounds: Bounds, box: np.ndarray
+    ) -> None:
+        """Let the joint damper write its bounds into the plan, if it can.
+
+        From its ``_bounds_writer`` (None: it cannot); its C, the same every
+        tick, is this tick's.
+        """
+        writer = damper._bounds_writer()
+        if writer is None or bounds.variable != "u":
+            return
+        lower = np.empty(bounds.lower.shape)
+        upper = np.empty(bounds.upper.shape)
+        plan.joint_written = (writer, Bounds(bounds.C, lower, upper, "u"), box)
 
     def _torque_tick(
         self,
@@ -1733,9 +1817,13 @@ class ClosedFormController(Controller):
         u_new = plan.u_new.copy()  # u + dt u_dot
         command = Command(u_new, "torque", u_dot, torque)
         rows = _task_rows(named, potentials, state, True) if potentials else named
+
+        def residuals() -> dict[str, float]:
+            return _residuals(rows, u_dot)
+
         past = values[5] > 0.0
         if not past and -1 not in slots:  # every block's excess found
-            return command, _known_status(blocks, slots, values, rows, u_dot)
+            return command, _known_status(blocks, slots, values, residuals)
         return command, _status(
             blocks,
             slots,
@@ -1745,8 +1833,7 @@ class ClosedFormController(Controller):
             torque,
             dt,
             values[0],
-            rows,
-            u_dot,
+            residuals,
             past=past,
         )
 
