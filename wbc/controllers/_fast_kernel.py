@@ -783,3 +783,21 @@ def weighted_tick(
             out[o + 1 + i] = found[i]
             out[o + 1 + m + i] = found_side[i]
     return code, alpha, n_active
+
+
+@njit((_F2, _F2, _F1, _I1, _F1, _W1, _W1), cache=True)
+def weighted_velocity_tick(
+    J: np.ndarray,
+    C_raw: np.ndarray,
+    floats: np.ndarray,
+    ints: np.ndarray,
+    u: np.ndarray,
+    z_out: np.ndarray,
+    out: np.ndarray,
+) -> tuple[int, float, int]:  # pragma: no cover
+    """:func:`weighted_tick` at velocity level: no torque arguments (6 fewer)."""
+    none2 = np.zeros((0, 0))
+    none1 = np.zeros(0)
+    return weighted_tick(
+        J, C_raw, floats, ints, u, none2, none2, none1, none1, none2, z_out, none1, out
+    )

@@ -406,7 +406,6 @@ class FastTick:
             torque_args = (M_star, dyn.A_bar, n_bar, weight, N if N.size else _EMPTY_2)
             torques = np.empty(M_star.shape[0])
         else:
-            torque_args = (_EMPTY_2, _EMPTY_2, _EMPTY_1, _EMPTY_1, _EMPTY_2)
             torques = _EMPTY_1
         backend = controller.backend
         guess = backend._active_sets.get(self.key)
@@ -420,17 +419,15 @@ class FastTick:
         z = np.empty(self.nz)
         out = self.out
         try:
-            code, alpha, n_active = kernel.weighted_tick(
-                self.J,
-                self.C_raw,
-                self.floats,
-                self.ints,
-                u,
-                *torque_args,
-                z,
-                torques,
-                out,
-            )
+            if torque:
+                code, alpha, n_active = kernel.weighted_tick(
+                    self.J, self.C_raw, self.floats, self.ints, u, *torque_args, z,
+                    torques, out,
+                )  # fmt: skip
+            else:
+                code, alpha, n_active = kernel.weighted_velocity_tick(
+                    self.J, self.C_raw, self.floats, self.ints, u, z, out
+                )
         except TypeError:  # an array of another layout: the reference path
             return self._evaluated(wrenches, values, bounds)
         if code < 0 or (torque and not math.isfinite(torques.dot(torques))):
