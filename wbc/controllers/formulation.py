@@ -40,7 +40,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -229,6 +229,23 @@ _WeightCache = tuple[
 ]
 
 
+def _dynamics_kernel() -> Any:
+    """:mod:`wbc.model._dynamics_kernel` (numba), imported by the first torque level.
+
+    numba and the compiled kernel (from its on-disk cache) take ~0.3 s to
+    load; a velocity-level controller never needs them.
+    """
+    global _KERNEL
+    if _KERNEL is None:
+        from wbc.model import _dynamics_kernel
+
+        _KERNEL = _dynamics_kernel
+    return _KERNEL
+
+
+_KERNEL: Any = None
+
+
 class _RobotTerms:
     """What the torque level reuses between ticks for one robot."""
 
@@ -236,10 +253,17 @@ class _RobotTerms:
         self.data = robot.model.createData()  # for CRBA/RNEA only
         self.default_weight = 1.0 / robot.motor_torque_limit**2
         self.default_weight.setflags(write=False)  # shared: reused as it is
-        nv = robot.model.nv
-        self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale
+        self.nu = robot.nu
         self.actuation: tuple[bytes, np.ndarray, np.ndarray] | None = None
         self.weights: _WeightCache | None = None
+        # S constant (no steered wheel): M_bar = S^T M is too, and S_dot u = 0
+        constant = robot._motor_rate_map_constant
+        self.constant_M_bar = None if constant is None else constant.T  # read-only
+        self.zero_drift = robot._zero_velocity
+        nv = robot.model.nv
+        self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale
+        # S's possibly non-zero entries (_dynamics_kernel.pattern), on first use
+        self.columns: np.ndarray | None = None
 
 
 _ROBOT_TERMS: weakref.WeakKeyDictionary[MobileManipulator, _RobotTerms] = (
@@ -290,24 +314,45 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     :attr:`RobotState.computed_dynamics` and returned from there on later
     calls, so a torque-level tick has one CRBA and one RNEA, shared with the
     constraints that read them (:class:`~wbc.constraints.JointPositionLimit`).
+
+    With S constant the products are one compiled call
+    (:func:`wbc.model._dynamics_kernel.project`: TIAGo, 12.6 -> 6.9 µs above
+    the state): the same floats as numpy's there. With steered wheels numpy's
+    products are kept: the kernel's order gives other last bits (≤ 5e-16
+    relative on pr2 and trike_panda) and so other commands.
     """
     cached = getattr(state, "_dynamics", None)
     if cached is not None:
         return cached
     robot = state.robot
     terms = _robot_terms(robot)
-    model, data, q = robot.model, terms.data, state.q
-    A = pin.crba(model, data, q)  # upper triangle
-    A = np.where(terms.strictly_lower, A.T, A)  # symmetric
-    S = state.S
-    bias = pin.rnea(model, data, q, state.v, state.drift_joint_acceleration)
-    A_bar = S.T.dot(A.dot(S))
-    A_bar += A_bar.T  # numpy buffers the overlapping operand: A_bar + A_bar.T
-    A_bar *= 0.5
-    n_bar = S.T.dot(bias)
-    for term in (A, A_bar, n_bar):
-        term.setflags(write=False)
-    dyn = ReducedDynamics(A=A, A_bar=A_bar, n_bar=n_bar, M_bar=state.motor_rate_map.T)
+    model, data, q, S = robot.model, terms.data, state.q, state.S
+    A = pin.crba(model, data, q)  # a copy; its upper triangle only is valid
+    M_bar = terms.constant_M_bar
+    if M_bar is not None:  # S constant: S_dot u = 0; the products compiled
+        bias = pin.rnea(model, data, q, state.v, terms.zero_drift)
+        kernel = _dynamics_kernel()
+        columns = terms.columns
+        if columns is None:
+            columns = terms.columns = kernel.pattern(
+                robot._S_template, robot._flat_maps
+            )
+        nu = terms.nu
+        A_bar, n_bar = np.empty((nu, nu)), np.empty(nu)
+        kernel.project(A, S, bias, columns, A_bar, n_bar)  # A symmetric in place
+    else:  # steered: numpy's products, whose order the kernel does not follow
+        # everywhere (BLAS adds some columns of A S in 8 lanes: other last bits)
+        bias = pin.rnea(model, data, q, state.v, state.drift_joint_acceleration)
+        A = np.where(terms.strictly_lower, A.T, A)  # symmetric
+        A_bar = S.T.dot(A.dot(S))
+        A_bar += A_bar.T  # numpy buffers the overlapping operand: A_bar + A_bar.T
+        A_bar *= 0.5
+        n_bar = S.T.dot(bias)
+        M_bar = state.motor_rate_map.T
+    A.setflags(write=False)
+    A_bar.setflags(write=False)
+    n_bar.setflags(write=False)
+    dyn = ReducedDynamics(A, A_bar, n_bar, M_bar)
     state._dynamics = dyn
     return dyn
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -52,9 +53,8 @@ class ExternalWrench:
         return np.concatenate([w, np.zeros(3)]) if w.shape == (3,) else w
 
 
-@dataclass(frozen=True)
-class ReducedDynamics:
-    r"""Terms of eq. (25) at one state.
+class ReducedDynamics(NamedTuple):
+    r"""Terms of eq. (25) at one state (a named tuple: made once per torque tick).
 
     Attributes:
         A: Full inertia matrix, shape (nv, nv) [kg, kg·m, kg·m²].

@@ -1,0 +1,132 @@
+r"""The projection of eq. (24)–(25) in one compiled call (numba).
+
+:func:`project` takes pinocchio's CRBA and RNEA results and writes
+:math:`A` (symmetric), :math:`\bar A = S^TAS` (symmetrised) and
+:math:`\bar n = S^Tb`: what :func:`wbc.model.dynamics.reduced_dynamics`
+does with numpy (``np.where``, two matrix products, a sum with the
+transpose, a matrix-vector product), without its temporaries and its
+numpy calls of ~0.5–1 µs each.
+
+S is sparse: most of its columns (the arm joints', the centred steering
+joints') are unit vectors, and the others have a few entries that may be
+non-zero, fixed per robot (:func:`pattern`). The sums run over those
+entries in increasing row order, each product added with one rounding
+(``fastmath={"contract"}`` makes ``s += a * b`` a fused multiply-add), as a
+BLAS product does on a machine with FMA when it adds in that order; a unit
+column's entries are copies (a product by 1 and a sum with zeros are exact
+in any order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, types
+
+
+def pattern(S_template: np.ndarray, flat_maps: np.ndarray) -> np.ndarray:
+    """S's possibly non-zero entries by column, for :func:`project`, read-only.
+
+    Args:
+        S_template: S's constant entries, shape (nv, nu).
+        flat_maps: The indices (row-major, flattened) of its entries that
+            depend on the steering (the rate maps'); may be empty.
+
+    Returns:
+        ``[unit_0, ..., unit_{nu-1}, start_0, ..., start_nu, rows...]``:
+        ``unit_j`` is the row of column j's only entry if that entry is a
+        constant 1, else -1; column j's rows (increasing) are
+        ``rows[start_j:start_{j+1}]``.
+    """
+    nv, nu = S_template.shape
+    steered = np.zeros(nv * nu, dtype=bool)
+    steered[np.asarray(flat_maps, dtype=np.intp)] = True
+    steered = steered.reshape(nv, nu)
+    mask = (S_template != 0.0) | steered
+    units, starts, rows = [], [0], []
+    for j in range(nu):
+        found = [int(k) for k in np.flatnonzero(mask[:, j])]
+        unit = len(found) == 1 and not steered[found[0], j]
+        units.append(found[0] if unit and S_template[found[0], j] == 1.0 else -1)
+        rows.extend(found)
+        starts.append(len(rows))
+    out = np.array(units + starts + rows, dtype=np.int64)
+    out.setflags(write=False)
+    return out
+
+
+_R1 = types.Array(types.float64, 1, "C", readonly=True)  # writeable ones convert
+_R2 = types.Array(types.float64, 2, "C", readonly=True)
+_W1 = types.Array(types.float64, 1, "C")
+_W2 = types.Array(types.float64, 2, "C")
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
+SIGNATURE = types.void(_W2, _R2, _R1, _I1, _W2, _W1)
+
+
+@njit(SIGNATURE, cache=True, fastmath={"contract"})  # compiled (or loaded) on import
+def project(
+    A: np.ndarray,
+    S: np.ndarray,
+    bias: np.ndarray,
+    columns: np.ndarray,
+    A_bar: np.ndarray,
+    n_bar: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r"""A made symmetric, :math:`\bar A = (X + X^T)/2` (:math:`X = S^TAS`), n̄ = Sᵀb.
+
+    Eq. (24)–(25): :math:`\bar n = S^Tb`.
+
+    Args:
+        A: CRBA's inertia matrix, shape (nv, nv): its upper triangle is
+            read, its strictly lower one overwritten with the transpose.
+        S: S(q), shape (nv, nu).
+        bias: RNEA at :math:`\ddot q = \dot S u`, shape (nv,) [N or N·m].
+        columns: S's possibly non-zero entries (:func:`pattern`).
+        A_bar: Output, shape (nu, nu).
+        n_bar: Output, shape (nu,).
+    """
+    nv = A.shape[0]
+    nu = S.shape[1]
+    for i in range(1, nv):
+        for j in range(i):
+            A[i, j] = A[j, i]
+    o = 2 * nu + 1  # rows of column j: columns[o + start_j : o + start_j+1]
+    AS = np.empty((nv, nu))  # A S, the columns that are not unit vectors
+    for j in range(nu):
+        lo, hi = o + columns[nu + j], o + columns[nu + j + 1]
+        s = 0.0
+        for p in range(lo, hi):
+            k = columns[p]
+            s += S[k, j] * bias[k]
+        n_bar[j] = s
+        if columns[j] >= 0:
+            continue
+        for i in range(nv):
+            s = 0.0
+            for p in range(lo, hi):
+                k = columns[p]
+                s += A[i, k] * S[k, j]
+            AS[i, j] = s
+    for i in range(nu):
+        unit_i = columns[i]
+        lo_i, hi_i = o + columns[nu + i], o + columns[nu + i + 1]
+        for j in range(i, nu):
+            unit_j = columns[j]
+            if unit_i >= 0 and unit_j >= 0:
+                value = A[unit_i, unit_j] + 0.0  # (a + 0) as the sums: -0 -> 0
+            elif unit_i >= 0:  # X_ij = (AS)_{k_i j} = X_ji: the same products
+                value = AS[unit_i, j] + 0.0
+            elif unit_j >= 0:
+                value = AS[unit_j, i] + 0.0
+            else:
+                lo_j, hi_j = o + columns[nu + j], o + columns[nu + j + 1]
+                x_ij = 0.0
+                for p in range(lo_i, hi_i):
+                    k = columns[p]
+                    x_ij += S[k, i] * AS[k, j]
+                x_ji = 0.0
+                for p in range(lo_j, hi_j):
+                    k = columns[p]
+                    x_ji += S[k, j] * AS[k, i]
+                value = (x_ij + x_ji) * 0.5
+            A_bar[i, j] = value
+            A_bar[j, i] = value
