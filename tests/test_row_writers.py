@@ -162,18 +162,21 @@ def test_world_position_rows_at_torque_level(preset, rng):
 
 
 def test_posture_rows_at_torque_level(preset, rng):
-    task = PostureTask(preset, kp=30.0)
-    writer = task._torque_row_writer()
-    if task._any_continuous:
-        assert writer is None
-        return
-    J0 = task.compute_jacobian(RobotState(preset, preset.neutral()))
-    for state in states(preset, rng):
-        task.set_target(rng.normal(size=task.dimension))
-        J_out, b_out = written(writer, state, task.dimension, preset.nu, J0)
-        np.testing.assert_array_equal(J_out, J0)
-        b = task.compute_desired_acceleration(state) - task.compute_drift(state)
-        np.testing.assert_array_equal(b_out, b)
-        q_m = state.arm_positions
-        expected = -30.0 * (q_m - task.target) - task.kd * (J0 @ state.u)
-        np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-12)
+    joints = list(preset.arm_joint_names)
+    for chosen in (None, joints[1::2]):
+        task = PostureTask(preset, joints=chosen, kp=30.0)
+        writer = task._torque_row_writer()
+        if task._any_continuous:
+            assert writer is None
+            continue
+        J0 = task.compute_jacobian(RobotState(preset, preset.neutral()))
+        index = [joints.index(j) for j in task.joints]
+        for state in states(preset, rng):
+            task.set_target(rng.normal(size=task.dimension))
+            J_out, b_out = written(writer, state, task.dimension, preset.nu, J0)
+            np.testing.assert_array_equal(J_out, J0)
+            b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+            np.testing.assert_array_equal(b_out, b)
+            q_m = state.arm_positions[index]
+            expected = -30.0 * (q_m - task.target) - task.kd * (J0 @ state.u)
+            np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-12)

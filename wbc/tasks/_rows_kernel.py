@@ -99,3 +99,56 @@ def position_torque_rows(
             rate += J_out[i, j] * u[j]
         e_dot = rate - v_d[i]
         b_out[i] = a_d[i] - kp * (p[i] - p_d[i]) - kd * e_dot - drift[i]
+
+
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
+
+
+@njit((_R1, _I1, _R1, types.float64, _W1), cache=True)
+def posture_rows(
+    q: np.ndarray,
+    q_index: np.ndarray,
+    target: np.ndarray,
+    gain: float,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":math:`-K (q_m - q_{m,d})` of a posture task (eq. 18), in place.
+
+    Args:
+        q: Configuration, shape (nq,).
+        q_index: The task's joints' entries of q (joints with nq = 1), (k,).
+        target: :math:`q_{m,d}` [rad or m], (k,).
+        gain: K [1/s].
+        b_out: Receives the desired velocity [rad/s or m/s], (k,).
+    """
+    negative = -gain
+    for i in range(q_index.shape[0]):
+        b_out[i] = negative * (q[q_index[i]] - target[i])
+
+
+@njit((_R1, _I1, _R1, _R1, _I1, types.float64, types.float64, _W1), cache=True)
+def posture_torque_rows(
+    q: np.ndarray,
+    q_index: np.ndarray,
+    target: np.ndarray,
+    u: np.ndarray,
+    u_index: np.ndarray,
+    kp: float,
+    kd: float,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":math:`-K_p (q_m - q_{m,d}) - K_d \dot q_m` of a posture task (eq. 26).
+
+    Args:
+        q: Configuration, shape (nq,).
+        q_index: The task's joints' entries of q (joints with nq = 1), (k,).
+        target: :math:`q_{m,d}` [rad or m], (k,).
+        u: Reduced velocity, (nu,).
+        u_index: The task's joints' entries of u, (k,).
+        kp: :math:`K_p` [1/s²].
+        kd: :math:`K_d` [1/s].
+        b_out: Receives the desired acceleration [rad/s² or m/s²], (k,).
+    """
+    negative = -kp
+    for i in range(q_index.shape[0]):
+        b_out[i] = negative * (q[q_index[i]] - target[i]) - kd * u[u_index[i]]

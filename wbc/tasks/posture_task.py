@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -150,26 +150,44 @@ class PostureTask(Task):
             return super().compute_desired_velocity(state)
         return -self.gain * self.compute_error(state)
 
-    def _velocity_row_writer(self) -> RowWriter | None:
-        """:meth:`_write_rows` (see Task): J is constant; no continuous joints."""
+    def _compiled_rows(self) -> Any:
+        """:mod:`wbc.tasks._rows_kernel`, or None if a joint is read as an angle."""
         if type(self) is not PostureTask or self._any_continuous:
             return None
+        model, arm = self.robot.model, self.robot.arm_joint_ids
+        joints = [model.joints[arm[i]] for i in self._index]
+        if any(joint.nq != 1 for joint in joints):
+            return None  # from (cos, sin): the numpy methods
+        from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
+
+        self._q_index = np.array([joint.idx_q for joint in joints], dtype=np.int64)
+        self._u_index = np.asarray(self._u_columns, dtype=np.int64)
+        return _rows_kernel
+
+    def _velocity_row_writer(self) -> RowWriter | None:
+        """:meth:`_write_rows` (see Task): J is constant, b in one compiled call."""
+        rows = self._compiled_rows()
+        if rows is None:
+            return None
+        self._posture_rows = rows.posture_rows
         return self._write_rows
 
     def _write_rows(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
     ) -> None:
-        r""":math:`-K (q_m - q_{m,d})` into ``b_out``; ``J_out`` is left as it is."""
-        q_m = state.arm_positions
-        if not self._all_joints:
-            q_m = q_m[self._index]
-        np.subtract(q_m, self.target, out=b_out)
-        b_out *= -self.gain
+        r""":math:`-K (q_m - q_{m,d})` into ``b_out``; ``J_out`` is left as it is.
+
+        The same operations as :meth:`compute_desired_velocity`
+        (:func:`wbc.tasks._rows_kernel.posture_rows`).
+        """
+        self._posture_rows(state.q, self._q_index, self.target, self.gain, b_out)
 
     def _torque_row_writer(self) -> RowWriter | None:
         """:meth:`_write_torque_rows` (see Task): J is constant, no drift."""
-        if type(self) is not PostureTask or self._any_continuous:
+        rows = self._compiled_rows()
+        if rows is None:
             return None
+        self._posture_torque_rows = rows.posture_torque_rows
         return self._write_torque_rows
 
     def _write_torque_rows(
@@ -178,16 +196,14 @@ class PostureTask(Task):
         r""":math:`-K_p e - K_d \dot q_m` into ``b_out``; ``J_out`` is left as it is.
 
         As :meth:`compute_desired_acceleration` minus the zero drift (the
-        same operations, the same bits).
+        same operations, the same bits;
+        :func:`wbc.tasks._rows_kernel.posture_torque_rows`).
         """
-        q_m = state.arm_positions
-        if not self._all_joints:
-            q_m = q_m[self._index]
         kp = self.kp
         kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
-        np.subtract(q_m, self.target, out=b_out)
-        b_out *= -kp
-        b_out -= kd * state.u[self._u_slice]  # minus a zero drift: the same bits
+        self._posture_torque_rows(
+            state.q, self._q_index, self.target, state.u, self._u_index, kp, kd, b_out
+        )
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`-K_p e - K_d \dot q_m` [rad/s² or m/s²], shape (k,).
