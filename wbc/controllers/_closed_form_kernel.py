@@ -146,18 +146,6 @@ def _factor(
 
 
 @njit(cache=True)
-def _scale_rows(
-    B: np.ndarray, z: np.ndarray, root: np.ndarray
-) -> None:  # pragma: no cover
-    """B, z <- the task rows scaled by the square roots of their weights."""
-    for r in range(B.shape[0]):
-        w = root[r]
-        z[r] *= w
-        for j in range(B.shape[1]):
-            B[r, j] *= w
-
-
-@njit(cache=True)
 def _scaled_rows(  # pragma: no cover - compiled
     B: np.ndarray, z: np.ndarray, root: np.ndarray, Bs: np.ndarray, zs: np.ndarray
 ) -> None:
@@ -167,6 +155,25 @@ def _scaled_rows(  # pragma: no cover - compiled
         zs[r] = z[r] * w
         for j in range(B.shape[1]):
             Bs[r, j] = B[r, j] * w
+
+
+@njit(cache=True)
+def _residual_norms(  # pragma: no cover - compiled
+    B: np.ndarray, z: np.ndarray, x: np.ndarray, ends: np.ndarray, norms: np.ndarray
+) -> None:
+    r"""norms[t] <- :math:`\|J_t x - b_t\|`, task t the rows up to ends[t] of B, z."""
+    start = 0
+    for t in range(ends.shape[0]):
+        end = ends[t]
+        s = 0.0
+        for r in range(start, end):
+            e = 0.0
+            for j in range(x.shape[0]):
+                e += B[r, j] * x[j]
+            e -= z[r]
+            s += e * e
+        norms[t] = math.sqrt(s)
+        start = end
 
 
 @njit(cache=True)
@@ -475,18 +482,7 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     for j in range(nu):
         if not math.isfinite(u[j]):
             return NOT_FINITE
-    start = 0  # each task's residual |J u - b| (rows as given)
-    for t in range(n_tasks):
-        end = ints[I_ENDS + t]
-        s = 0.0
-        for r in range(start, end):
-            e = 0.0
-            for j in range(nu):
-                e += B_raw[r, j] * u[j]
-            e -= z_raw[r]
-            s += e * e
-        norms[t] = math.sqrt(s)
-        start = end
+    _residual_norms(B_raw, z_raw, u, ints[I_ENDS : I_ENDS + n_tasks], norms)
     return SOLVED
 
 
@@ -517,14 +513,16 @@ def _broken(
 T_OUT = 6  # ws[6:12]: [alpha_s, torque, velocity, joint, acceleration excess, wrong]
 
 
-def torque_layout(k: int, nu: int, n_m: int) -> dict[str, slice]:
+def torque_layout(k: int, nu: int, n_m: int, n_tasks: int = 0) -> dict[str, slice]:
     """Slices of the torque tick's workspace ws (k task rows, nu, n_m motors).
 
     params (damping, threshold, alpha_s_max, dt [s], braking time [s], hold
     tolerance), out (6), u_dot, torque, u_new (u + dt u_dot), z, root,
     tau_max (inf without a MotorTorqueLimit), rating (the
-    MotorVelocityLimit's rate_max, inf without), B (k * nu, row-major); the
-    kernel cuts the same slices.
+    MotorVelocityLimit's rate_max, inf without), B (k * nu, row-major; the
+    task rows as given, left as they are), Bs and zs (the rows scaled by
+    root), norms (n_tasks: each task's residual at u_dot); the kernel cuts
+    the same slices.
     """
     sizes = (
         ("params", 6),
@@ -537,6 +535,9 @@ def torque_layout(k: int, nu: int, n_m: int) -> dict[str, slice]:
         ("tau_max", n_m),
         ("rating", n_m),
         ("B", k * nu),
+        ("Bs", k * nu),
+        ("zs", k),
+        ("norms", n_tasks),
     )
     out, start = {}, 0
     for name, size in sizes:
@@ -548,7 +549,8 @@ def torque_layout(k: int, nu: int, n_m: int) -> dict[str, slice]:
 
 TORQUE_SIGNATURE = types.int64(
     _F1,  # ws: the workspace (torque_layout), B and z scaled in place
-    _I1,  # ints: [k, nu, n_m, 1 if there are potentials]
+    _I1,  # ints: [k, nu, n_m, 1 if there are potentials, n_tasks, the end row
+    #         of each task]
     _R2,  # A_bar (nu, nu)
     _R1,  # n_bar (nu,), with the external wrenches
     _R2,  # M_star (n_m, nu): Gamma = M* (A_bar u_dot + n_bar)
@@ -631,7 +633,7 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
     torques or the rates after the tick break a rating (stage 3): the numpy
     path then takes the tick.
     """
-    k, nu, n_m, has_red = ints[0], ints[1], ints[2], ints[3]
+    k, nu, n_m, has_red, n_tasks = ints[0], ints[1], ints[2], ints[3], ints[4]
     damping, threshold, alpha_max = ws[0], ws[1], ws[2]
     dt, braking_time, hold = ws[3], ws[4], ws[5]
     o = 6
@@ -651,8 +653,14 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
     o += n_m
     rating = ws[o : o + n_m]
     o += n_m
-    B = ws[o : o + k * nu].reshape((k, nu))
-    _scale_rows(B, z, root)
+    B_raw, z_raw = ws[o : o + k * nu].reshape((k, nu)), z  # as given
+    o += k * nu
+    B = ws[o : o + k * nu].reshape((k, nu))  # scaled by root
+    o += k * nu
+    z = ws[o : o + k]
+    o += k
+    norms = ws[o : o + n_tasks]
+    _scaled_rows(B_raw, z_raw, root, B, z)
     # the metric's factor and the task rows in it, B~ = B L^-T
     L = A_bar.copy()
     if not cholesky(L):
@@ -835,4 +843,5 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
             return NOT_FINITE
     out[0], out[1], out[2] = alpha, tau_excess, vel_excess
     out[3], out[4], out[5] = joint_excess, acc_excess, wrong
+    _residual_norms(B_raw, z_raw, v, ints[5 : 5 + n_tasks], norms)
     return SOLVED

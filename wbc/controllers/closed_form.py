@@ -937,6 +937,9 @@ class _TorquePlan:
         "no_torque_limit",
         "default_weight",
         "robot",
+        "task_list",
+        "norms",
+        "views",
     )
 
     def __init__(
@@ -960,15 +963,26 @@ class _TorquePlan:
             if getattr(type(t), "external_wrenches", None) is not Task.external_wrenches
         ]
         k = rows[-1][2] if rows else 0
-        layout = kernel.torque_layout(k, nu, n_m)
+        layout = kernel.torque_layout(k, nu, n_m, len(rows))
         self.ws = ws = np.zeros(layout["all"].stop)
-        self.ints = np.array([k, nu, n_m, int(bool(self.potentials))], dtype=np.int64)
+        self.ints = np.array(
+            [k, nu, n_m, int(bool(self.potentials)), len(rows)]
+            + [end for _, _, end, _ in rows],
+            dtype=np.int64,
+        )
+        self.task_list = tuple(row[0] for row in rows)  # for the residuals' names
+        self.norms = ws[layout["norms"]]  # each task's residual at u_dot
         self.params: tuple[float, ...] | None = None  # as in ws[0:6]
         self.out = ws[layout["out"]]
         self.u_dot, self.torque = ws[layout["u_dot"]], ws[layout["torque"]]
         self.u_new = ws[layout["u_new"]]
         self.z, self.root = ws[layout["z"]], ws[layout["root"]]
         self.B = ws[layout["B"]].reshape(k, nu)
+        # per task: (task, its rows of B and z (views), its index, row count)
+        self.views = [
+            (task, self.B[first:end], self.z[first:end], index, end - first)
+            for task, first, end, index in rows
+        ]
         self.tau_max, self.rating = ws[layout["tau_max"]], ws[layout["rating"]]
         self.tau_max[:] = np.inf
         self.rating[:] = np.inf
@@ -1670,31 +1684,32 @@ class ClosedFormController(Controller):
         :meth:`_compute`), tested against it; None otherwise (the reference
         path then runs, stages 2 and 3 included).
         """
-        if plan is None:
+        if plan is None:  # else known to match
             plan = self._torque_plan
-        if plan is None or not plan.matches(tasks, constraints):
+            if plan is not None and not plan.matches(tasks, constraints):
+                plan = None
+        if plan is None:
             kinds = [_kind(c) for c in constraints]
             if any(kinds.count(k) > 1 for k in _LIMIT_KINDS):
                 return None
             plan = self._new_torque_plan(state, tasks, constraints, kinds)
         kinds = plan.kinds
         robot = state.robot
-        B, z, weights = plan.B, plan.z, plan.weights
-        named: list[tuple[str, np.ndarray, np.ndarray]] = []
-        for task, first, end, index in plan.rows:
+        weights = plan.weights
+        for task, B_rows, z_rows, index, k in plan.views:
             J = task.compute_jacobian(state)
-            b = task.compute_desired_acceleration(state) - task.compute_drift(state)
-            if J.shape[0] != end - first:  # a task changed its row count
+            acceleration = task.compute_desired_acceleration(state)
+            drift = task.compute_drift(state)
+            if J.shape[0] != k:  # a task changed its row count
                 if not retry:
                     return None
                 self._new_torque_plan(state, tasks, constraints, kinds)
                 return self._torque_tick(state, tasks, constraints, dt, retry=False)
-            B[first:end] = J
-            z[first:end] = b
+            B_rows[...] = J
+            np.subtract(acceleration, drift, out=z_rows)  # b, as the reference
             w = task.weight
             if w is not weights[index]:
                 plan.set_weight(index, w)
-            named.append((task.name, J, b))
         dyn = fast_reduced_dynamics(state)
         n_bar_c = dyn.n_bar
         if plan.wrenching:
@@ -1816,10 +1831,12 @@ class ClosedFormController(Controller):
         u_dot, torque = plan.u_dot.copy(), plan.torque.copy()
         u_new = plan.u_new.copy()  # u + dt u_dot
         command = Command(u_new, "torque", u_dot, torque)
-        rows = _task_rows(named, potentials, state, True) if potentials else named
+        norms = plan.norms.tolist()
+        extra = _task_rows([], potentials, state, True) if potentials else []
+        task_list = plan.task_list
 
         def residuals() -> dict[str, float]:
-            return _residuals(rows, u_dot)
+            return _compiled_residuals(task_list, norms, extra, u_dot)
 
         past = values[5] > 0.0
         if not past and -1 not in slots:  # every block's excess found
