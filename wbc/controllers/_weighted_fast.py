@@ -44,7 +44,7 @@ import numpy as np
 from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.controllers import _fast_kernel as kernel
-from wbc.controllers.command import Command, Status
+from wbc.controllers.command import Command, Status, steady_command, steady_status
 from wbc.controllers.formulation import (
     Evaluated,
     Formulation,
@@ -458,10 +458,10 @@ class FastTick:
                     messages.append(past)
         if torque:
             u_dot = z if self.nz == self.nu else z[: self.nu].copy()
-            command = Command(u + dt * u_dot, "torque", u_dot, torques)
+            command = steady_command(u + dt * u_dot, "torque", u_dot, torques)
         else:
-            command = Command(z, "velocity")
-        status = Status(  # positional: ok, message, alpha_s, active, residuals
+            command = steady_command(z, "velocity")
+        status = steady_status(  # ok, message, alpha_s, active, residuals
             not messages,
             "; ".join(messages) if messages else "",
             alpha if active else 1.0,

@@ -170,3 +170,57 @@ class Status:
 
 
 _EMPTY: Mapping[str, float] = MappingProxyType({})
+
+
+_new = object.__new__
+_set_dict = object.__setattr__
+(
+    _set_ok,
+    _set_message,
+    _set_alpha,
+    _set_active,
+    _set_residuals,
+    _set_time,
+    _set_relaxed,
+) = (Status.__dict__[name].__set__ for name in Status.__slots__)
+
+
+def steady_command(
+    u: np.ndarray,
+    level: Level = "velocity",
+    u_dot: np.ndarray | None = None,
+    torque: np.ndarray | None = None,
+) -> Command:
+    """``Command(u, level, u_dot, torque)`` without the dataclass's checks.
+
+    For the controllers' steady ticks (the fields are set directly: ~0.3 µs
+    less per tick); the same object as the constructor gives (tested).
+    """
+    command = _new(Command)
+    _set_dict(
+        command, "__dict__", {"u": u, "level": level, "u_dot": u_dot, "torque": torque}
+    )
+    return command
+
+
+def steady_status(
+    ok: bool,
+    message: str,
+    alpha_s: float | Callable[[], float],
+    active_constraints: tuple[str, ...],
+    task_residuals: Callable[[], Mapping[str, float]],
+) -> Status:
+    """``Status(ok, message, alpha_s, active_constraints, task_residuals)``, faster.
+
+    For the controllers' steady ticks: the slots set directly (~0.4 µs less
+    per tick); ``task_residuals`` must be a function (read on first use).
+    """
+    status = _new(Status)
+    _set_ok(status, ok)
+    _set_message(status, message)
+    _set_alpha(status, alpha_s)
+    _set_active(status, active_constraints)
+    _set_residuals(status, task_residuals)
+    _set_time(status, 0.0)
+    _set_relaxed(status, ())
+    return status

@@ -1,0 +1,39 @@
+"""The steady ticks' constructors give the same Command and Status as the classes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wbc.controllers.command import Command, Status, steady_command, steady_status
+
+
+def test_steady_command_is_the_dataclass():
+    u, u_dot, torque = np.arange(3.0), np.ones(3), np.full(2, 4.0)
+    for args in ((u,), (u, "velocity"), (u, "torque", u_dot, torque)):
+        fast, plain = steady_command(*args), Command(*args)
+        assert type(fast) is Command
+        assert dataclasses.asdict(fast).keys() == dataclasses.asdict(plain).keys()
+        for field in dataclasses.fields(Command):
+            assert getattr(fast, field.name) is getattr(plain, field.name)
+        assert fast.is_finite()
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            fast.u = u  # type: ignore[misc]
+
+
+def test_steady_status_is_the_class():
+    def residuals():
+        return {"frame": 0.5, "posture": 1e-3}
+
+    for alpha in (0.25, lambda: 0.75):
+        fast = steady_status(False, "why", alpha, ("limit",), residuals)
+        plain = Status(False, "why", alpha, ("limit",), residuals)
+        assert fast == plain
+        assert fast.solve_time == 0.0 and fast.relaxed == ()
+        assert dict(fast.task_residuals) == residuals()
+        fast._with_solve_time(1e-5)
+        assert fast.solve_time == 1e-5
+        with pytest.raises(AttributeError):
+            fast.ok = True  # type: ignore[misc]
