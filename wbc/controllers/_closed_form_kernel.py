@@ -661,23 +661,67 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
     o += k
     norms = ws[o : o + n_tasks]
     _scaled_rows(B_raw, z_raw, root, B, z)
-    # the metric's factor and the task rows in it, B~ = B L^-T
-    L = A_bar.copy()
-    if not cholesky(L):
-        return NEEDS_REFERENCE
-    Bt = np.empty((k, nu))
-    for r in range(k):  # row r of B L^-T: L^-1 B_r^T
-        forward(L, B[r], Bt[r])
+    # the work arrays, cut from one allocation
     wide = k <= nu
     m = k if wide else nu
-    gram = np.empty((m, m))
-    factor = np.zeros((m, m))
+    n_rows = n_m + C_v.shape[0]  # the motor rows: torques, then velocities
+    work = np.empty(
+        nu * nu
+        + k * nu
+        + 2 * m * m
+        + 5 * nu
+        + n_m
+        + n_m * nu
+        + n_rows * nu
+        + 10 * n_rows
+    )
+    o = 0
+    L = work[o : o + nu * nu].reshape((nu, nu))
+    o += nu * nu
+    Bt = work[o : o + k * nu].reshape((k, nu))
+    o += k * nu
+    gram = work[o : o + m * m].reshape((m, m))
+    o += m * m
+    factor = work[o : o + m * m].reshape((m, m))
+    o += m * m
+    c_op, c_red = work[o : o + nu], work[o + nu : o + 2 * nu]
+    v_s, v = work[o + 2 * nu : o + 3 * nu], work[o + 3 * nu : o + 4 * nu]
+    step = work[o + 4 * nu : o + 5 * nu]
+    o += 5 * nu
+    gamma_0 = work[o : o + n_m]
+    o += n_m
+    T = work[o : o + n_m * nu].reshape((n_m, nu))
+    o += n_m * nu
+    G = work[o : o + n_rows * nu].reshape((n_rows, nu))
+    o += n_rows * nu
+    a, lo, hi, at_s, lo_r = (
+        work[o : o + n_rows],
+        work[o + n_rows : o + 2 * n_rows],
+        work[o + 2 * n_rows : o + 3 * n_rows],
+        work[o + 3 * n_rows : o + 4 * n_rows],
+        work[o + 4 * n_rows : o + 5 * n_rows],
+    )
+    o += 5 * n_rows
+    hi_r, rate, no_offset, at_op, value = (
+        work[o : o + n_rows],
+        work[o + n_rows : o + 2 * n_rows],
+        work[o + 2 * n_rows : o + 3 * n_rows],
+        work[o + 3 * n_rows : o + 4 * n_rows],
+        work[o + 4 * n_rows : o + 5 * n_rows],
+    )
+    no_offset[:] = 0.0
+    # the metric's factor and the task rows in it, B~ = B L^-T
+    L[:, :] = A_bar
+    if not cholesky(L):
+        return NEEDS_REFERENCE
+    for r in range(k):  # row r of B L^-T: L^-1 B_r^T
+        forward(L, B[r], Bt[r])
+    factor[:, :] = 0.0
     if not _damped_factor(Bt, gram, factor, damping, threshold):
         return NEEDS_SVD
-    c_op = np.empty(nu)
     _apply(Bt, factor, wide, z, c_op)
     backward(L, c_op, c_op)  # L^-T
-    c_red = np.zeros(nu)
+    c_red[:] = 0.0
     if has_red:
         for i in range(nu):  # w = L^T c_0
             s = 0.0
@@ -687,8 +731,7 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
         _project(Bt, factor, wide, c_red)
         backward(L, c_red, c_red)
     # the torque map
-    gamma_0 = np.empty(n_m)
-    T = np.zeros((n_m, nu))
+    T[:, :] = 0.0
     for i in range(n_m):
         s = 0.0
         for p in range(nu):
@@ -703,7 +746,7 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
             for j in range(nu):
                 T_i[j] += g * A_p[j]
     # the start point v_s: u scaled into the velocity rows, and braked
-    v_s = np.zeros(nu)
+    v_s[:] = 0.0
     moving = False
     for j in range(nu):
         if u[j] != 0.0:
@@ -722,11 +765,6 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
             v_s[j] = (fit * brake - 1.0) * u[j] / dt
     # the motor rows on u_dot (torques, velocities), relaxed at v_s
     r_v = C_v.shape[0]
-    n_rows = n_m + r_v
-    a = np.empty(n_rows)
-    G = np.empty((n_rows, nu))
-    lo = np.empty(n_rows)
-    hi = np.empty(n_rows)
     for i in range(n_m):
         a[i] = gamma_0[i]
         G[i] = T[i]
@@ -738,9 +776,7 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
             G[n_m + i, j] = dt * C_v[i, j]
         a[n_m + i] = s
         lo[n_m + i], hi[n_m + i] = v_lower[i], v_upper[i]
-    at_s = np.empty(n_rows)
     _rows_value(a, G, v_s, at_s)
-    lo_r, hi_r = lo.copy(), hi.copy()
     for i in range(n_rows):
         lo_r[i] = min(lo[i], at_s[i])
         hi_r[i] = max(hi[i], at_s[i])
@@ -761,16 +797,13 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
             if abs(d) > 1e-15:
                 alpha = min(alpha, ((tau_max[i] if d > 0.0 else -tau_max[i]) - s) / d)
         alpha = min(max(alpha, 0.0), alpha_max) if alpha < np.inf else alpha_max
-    v = np.empty(nu)
     if n_rows == 0:
         for j in range(nu):
             v[j] = c_op[j] + (alpha * c_red[j] if has_red else 0.0)
     else:
-        rate = np.empty(n_rows)
-        step = np.empty(nu)
         for j in range(nu):
             step[j] = c_op[j] - v_s[j]
-        _rows_value(np.zeros(n_rows), G, step, rate)
+        _rows_value(no_offset, G, step, rate)
         fit = _fraction(at_s, rate, lo_r, hi_r)
         if fit < 1.0:
             for j in range(nu):
@@ -780,17 +813,15 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
             for j in range(nu):
                 v[j] = c_op[j]
         else:
-            at_op = np.empty(n_rows)
             _rows_value(a, G, c_op, at_op)
             for j in range(nu):
                 step[j] = alpha * c_red[j]
-            _rows_value(np.zeros(n_rows), G, step, rate)
+            _rows_value(no_offset, G, step, rate)
             alpha *= _fraction(at_op, rate, lo_r, hi_r)
             for j in range(nu):
                 v[j] = c_op[j] + alpha * c_red[j]
     # stage 2 would move v: any row (torques, relaxed velocities, dampers,
     # accelerations) broken at v
-    value = np.empty(n_rows)
     _rows_value(a, G, v, value)
     for i in range(n_rows):
         if _broken(value[i], lo[i], hi[i], hold):
