@@ -10,9 +10,11 @@ controller has run 600 ticks of the benchmark's loop:
 
 1. ``RobotState`` (``computeJointJacobians``, S(q));
 2. + the torque level's reduced dynamics (CRBA, RNEA);
-3. + every task's rows (J and b: frame Jacobian, pose, drift);
-4. + every constraint's bounds;
-5. + their copy into the fast tick's workspace (``FastTick._pack``);
+3. + every task's rows (J and b: frame Jacobian, pose, drift), written in
+   place by the tasks that can (``FastTick.task_values``);
+4. + every constraint's bounds (``FastTick.bounds``);
+5. + the copy of the others into the workspace and the checks
+   (``FastTick._pack``);
 6. the whole fast tick (the above, the compiled kernel, Command, Status);
 7. ``compute_command`` (the checks of dt, q and u, the solve time).
 
@@ -92,29 +94,18 @@ def breakdown(level: str) -> list[tuple[str, float]]:
             fast_reduced_dynamics(s)
         return s
 
-    def rows(s: RobotState) -> list[tuple[np.ndarray, np.ndarray]]:
-        if torque:
-            return [
-                (
-                    t.compute_jacobian(s),
-                    t.compute_desired_acceleration(s) - t.compute_drift(s),
-                )
-                for t in tasks
-            ]
-        return [(t.compute_jacobian(s), t.compute_desired_velocity(s)) for t in tasks]
-
     def with_tasks() -> object:
         s = make_state()
-        return rows(s)
+        return fast.task_values(s, tasks)
 
     def with_bounds() -> object:
         s = make_state()
-        return rows(s), [c.compute_bounds(s, DT) for c in constraints]
+        return fast.task_values(s, tasks), fast.bounds(s, constraints, DT)
 
     def with_pack() -> object:
         s = make_state()
-        values = rows(s)
-        return fast._pack(tasks, values, [c.compute_bounds(s, DT) for c in constraints])
+        values = fast.task_values(s, tasks)
+        return fast._pack(tasks, values, fast.bounds(s, constraints, DT))
 
     steps: list[tuple[str, Callable[[], object]]] = [
         ("RobotState (kinematics, S)", lambda: RobotState(robot, q, u)),

@@ -324,7 +324,6 @@ class FastTick:
         """
         torque = self.torque
         wrenches: tuple[ExternalWrench, ...] | None = None
-        values: list[Any]  # (J, b) per task, or _WRITTEN
         if torque:
             terms = self.terms
             given = controller.torque_weight
@@ -338,41 +337,8 @@ class FastTick:
                 if more:
                     found.extend(more)
             wrenches = tuple(found)
-            values = []
-            for task, writer in zip(
-                tasks, self.task_writers or self.no_writers, strict=True
-            ):
-                if writer is None:
-                    J = task.compute_jacobian(state)
-                    acceleration = task.compute_desired_acceleration(state)
-                    values.append((J, acceleration - task.compute_drift(state)))
-                else:
-                    writer[0](state, writer[1], writer[2])
-                    values.append(_WRITTEN)
-        elif self.task_writers:
-            values = []
-            for task, writer in zip(tasks, self.task_writers, strict=True):
-                if writer is None:
-                    J = task.compute_jacobian(state)
-                    values.append((J, task.compute_desired_velocity(state)))
-                else:
-                    writer[0](state, writer[1], writer[2])
-                    values.append(_WRITTEN)
-        else:
-            values = [
-                (task.compute_jacobian(state), task.compute_desired_velocity(state))
-                for task in tasks
-            ]
-        if self.bound_writers:
-            bounds: list[Any] = []
-            for constraint, writer in zip(constraints, self.bound_writers, strict=True):
-                if writer is None:
-                    bounds.append(constraint.compute_bounds(state, dt))
-                else:
-                    writer[0](state, dt, writer[1], writer[2])
-                    bounds.append(_WRITTEN)
-        else:
-            bounds = [c.compute_bounds(state, dt) for c in constraints]
+        values = self.task_values(state, tasks)
+        bounds = self.bounds(state, constraints, dt)
         if not self._pack(tasks, values, bounds):
             self.stale = True
             return self._evaluated(wrenches, values, bounds)
@@ -469,6 +435,55 @@ class FastTick:
             _residuals(self.tasks, out[2 * nb : self.norms_end].tolist()),
         )
         return command, status
+
+    def task_values(self, state: RobotState, tasks: Sequence[Task]) -> list[Any]:
+        """The tasks' (J, b), or ``_WRITTEN`` for a task that wrote them in place.
+
+        b is the desired velocity, or at torque level the desired
+        acceleration minus the drift.
+        """
+        writers = self.task_writers
+        values: list[Any]
+        if self.torque:
+            values = []
+            for task, writer in zip(tasks, writers or self.no_writers, strict=True):
+                if writer is None:
+                    J = task.compute_jacobian(state)
+                    acceleration = task.compute_desired_acceleration(state)
+                    values.append((J, acceleration - task.compute_drift(state)))
+                else:
+                    writer[0](state, writer[1], writer[2])
+                    values.append(_WRITTEN)
+        elif writers:
+            values = []
+            for task, writer in zip(tasks, writers, strict=True):
+                if writer is None:
+                    J = task.compute_jacobian(state)
+                    values.append((J, task.compute_desired_velocity(state)))
+                else:
+                    writer[0](state, writer[1], writer[2])
+                    values.append(_WRITTEN)
+        else:
+            values = [
+                (task.compute_jacobian(state), task.compute_desired_velocity(state))
+                for task in tasks
+            ]
+        return values
+
+    def bounds(
+        self, state: RobotState, constraints: Sequence[Constraint], dt: float
+    ) -> list[Any]:
+        """The constraints' Bounds, or ``_WRITTEN`` where written in place."""
+        if not self.bound_writers:
+            return [c.compute_bounds(state, dt) for c in constraints]
+        bounds: list[Any] = []
+        for constraint, writer in zip(constraints, self.bound_writers, strict=True):
+            if writer is None:
+                bounds.append(constraint.compute_bounds(state, dt))
+            else:
+                writer[0](state, dt, writer[1], writer[2])
+                bounds.append(_WRITTEN)
+        return bounds
 
     def _keep_active_set(self, backend: Any, found: np.ndarray) -> None:
         """Store the active set the kernel found (``[a, rows (m), sides (m)]``).
