@@ -951,6 +951,7 @@ class _TorquePlan:
         nu: int,
         n_m: int,
         default_weight: np.ndarray,
+        jacobians: list[np.ndarray] | None = None,
     ) -> None:
         self.tasks, self.constraints, self.kinds = tasks, constraints, kinds
         self.rows = rows  # (task, first row, end row in B, its index in weights)
@@ -979,10 +980,18 @@ class _TorquePlan:
         self.z, self.root = ws[layout["z"]], ws[layout["root"]]
         self.B = ws[layout["B"]].reshape(k, nu)
         # per task: (task, its rows of B and z (views), its index, row count)
-        self.views = [
-            (task, self.B[first:end], self.z[first:end], index, end - first)
-            for task, first, end, index in rows
-        ]
+        # per task: (task, its rows of B and z (views), its index, row count,
+        # the function writing J and b in place or None); a writer that
+        # leaves a constant J as it is finds it here, from ``jacobians``
+        self.views: list[tuple[Task, np.ndarray, np.ndarray, int, int, Any]] = []
+        for task, first, end, index in rows:
+            writer = task._torque_row_writer() if jacobians is not None else None
+            if writer is not None:
+                assert jacobians is not None
+                self.B[first:end] = jacobians[index]
+            self.views.append(
+                (task, self.B[first:end], self.z[first:end], index, end - first, writer)
+            )
         self.tau_max, self.rating = ws[layout["tau_max"]], ws[layout["rating"]]
         self.tau_max[:] = np.inf
         self.rating[:] = np.inf
@@ -1696,7 +1705,13 @@ class ClosedFormController(Controller):
         kinds = plan.kinds
         robot = state.robot
         weights = plan.weights
-        for task, B_rows, z_rows, index, k in plan.views:
+        for task, B_rows, z_rows, index, k, writer in plan.views:
+            if writer is not None:  # J and b = acceleration - drift in place
+                writer(state, B_rows, z_rows)
+                w = task.weight
+                if w is not weights[index]:
+                    plan.set_weight(index, w)
+                continue
             J = task.compute_jacobian(state)
             acceleration = task.compute_desired_acceleration(state)
             drift = task.compute_drift(state)
@@ -1863,12 +1878,15 @@ class ClosedFormController(Controller):
     ) -> _TorquePlan:
         """The compiled torque tick's plan for these tasks (their rows now)."""
         rows: list[tuple[Task, int, int, int]] = []
+        jacobians: list[np.ndarray] = []
         start = 0
         for task in tasks:
             if isinstance(task, Potential):
                 continue
-            k = int(np.shape(task.compute_jacobian(state))[0])
+            J = task.compute_jacobian(state)
+            k = int(np.shape(J)[0])
             rows.append((task, start, start + k, len(rows)))
+            jacobians.append(J)
             start += k
         robot = state.robot
         plan = _TorquePlan(
@@ -1879,6 +1897,7 @@ class ClosedFormController(Controller):
             robot.nu,
             robot.n_motors,
             _robot_terms(robot).default_weight,
+            jacobians,
         )
         plan.robot = robot
         self._torque_plan = plan
