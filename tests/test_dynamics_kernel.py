@@ -154,7 +154,7 @@ def test_the_terms_are_read_only_and_computed_once(preset: MobileManipulator) ->
 
 
 def test_the_kernel_projects_every_preset(preset: MobileManipulator) -> None:
-    """project() itself on every S (steered ones too): Ā = SᵀAS, n̄ = Sᵀb."""
+    """project() itself on every S (steered ones too): Ā = SᵀAS."""
     robot = preset
     columns = _dynamics_kernel.pattern(robot._S_template, robot._flat_maps)
     rng = np.random.default_rng(6)
@@ -164,11 +164,9 @@ def test_the_kernel_projects_every_preset(preset: MobileManipulator) -> None:
         S = robot.shared_S(q)
         A = pin.crba(robot.model, data, q)
         full = np.triu(A) + np.triu(A, 1).T
-        bias = rng.standard_normal(robot.nv)
-        A_bar, n_bar = np.empty((robot.nu, robot.nu)), np.empty(robot.nu)
-        _dynamics_kernel.project(A, S, bias, columns, A_bar, n_bar)
+        A_bar = np.empty((robot.nu, robot.nu))
+        _dynamics_kernel.project(A, S, columns, A_bar)
         np.testing.assert_array_equal(A, full)
         scale = np.abs(full).max()
         np.testing.assert_allclose(A_bar, S.T @ full @ S, rtol=0, atol=1e-13 * scale)
         np.testing.assert_array_equal(A_bar, A_bar.T)
-        np.testing.assert_allclose(n_bar, S.T @ bias, rtol=0, atol=1e-13)

@@ -315,11 +315,11 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     calls, so a torque-level tick has one CRBA and one RNEA, shared with the
     constraints that read them (:class:`~wbc.constraints.JointPositionLimit`).
 
-    With S constant the products are one compiled call
-    (:func:`wbc.model._dynamics_kernel.project`: TIAGo, 12.6 -> 6.9 µs above
-    the state): the same floats as numpy's there. With steered wheels numpy's
-    products are kept: the kernel's order gives other last bits (≤ 5e-16
-    relative on pr2 and trike_panda) and so other commands.
+    With S constant, A and Ā are one compiled call
+    (:func:`wbc.model._dynamics_kernel.project`; TIAGo: 12.6 -> 7.3 µs above
+    the state), the same floats as numpy's there. With steered wheels numpy's
+    products are kept: there the kernel's order gives other last bits of Ā
+    (≤ 5e-16 relative on pr2 and trike_panda), and so other commands.
     """
     cached = getattr(state, "_dynamics", None)
     if cached is not None:
@@ -337,9 +337,9 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
             columns = terms.columns = kernel.pattern(
                 robot._S_template, robot._flat_maps
             )
-        nu = terms.nu
-        A_bar, n_bar = np.empty((nu, nu)), np.empty(nu)
-        kernel.project(A, S, bias, columns, A_bar, n_bar)  # A symmetric in place
+        A_bar = np.empty((terms.nu, terms.nu))
+        kernel.project(A, S, columns, A_bar)  # A symmetric in place
+        n_bar = bias.dot(S)  # BLAS's S^T b (the kernel's order: other last bits)
     else:  # steered: numpy's products, whose order the kernel does not follow
         # everywhere (BLAS adds some columns of A S in 8 lanes: other last bits)
         bias = pin.rnea(model, data, q, state.v, state.drift_joint_acceleration)

@@ -1,11 +1,12 @@
-r"""The projection of eq. (24)–(25) in one compiled call (numba).
+r"""The inertia's projection of eq. (24)–(25) in one compiled call (numba).
 
-:func:`project` takes pinocchio's CRBA and RNEA results and writes
-:math:`A` (symmetric), :math:`\bar A = S^TAS` (symmetrised) and
-:math:`\bar n = S^Tb`: what :func:`wbc.model.dynamics.reduced_dynamics`
-does with numpy (``np.where``, two matrix products, a sum with the
-transpose, a matrix-vector product), without its temporaries and its
-numpy calls of ~0.5–1 µs each.
+:func:`project` takes pinocchio's CRBA result and writes :math:`A`
+(symmetric) and :math:`\bar A = S^TAS` (symmetrised): what
+:func:`wbc.model.dynamics.reduced_dynamics` does with numpy (``np.where``,
+two matrix products, a sum with the transpose), without its temporaries and
+its numpy calls of ~0.5–1 µs each. (:math:`\bar n = S^Tb` stays numpy's: a
+matrix-vector product of BLAS adds in an order of its own, which changes
+last bits, and costs ~0.4 µs.)
 
 S is sparse: most of its columns (the arm joints', the centred steering
 joints') are unit vectors, and the others have a few entries that may be
@@ -54,35 +55,27 @@ def pattern(S_template: np.ndarray, flat_maps: np.ndarray) -> np.ndarray:
     return out
 
 
-_R1 = types.Array(types.float64, 1, "C", readonly=True)  # writeable ones convert
-_R2 = types.Array(types.float64, 2, "C", readonly=True)
-_W1 = types.Array(types.float64, 1, "C")
+_R2 = types.Array(types.float64, 2, "C", readonly=True)  # writeable ones convert
 _W2 = types.Array(types.float64, 2, "C")
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
-SIGNATURE = types.void(_W2, _R2, _R1, _I1, _W2, _W1)
+SIGNATURE = types.void(_W2, _R2, _I1, _W2)
 
 
 @njit(SIGNATURE, cache=True, fastmath={"contract"})  # compiled (or loaded) on import
 def project(
     A: np.ndarray,
     S: np.ndarray,
-    bias: np.ndarray,
     columns: np.ndarray,
     A_bar: np.ndarray,
-    n_bar: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    r"""A made symmetric, :math:`\bar A = (X + X^T)/2` (:math:`X = S^TAS`), n̄ = Sᵀb.
-
-    Eq. (24)–(25): :math:`\bar n = S^Tb`.
+    r"""A made symmetric and :math:`\bar A = (X + X^T)/2`, :math:`X = S^TAS` (eq. 25).
 
     Args:
         A: CRBA's inertia matrix, shape (nv, nv): its upper triangle is
             read, its strictly lower one overwritten with the transpose.
         S: S(q), shape (nv, nu).
-        bias: RNEA at :math:`\ddot q = \dot S u`, shape (nv,) [N or N·m].
         columns: S's possibly non-zero entries (:func:`pattern`).
         A_bar: Output, shape (nu, nu).
-        n_bar: Output, shape (nu,).
     """
     nv = A.shape[0]
     nu = S.shape[1]
@@ -92,14 +85,9 @@ def project(
     o = 2 * nu + 1  # rows of column j: columns[o + start_j : o + start_j+1]
     AS = np.empty((nv, nu))  # A S, the columns that are not unit vectors
     for j in range(nu):
-        lo, hi = o + columns[nu + j], o + columns[nu + j + 1]
-        s = 0.0
-        for p in range(lo, hi):
-            k = columns[p]
-            s += S[k, j] * bias[k]
-        n_bar[j] = s
         if columns[j] >= 0:
             continue
+        lo, hi = o + columns[nu + j], o + columns[nu + j + 1]
         for i in range(nv):
             s = 0.0
             for p in range(lo, hi):
