@@ -109,6 +109,13 @@ class MotorVelocityLimit(Constraint):
         self._moving = moving if steered else moving[:0]
         self._moving_v = robot.motor_v_index[self._moving]
         self._moving_rate = self.rate_max[self._moving]
+        # S constant (no steered wheel): the same Bounds every tick
+        constant = robot._motor_rate_map_constant
+        self._constant: tuple[np.ndarray, Bounds] | None = (
+            None
+            if constant is None or self._castors
+            else (constant, Bounds(constant, self._lower, self.rate_max, "u"))
+        )
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         r""":math:`[M; -M] u \le [c_{max}; c_{max}]` (see :meth:`compute_bounds`)."""
@@ -161,6 +168,9 @@ class MotorVelocityLimit(Constraint):
         per 0.01 rad of steering), or a castor that swivels fast, leaves the
         state past a rating after the tick.
         """
+        constant = self._constant
+        if constant is not None and state.robot._motor_rate_map_constant is constant[0]:
+            return constant[1]  # M constant: M u within the ratings, shared
         M = state.motor_rate_map
         steered = state.robot.platform.n_steered > 0 and dt > 0.0
         if steered:
