@@ -139,7 +139,13 @@ try:  # the compiled velocity tick (numba, a dependency; optional here)
 except ImportError:  # pragma: no cover - the numpy path runs
     kernel = None  # type: ignore[assignment]
 from wbc.controllers._joint_box import OneJointRows, one_joint_rows, single_joint_box
-from wbc.controllers.command import Command, Level, Status
+from wbc.controllers.command import (
+    Command,
+    Level,
+    Status,
+    steady_command,
+    steady_status,
+)
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import (
     _robot_terms,
@@ -737,7 +743,7 @@ def _known_status(
                 active: tuple[str, ...] = (name_a, name_b) if b > low else (name_a,)
             else:
                 active = (name_b,) if b > low else ()
-            return Status(True, "", values[0], active, residuals)
+            return steady_status(True, "", values[0], active, residuals)
     worst: dict[str, float] = {}
     for (constraint, _), slot in zip(blocks, slots, strict=True):
         name, value = constraint.name, values[slot]
@@ -1634,7 +1640,7 @@ class ClosedFormController(Controller):
             return None
         values = plan.out.tolist()  # alpha_s, joint, motor excess, wrong sign
         u_new = plan.u.copy()
-        command = Command(u_new, "velocity")
+        command = steady_command(u_new, "velocity")
         norms = plan.norms.tolist()
         extra = _task_rows([], plan.potentials, state, False) if plan.potentials else []
         task_list = plan.task_list
@@ -1845,7 +1851,7 @@ class ClosedFormController(Controller):
         values = plan.out.tolist()  # alpha_s, the excess by kind, wrong sign
         u_dot, torque = plan.u_dot.copy(), plan.torque.copy()
         u_new = plan.u_new.copy()  # u + dt u_dot
-        command = Command(u_new, "torque", u_dot, torque)
+        command = steady_command(u_new, "torque", u_dot, torque)
         norms = plan.norms.tolist()
         extra = _task_rows([], potentials, state, True) if potentials else []
         task_list = plan.task_list
