@@ -67,17 +67,48 @@ def test_world_position_rows(preset, rng):
         np.testing.assert_array_equal(b_out, task.compute_desired_velocity(state))
 
 
-def test_only_plain_world_position_tasks_write(preset):
+def test_only_plain_world_axes_tasks_write(preset):
     frame = wbc.robots.PRESETS[preset.name].end_effector
 
     class Mine(FrameTask):
         pass
 
-    assert FrameTask(preset, frame, axes="pose")._velocity_row_writer() is None
-    assert FrameTask(preset, frame, axes="x")._velocity_row_writer() is None
     local = FrameTask(preset, frame, axes="position", local=True)
     assert local._velocity_row_writer() is None
     assert Mine(preset, frame, axes="position")._velocity_row_writer() is None
+    assert Mine(preset, frame, axes="pose")._velocity_row_writer() is None
+
+
+@pytest.mark.parametrize(
+    "axes", ["pose", "orientation", "x", ("x", "rz"), ("ry",), ("y", "z", "rx")]
+)
+def test_world_frame_rows(preset, rng, axes):
+    frame = wbc.robots.PRESETS[preset.name].end_effector
+    task = FrameTask(preset, frame, axes=axes, gain=2.0)
+    writer = task._velocity_row_writer()
+    assert writer is not None
+    k = task.dimension
+    for n, state in enumerate(states(preset, rng, n=8)):
+        here = state.frame_placement(frame)
+        turn = pin.exp3(rng.normal(size=3) * 0.5)
+        target = pin.SE3(turn @ here.rotation, here.translation + rng.normal(size=3))
+        twist = None if n % 2 else rng.normal(size=6)  # with and without feed-forward
+        task.set_target(target, velocity=twist)
+        J_out, b_out = written(writer, state, k, preset.nu)
+        J = task.compute_jacobian(state)
+        scale = 1.0 + np.abs(J).max()
+        np.testing.assert_allclose(J_out, J, rtol=0, atol=1e-13 * scale)
+        b = task.compute_desired_velocity(state)
+        np.testing.assert_allclose(b_out, b, rtol=0, atol=1e-13 * (1 + np.abs(b).max()))
+        # independent: the rows are the error's rate (central differences)
+        u, h = rng.normal(size=preset.nu), 1e-6
+        moved = [
+            pin.integrate(preset.model, state.q, preset.S(state.q) @ u * step)
+            for step in (h, -h)
+        ]
+        ahead, behind = (task.compute_error(RobotState(preset, q)) for q in moved)
+        rate = (ahead - behind) / (2 * h)
+        np.testing.assert_allclose(J_out @ u, rate, rtol=1e-5, atol=1e-6 * scale)
 
 
 def test_posture_rows(preset, rng):

@@ -152,3 +152,83 @@ def posture_torque_rows(
     negative = -kp
     for i in range(q_index.shape[0]):
         b_out[i] = negative * (q[q_index[i]] - target[i]) - kd * u[u_index[i]]
+
+
+_R2A = types.Array(types.float64, 2, "A", readonly=True)  # a transposed J^-1
+
+
+@njit(
+    (_R2, _R2, _R1, _R1, _R2, _R1, _R2A, _R1, _I1, types.float64, _W2, _W1),
+    cache=True,
+)
+def frame_rows(
+    J: np.ndarray,
+    S: np.ndarray,
+    p: np.ndarray,
+    p_d: np.ndarray,
+    E: np.ndarray,
+    phi: np.ndarray,
+    J_inv: np.ndarray,
+    v_d: np.ndarray,
+    coordinates: np.ndarray,
+    gain: float,
+    J_out: np.ndarray,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r"""Selected world-axes rows of a frame task (eq. 16–18), in place.
+
+    Rows :math:`[J_{1:3} S;\ J_l^{-1}(\varphi) J_{4:6} S]` and targets
+    :math:`[v_d - K (p - p_d);\ J_l^{-1} E\,\omega_d - K\varphi]`,
+    :math:`E = R R_d^T`, :math:`\varphi = \log E` (the reference term is 0
+    when the target twist is).
+
+    Args:
+        J: Frame Jacobian on v, LOCAL_WORLD_ALIGNED, shape (6, nv).
+        S: S(q), shape (nv, nu).
+        p: Frame position in the world [m], (3,).
+        p_d: Target position [m], (3,).
+        E: :math:`R R_d^T`, (3, 3).
+        phi: :math:`\log E` [rad], (3,).
+        J_inv: :math:`J_l^{-1}(\varphi)`, (3, 3).
+        v_d: Target twist [m/s; rad/s], world axes, (6,).
+        coordinates: The selected coordinates among x, y, z, rx, ry, rz (0–5),
+            in order, (k,).
+        gain: K [1/s].
+        J_out: Receives the rows, shape (k, nu).
+        b_out: Receives the targets [m/s, rad/s], (k,).
+    """
+    nv, nu = S.shape
+    J_bar = np.empty((6, nu))
+    for i in range(6):
+        for j in range(nu):
+            total = 0.0
+            for c in range(nv):
+                total += J[i, c] * S[c, j]
+            J_bar[i, j] = total
+    moving = False
+    for i in range(6):
+        if v_d[i] != 0.0:
+            moving = True
+    w = np.zeros(3)  # E omega_d
+    if moving:
+        for i in range(3):
+            w[i] = E[i, 0] * v_d[3] + E[i, 1] * v_d[4] + E[i, 2] * v_d[5]
+    for r in range(coordinates.shape[0]):
+        i = coordinates[r]
+        if i < 3:
+            for j in range(nu):
+                J_out[r, j] = J_bar[i, j]
+            reference = v_d[i] if moving else 0.0
+            b_out[r] = reference - gain * (p[i] - p_d[i])
+        else:
+            a = i - 3
+            for j in range(nu):
+                J_out[r, j] = (
+                    J_inv[a, 0] * J_bar[3, j]
+                    + J_inv[a, 1] * J_bar[4, j]
+                    + J_inv[a, 2] * J_bar[5, j]
+                )
+            reference = 0.0
+            if moving:
+                reference = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
+            b_out[r] = reference - gain * phi[a]

@@ -331,13 +331,55 @@ class FrameTask(Task):
         return self.target_velocity[:3] - self.gain * (H[:3, 3] - parts[2])
 
     def _velocity_row_writer(self) -> RowWriter | None:
-        """:meth:`_write_position_rows` for world position rows (see Task)."""
-        if type(self) is not FrameTask or not self._all_position or self.local:
+        """A writer of the rows in world axes (see Task); local axes: None.
+
+        :meth:`_write_position_rows` for the three position rows,
+        :meth:`_write_frame_rows` for any other selection.
+        """
+        if type(self) is not FrameTask or self.local:
             return None
         from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
 
-        self._position_rows = _rows_kernel.position_rows
-        return self._write_position_rows
+        if self._all_position:
+            self._position_rows = _rows_kernel.position_rows
+            return self._write_position_rows
+        self._frame_rows = _rows_kernel.frame_rows
+        self._coordinates = np.flatnonzero(self.mask).astype(np.int64)
+        return self._write_frame_rows
+
+    def _write_frame_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        r"""The selected rows in world axes, in place (one compiled call).
+
+        As :meth:`compute_jacobian` and :meth:`compute_desired_velocity` give
+        them: :math:`\varphi = \log(R R_d^T)`, :math:`J_l^{-1}` from
+        ``pin.Jlog3`` (:func:`wbc.tasks._rows_kernel.frame_rows`).
+        """
+        target = self.target
+        parts = self._target_arrays
+        if parts is None or parts[0] is not target:
+            parts = self._target_parts(self._require_target())
+        fid = self.frame_index
+        model = self.robot.model
+        data = state._kinematics()
+        J = pin.getFrameJacobian(model, data, fid, _LWA)
+        placement = pin.updateFramePlacement(model, data, fid)
+        E = placement.rotation.dot(parts[1].T)
+        self._frame_rows(
+            J,
+            state.S,
+            placement.translation,
+            parts[2],
+            E,
+            pin.log3(E),
+            pin.Jlog3(E).T,
+            self.target_velocity,
+            self._coordinates,
+            self.gain,
+            J_out,
+            b_out,
+        )
 
     def _write_position_rows(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
