@@ -37,3 +37,21 @@ def test_steady_status_is_the_class():
         assert fast.solve_time == 1e-5
         with pytest.raises(AttributeError):
             fast.ok = True  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    "names", [("a", "b", "c"), ("a", "b", "a"), ("x", "x", "y", "x", "z")]
+)
+def test_active_names_from_the_kernels_bits(names):
+    from types import SimpleNamespace
+
+    from wbc.controllers._weighted_fast import FastTick
+
+    tick = FastTick.__new__(FastTick)
+    tick.owners = [SimpleNamespace(name=n) for n in names]
+    tick.unique_names = len(set(names)) == len(names)
+    tick.active_names = {}
+    for key in range(1, 2 ** len(names)):
+        excess = np.array([0.0 if key >> i & 1 else -1.0 for i in range(len(names))])
+        assert tick._active_from(key) == tick._active(excess), key
+        assert tick.active_names[key] == tick._active(excess)

@@ -74,6 +74,7 @@ TORQUE_ALL = 3  # the torque identity: rows T, shift Gamma_0
 TORQUE_ROWS = 4  # C Gamma: rows C T, shift C Gamma_0
 
 SEARCH_STEPS = 8  # active-set changes tried here before the QP solver is called
+MASK_BLOCKS = 20  # up to this many blocks, the active ones come back as bits
 
 # params
 P_DAMPING, P_THRESHOLD, P_REGULARIZATION, P_DT, P_EPS_TORQUE, P_SOLUTION_TOL = range(6)
@@ -722,8 +723,9 @@ def weighted_tick(
             the rows: ``SEARCHED`` only).
 
     Returns:
-        (code, alpha_s, number of blocks with an active row); z_out,
-        torque_out and out are written when code >= 0.
+        (code, alpha_s, active key); z_out, torque_out and out are written
+        when code >= 0. The key has bit i set when block i has an active row
+        (0: none; -1: some, with more than :data:`MASK_BLOCKS` blocks).
     """
     k = J.shape[0]
     m = C_raw.shape[0]
@@ -782,7 +784,16 @@ def weighted_tick(
         for i in range(n_found):
             out[o + 1 + i] = found[i]
             out[o + 1 + m + i] = found_side[i]
-    return code, alpha, n_active
+    key = 0  # the blocks with an active row: a bit each (up to MASK_BLOCKS), or -1
+    if code >= 0 and n_active > 0:
+        if nb <= MASK_BLOCKS:
+            active_tolerance = params[P_ACTIVE_TOL]
+            for i in range(nb):
+                if excess[i] > -active_tolerance:
+                    key |= 1 << i
+        else:
+            key = -1
+    return code, alpha, key
 
 
 @njit((_F2, _F2, _F1, _I1, _F1, _W1, _W1), cache=True)

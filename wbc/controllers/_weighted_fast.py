@@ -184,6 +184,7 @@ class FastTick:
         self.unique_names = len(set(names)) == len(names)
         self.settings: tuple[float, ...] = ()
         self.guess: object = None
+        self.active_names: dict[int, tuple[str, ...]] = {}  # see _active_from
         self._make_writers(f)
 
     def _make_writers(self, f: Formulation) -> None:
@@ -386,12 +387,12 @@ class FastTick:
         out = self.out
         try:
             if torque:
-                code, alpha, n_active = kernel.weighted_tick(
+                code, alpha, key = kernel.weighted_tick(
                     self.J, self.C_raw, self.floats, self.ints, u, *torque_args, z,
                     torques, out,
                 )  # fmt: skip
             else:
-                code, alpha, n_active = kernel.weighted_velocity_tick(
+                code, alpha, key = kernel.weighted_velocity_tick(
                     self.J, self.C_raw, self.floats, self.ints, u, z, out
                 )
         except TypeError:  # an array of another layout: the reference path
@@ -412,8 +413,11 @@ class FastTick:
         else:
             backend.forget_active_set(KEY, self.nz, self.m)
         active: tuple[str, ...] = ()
-        if n_active:
-            active = self._active(out[:nb])
+        if key:
+            known = self.active_names.get(key)
+            if known is None:
+                known = self._active_from(key) if key > 0 else self._active(out[:nb])
+            active = known
         messages = []
         for block in self.jpl_blocks:
             if out[nb + block]:
@@ -498,6 +502,17 @@ class FastTick:
         rows = found[1 : 1 + a].astype(np.int64)
         at_upper = found[1 + m : 1 + m + a] != 0.0
         backend._active_sets[self.key] = (rows, at_upper)
+
+    def _active_from(self, key: int) -> tuple[str, ...]:
+        """The names of the blocks whose bit is set in ``key``, kept per key.
+
+        In the reference's order: each name once, where it first appears.
+        """
+        on = {owner.name for i, owner in enumerate(self.owners) if key >> i & 1}
+        names = dict.fromkeys(owner.name for owner in self.owners)  # first seen
+        active = tuple(name for name in names if name in on)
+        self.active_names[key] = active
+        return active
 
     def _active(self, excess: np.ndarray) -> tuple[str, ...]:
         """Names of the constraints with an active row, in the reference's order."""
