@@ -415,11 +415,16 @@ class MobileManipulator:
             return self._S_constant.copy()
         return self._fill_S(self.steering_angles(q))
 
-    def shared_S(self, q: np.ndarray) -> np.ndarray:
-        """S(q) read-only, without a copy when S is constant (no steered wheel)."""
+    def shared_S(self, q: np.ndarray, steering: np.ndarray | None = None) -> np.ndarray:
+        """S(q) read-only, without a copy when S is constant (no steered wheel).
+
+        Args:
+            q: Configuration, shape (nq,).
+            steering: ``steering_angles(q)`` if already computed.
+        """
         if self._S_constant is not None:
             return self._S_constant
-        S = self._fill_S(self.steering_angles(q))
+        S = self._fill_S(self.steering_angles(q) if steering is None else steering)
         S.setflags(write=False)
         return S
 
@@ -439,7 +444,11 @@ class MobileManipulator:
         return M
 
     def S_dot(
-        self, q: np.ndarray, u: np.ndarray, S: np.ndarray | None = None
+        self,
+        q: np.ndarray,
+        u: np.ndarray,
+        S: np.ndarray | None = None,
+        steering: np.ndarray | None = None,
     ) -> np.ndarray:
         r"""Time derivative of S along v = S(q) u, shape (nv, nu).
 
@@ -451,11 +460,13 @@ class MobileManipulator:
             q: Configuration, shape (nq,).
             u: Reduced velocity, shape (nu,).
             S: S(q) if already computed.
+            steering: ``steering_angles(q)`` if already computed.
         """
         S_dot = np.zeros((self.nv, self.nu))
         if self.platform.n_steered == 0:
             return S_dot
-        steering = self.steering_angles(q)
+        if steering is None:
+            steering = self.steering_angles(q)
         S = self._fill_S(steering) if S is None else S
         steering_rate = S[self.idx_v_steer].dot(u)  # (N_st,) [rad/s]
         assert self._kernel_constants is not None
@@ -472,7 +483,12 @@ class MobileManipulator:
         return S_dot
 
     def drift_jacobian(
-        self, q: np.ndarray, u: np.ndarray, S: np.ndarray | None = None
+        self,
+        q: np.ndarray,
+        u: np.ndarray,
+        S: np.ndarray | None = None,
+        steering: np.ndarray | None = None,
+        S_dot: np.ndarray | None = None,
     ) -> np.ndarray:
         r"""Jacobian in u of the drift :math:`\dot S(q,u)\,u`, shape (nv, nu).
 
@@ -489,13 +505,16 @@ class MobileManipulator:
             q: Configuration, shape (nq,).
             u: Reduced velocity, shape (nu,).
             S: S(q) if already computed.
+            steering: ``steering_angles(q)`` if already computed.
+            S_dot: ``S_dot(q, u)`` if already computed (read, not written).
         """
-        J = self.S_dot(q, u, S)
         n_steered = self.platform.n_steered
         if n_steered == 0:
-            return J
-        steering = self.steering_angles(q)
+            return np.zeros((self.nv, self.nu))  # S constant: Ṡ = 0
+        if steering is None:
+            steering = self.steering_angles(q)
         S = self._fill_S(steering) if S is None else S
+        J = self.S_dot(q, u, S, steering) if S_dot is None else S_dot
         partial = np.zeros((self.nv, self.nu))  # dS/d(beta_k), one k at a time
         flat = partial.reshape(-1)
         columns = np.empty((self.nv, n_steered))  # dS/d(beta_k) u

@@ -81,7 +81,13 @@ class RobotState:
         q_arr.setflags(write=False)
         u_arr.setflags(write=False)
         self.q, self.u = q_arr, u_arr
-        self.S = robot.shared_S(q_arr)  # (nv, nu)
+        if robot._S_constant is not None:
+            self.S = robot._S_constant  # (nv, nu), read-only
+        else:  # the steering angles once per state (S, S_dot, drift_jacobian)
+            steering = robot.steering_angles(q_arr)
+            steering.setflags(write=False)
+            self.__dict__["steering_angles"] = steering  # the cached property's
+            self.S = robot.shared_S(q_arr, steering)
         self._frame_jacobians: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_jacobians_u: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_poses: dict[str | int, np.ndarray] = {}
@@ -170,12 +176,20 @@ class RobotState:
     @cached_property
     def S_dot(self) -> np.ndarray:
         """Ṡ(q, u), shape (nv, nu)."""
-        return self.robot.S_dot(self.q, self.u, self.S)
+        robot = self.robot
+        if robot._S_constant is not None:
+            return np.zeros((robot.nv, robot.nu))
+        return robot.S_dot(self.q, self.u, self.S, self.steering_angles)
 
     @cached_property
     def drift_jacobian(self) -> np.ndarray:
         """Jacobian in u of Ṡ(q, u) u, shape (nv, nu) (see MobileManipulator)."""
-        return self.robot.drift_jacobian(self.q, self.u, self.S)
+        robot = self.robot
+        if robot._S_constant is not None:
+            return np.zeros((robot.nv, robot.nu))
+        return robot.drift_jacobian(
+            self.q, self.u, self.S, self.steering_angles, self.S_dot
+        )
 
     @cached_property
     def motor_rate_map(self) -> np.ndarray:
@@ -189,8 +203,10 @@ class RobotState:
 
     @cached_property
     def steering_angles(self) -> np.ndarray:
-        """Steering joint angles [rad], shape (N_st,)."""
-        return self.robot.steering_angles(self.q)
+        """Steering joint angles [rad], shape (N_st,) (read-only)."""
+        angles = self.robot.steering_angles(self.q)
+        angles.setflags(write=False)
+        return angles
 
     @cached_property
     def platform_pose(self) -> np.ndarray:
