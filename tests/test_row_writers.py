@@ -211,3 +211,23 @@ def test_posture_rows_at_torque_level(preset, rng):
             q_m = state.arm_positions[index]
             expected = -30.0 * (q_m - task.target) - task.kd * (J0 @ state.u)
             np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-12)
+
+
+def test_a_writer_follows_local_set_later(preset, rng):
+    frame = wbc.robots.PRESETS[preset.name].end_effector
+    for axes in ("position", "pose"):
+        task = FrameTask(preset, frame, axes=axes, gain=2.0)
+        writers = [task._velocity_row_writer()]
+        if axes == "position":
+            writers.append(task._torque_row_writer())
+        task.local = True  # after the writers were made
+        state = next(states(preset, rng, n=1))
+        task.set_target(state.frame_placement(frame), velocity=rng.normal(size=6))
+        for level, writer in zip(("velocity", "torque"), writers, strict=False):
+            J_out, b_out = written(writer, state, task.dimension, preset.nu)
+            np.testing.assert_array_equal(J_out, task.compute_jacobian(state))
+            if level == "velocity":
+                b = task.compute_desired_velocity(state)
+            else:
+                b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+            np.testing.assert_array_equal(b_out, b)

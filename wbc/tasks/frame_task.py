@@ -356,6 +356,9 @@ class FrameTask(Task):
         them: :math:`\varphi = \log(R R_d^T)`, :math:`J_l^{-1}` from
         ``pin.Jlog3`` (:func:`wbc.tasks._rows_kernel.frame_rows`).
         """
+        if self.local:  # set after the writer was made: the methods
+            self._write_generic_velocity(state, J_out, b_out)
+            return
         target = self.target
         parts = self._target_arrays
         if parts is None or parts[0] is not target:
@@ -390,6 +393,9 @@ class FrameTask(Task):
         them, e = p - p_d [m], in one compiled call
         (:func:`wbc.tasks._rows_kernel.position_rows`).
         """
+        if self.local:  # set after the writer was made: the methods
+            self._write_generic_velocity(state, J_out, b_out)
+            return
         target = self.target
         parts = self._target_arrays
         if parts is None or parts[0] is not target:
@@ -426,6 +432,9 @@ class FrameTask(Task):
         :meth:`compute_drift`, as the controllers stack them
         (:func:`wbc.tasks._rows_kernel.position_torque_rows`).
         """
+        if self.local:  # set after the writer was made: the methods
+            self._write_generic_torque(state, J_out, b_out)
+            return
         target = self.target
         parts = self._target_arrays
         if parts is None or parts[0] is not target:
@@ -450,6 +459,19 @@ class FrameTask(Task):
             J_out,
             b_out,
         )
+
+    def _write_generic_velocity(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        np.copyto(J_out, self.compute_jacobian(state))
+        np.copyto(b_out, self.compute_desired_velocity(state))
+
+    def _write_generic_torque(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        np.copyto(J_out, self.compute_jacobian(state))
+        acceleration = self.compute_desired_acceleration(state)
+        np.copyto(b_out, acceleration - self.compute_drift(state))
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`\ddot\xi_{ref} - K_p e - K_d \dot e` [m/s², rad/s²], shape (k,)."""
