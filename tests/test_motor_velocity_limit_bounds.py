@@ -67,3 +67,63 @@ def test_a_robot_without_steering_shares_one_bounds(preset: MobileManipulator) -
     ]
     first, second = (limit.compute_bounds(s, 0.01) for s in states)
     assert (first is second) == (robot.platform.n_steered == 0)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"pivot_rows": True},
+        {"end_of_tick": True},
+        {"pivot_rows": True, "end_of_tick": True},
+    ],
+    ids=["motor", "pivot", "end_of_tick", "both"],
+)
+def test_the_compiled_rows_are_the_numpy_ones(
+    preset: MobileManipulator, options: dict[str, bool]
+) -> None:
+    """Steered bases: _motor_velocity_kernel.rows gives numpy's floats, bit for bit."""
+    robot = preset
+    pivot, end = options.get("pivot_rows", False), options.get("end_of_tick", False)
+    compiled = MotorVelocityLimit(robot, scale=0.8, pivot_rows=pivot, end_of_tick=end)
+    reference = MotorVelocityLimit(robot, scale=0.8, pivot_rows=pivot, end_of_tick=end)
+    reference._kernel_constants = None  # the numpy version
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        q = robot.random_configuration(rng)
+        u = 2.0 * rng.standard_normal(robot.nu)
+        for dt in (0.01, 0.0):
+            got = compiled.compute_bounds(RobotState(robot, q, u), dt)
+            want = reference.compute_bounds(RobotState(robot, q, u), dt)
+            for a, b in zip(got[:3], want[:3], strict=True):
+                assert a.shape == b.shape
+                np.testing.assert_array_equal(a, b)
+
+
+def test_the_end_of_tick_rows_are_the_linearised_rates(
+    preset: MobileManipulator,
+) -> None:
+    """Rows after the pivots: M_m + dt J_m, bounds around dt Ṡ_m u (model terms)."""
+    robot = preset
+    limit = MotorVelocityLimit(robot, end_of_tick=True)
+    moving = limit._moving
+    if moving.size == 0:
+        pytest.skip("no steering-dependent motor")
+    rng = np.random.default_rng(10)
+    dt = 0.01
+    for _ in range(5):
+        q = robot.random_configuration(rng)
+        u = rng.standard_normal(robot.nu)
+        bounds = limit.compute_bounds(RobotState(robot, q, u), dt)
+        rows = robot.motor_v_index[moving]
+        J = robot.drift_jacobian(q, u)
+        E = robot.S(q)[robot.motor_v_index][moving] + dt * J[rows]
+        delta = dt * robot.S_dot(q, u).dot(u)[rows]
+        c = robot.motor_velocity_limit[moving]
+        np.testing.assert_allclose(bounds.C[-moving.size :], E, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(
+            bounds.lower[-moving.size :], np.minimum(delta - c, 0.0), atol=1e-14
+        )
+        np.testing.assert_allclose(
+            bounds.upper[-moving.size :], np.maximum(delta + c, 0.0), atol=1e-14
+        )

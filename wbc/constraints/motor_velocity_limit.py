@@ -20,6 +20,7 @@ rows). Readers of the motor rows take the first n_motors rows.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -28,6 +29,24 @@ from wbc.constraints._limits import motor_limits
 from wbc.constraints.constraint import Bounds, Constraint, Inequality
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
+
+
+def _kernel() -> Any:
+    """:mod:`wbc.constraints._motor_velocity_kernel` (numba), on first use.
+
+    Only steered bases use it; they have loaded numba for S already.
+    """
+    global _KERNEL
+    if _KERNEL is None:
+        from wbc.constraints import _motor_velocity_kernel
+
+        _KERNEL = _motor_velocity_kernel
+    return _KERNEL
+
+
+_KERNEL: Any = None
+_NO_BOUNDS = np.zeros((2, 0))  # no pivot rows
+_NO_BOUNDS.setflags(write=False)
 
 
 class MotorVelocityLimit(Constraint):
@@ -99,7 +118,10 @@ class MotorVelocityLimit(Constraint):
                 )
         self._castors = tuple(castors)
         self._castor_rates = [float(self.rate_max[row]) for row, *_ in castors]
-        self._v_platform = robot.idx_v_platform
+        platform_v = robot.idx_v_platform
+        start = int(platform_v[0])  # a slice when contiguous (always so far)
+        contiguous = np.array_equal(platform_v, np.arange(start, start + 3))
+        self._v_platform = slice(start, start + 3) if contiguous else platform_v
         # motors whose rate map moves with the steering: wheel spins and
         # castor swivels (their end-of-tick rows, see compute_bounds)
         moving_v = np.concatenate([robot.idx_v_spin, robot._steer_oc_v])
@@ -109,6 +131,18 @@ class MotorVelocityLimit(Constraint):
         self._moving = moving if steered else moving[:0]
         self._moving_v = robot.motor_v_index[self._moving]
         self._moving_rate = self.rate_max[self._moving]
+        # steered: the rows in one compiled call (_motor_velocity_kernel)
+        self._kernel_constants: tuple[np.ndarray, np.ndarray] | None = None
+        if robot.platform.n_steered > 0:
+            self._kernel_constants = _kernel().pack(
+                robot.motor_v_index,
+                self._moving,
+                self._moving_v,
+                len(self._castors),
+                self.rate_max,
+                self._moving_rate,
+            )
+        self._no_rows = np.zeros((0, robot.nu))  # never written: no entries
         # S constant (no steered wheel): the same Bounds every tick
         constant = robot._motor_rate_map_constant
         self._constant: tuple[np.ndarray, Bounds] | None = (
@@ -173,6 +207,9 @@ class MotorVelocityLimit(Constraint):
             return constant[1]  # M constant: M u within the ratings, shared
         M = state.motor_rate_map
         steered = state.robot.platform.n_steered > 0 and dt > 0.0
+        constants = self._kernel_constants
+        if steered and constants is not None:
+            return self._steered_bounds(state, dt, M, constants)
         if steered:
             drift = dt * state.drift_joint_acceleration[state.robot.motor_v_index]
             lower = np.minimum(self._lower - np.minimum(drift, 0.0), 0.0)
@@ -196,6 +233,36 @@ class MotorVelocityLimit(Constraint):
         return Bounds(
             np.vstack(rows), np.concatenate(lowers), np.concatenate(uppers), "u"
         )
+
+    def _steered_bounds(
+        self,
+        state: RobotState,
+        dt: float,
+        M: np.ndarray,
+        constants: tuple[np.ndarray, np.ndarray],
+    ) -> Bounds:
+        """:meth:`compute_bounds` with dt > 0 on a steered base, compiled.
+
+        The same rows and floats as the numpy version below (tested).
+        """
+        drift = state.drift_joint_acceleration
+        P, pivot = self._no_rows, _NO_BOUNDS
+        if self._castors:
+            P, p_lower, p_upper = self._pivot_rows(state, dt)
+            pivot = np.array((p_lower, p_upper))
+        n_moving = self._moving.size
+        J = state.drift_jacobian if n_moving else self._no_rows
+        m = M.shape[0] + P.shape[0] + n_moving
+        bounds = np.empty((2, m))
+        ints, floats = constants
+        if m == M.shape[0]:  # the motor rows alone: M itself
+            _kernel().rows(
+                M, P, J, drift, ints, floats, dt, pivot, self._no_rows, bounds
+            )
+            return Bounds(M, bounds[0], bounds[1], "u")
+        C = np.empty((m, M.shape[1]))
+        _kernel().rows(M, P, J, drift, ints, floats, dt, pivot, C, bounds)
+        return Bounds(C, bounds[0], bounds[1], "u")
 
     def _end_of_tick_rows(
         self, state: RobotState, dt: float
