@@ -68,3 +68,39 @@ def test_s_dot_and_the_drift_jacobian_are_derivatives(
                 robot.S_dot(q, u + e) @ (u + e) - robot.S_dot(q, u - e) @ (u - e)
             ) / (2 * h)
         np.testing.assert_allclose(state.drift_jacobian, J, atol=1e-6)
+
+
+def test_the_partials_are_one_fill_per_steering_joint(
+    preset: MobileManipulator,
+) -> None:
+    """fill_partials row k = fill of Ṡ with the rates e_k (bit for bit), = dS/dβ_k."""
+    robot = preset
+    if robot.platform.n_steered == 0:
+        pytest.skip("S constant")
+    from wbc.model import _rate_maps_kernel as kernel
+
+    floats, header = robot._kernel_constants  # type: ignore[misc]
+    n = robot.platform.n_steered
+    rng = np.random.default_rng(14)
+    h = 1e-6
+    for _ in range(4):
+        q = robot.random_configuration(rng)
+        steering = robot.steering_angles(q)
+        partials = np.zeros((n, robot.nv * robot.nu))
+        kernel.fill_partials(steering, floats, header, robot._flat_maps, partials)
+        for k in range(n):
+            one = np.zeros(robot.nv * robot.nu)
+            unit = np.zeros(n)
+            unit[k] = 1.0
+            kernel.fill(
+                steering, unit, floats, header, robot._flat_maps, np.zeros(0), one
+            )
+            np.testing.assert_array_equal(partials[k], one)
+            step = np.zeros(n)
+            step[k] = h
+            numeric = (
+                robot._fill_S(steering + step) - robot._fill_S(steering - step)
+            ) / (2 * h)
+            np.testing.assert_allclose(
+                partials[k].reshape(robot.nv, robot.nu), numeric, atol=1e-6
+            )

@@ -322,3 +322,37 @@ def fill(
             S,
             S_dot,
         )
+
+
+_W2 = types.Array(types.float64, 2, "C")
+PARTIALS_SIGNATURE = types.void(_F1, _F1, _I1, _P1, _W2)
+
+
+@njit(PARTIALS_SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
+def fill_partials(
+    steering: np.ndarray,
+    floats: np.ndarray,
+    header: np.ndarray,
+    index: np.ndarray,
+    partials: np.ndarray,
+) -> None:  # pragma: no cover
+    r"""Row k: :math:`\partial S/\partial\beta_k` flattened, for every steering joint k.
+
+    :func:`fill` of Ṡ with the rates :math:`e_k`, one k after the other (the
+    same floats as calling it once per k).
+
+    Args:
+        steering: Steering-joint angles [rad], shape (N_st,).
+        floats: The constants of :func:`pack`.
+        header: Its header.
+        index: As in :func:`fill`.
+        partials: Output, shape (N_st, nv * nu): the entries at ``index``
+            are written, the others left as they are.
+    """
+    n_steered = steering.shape[0]
+    unit = np.zeros(n_steered)
+    no_values = np.zeros(0)
+    for k in range(n_steered):
+        unit[k] = 1.0
+        fill(steering, unit, floats, header, index, no_values, partials[k])
+        unit[k] = 0.0

@@ -515,19 +515,15 @@ class MobileManipulator:
             steering = self.steering_angles(q)
         S = self._fill_S(steering) if S is None else S
         J = self.S_dot(q, u, S, steering) if S_dot is None else S_dot
-        partial = np.zeros((self.nv, self.nu))  # dS/d(beta_k), one k at a time
-        flat = partial.reshape(-1)
-        columns = np.empty((self.nv, n_steered))  # dS/d(beta_k) u
+        partials = np.zeros((n_steered, self.nv, self.nu))  # dS/d(beta_k) per k
         assert self._kernel_constants is not None
         floats, header = self._kernel_constants
-        unit = np.zeros(n_steered)
+        _rate_maps().fill_partials(
+            steering, floats, header, self._flat_maps, partials.reshape(n_steered, -1)
+        )
+        columns = np.empty((self.nv, n_steered))  # dS/d(beta_k) u
         for k in range(n_steered):
-            unit[k] = 1.0
-            _rate_maps().fill(
-                steering, unit, floats, header, self._flat_maps, _NO_OUTPUT, flat
-            )
-            unit[k] = 0.0
-            columns[:, k] = partial.dot(u)
+            columns[:, k] = partials[k].dot(u)
         return J + columns.dot(S[self.idx_v_steer])
 
     def D(self, q: np.ndarray) -> np.ndarray:
