@@ -575,6 +575,20 @@ class FastTick:
                 if found is _WRITTEN:
                     block += 1
                     continue
+                if kind >= 0 and found is not None:  # the same read-only rows?
+                    C, lower, upper, variable = found
+                    last = sources[block]
+                    if (
+                        C is last[0]
+                        and lower is last[1]
+                        and upper is last[2]
+                        and variable == var
+                        and not C.flags.writeable
+                        and not lower.flags.writeable
+                        and not upper.flags.writeable
+                    ):  # checked and copied when first seen
+                        block += 1
+                        continue
                 if found is None or found.C.shape[0] == 0:
                     if kind != _ABSENT:
                         return False
