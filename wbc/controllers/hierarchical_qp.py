@@ -66,12 +66,14 @@ How a tick is solved (issues 6 and 7):
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
-from typing import Any
+import operator
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.linalg import lapack
 
+from wbc.constraints.constraint import Bounds, Constraint
 from wbc.controllers import _hierarchy_kernel
 from wbc.controllers._hierarchy_kernel import (
     ACTIVE_SET_TOLERANCE,
@@ -84,7 +86,11 @@ from wbc.controllers._hierarchy_kernel import (
     ROW_ROUNDING,
     ROW_TOLERANCE,
 )
-from wbc.controllers.formulation import Formulation
+from wbc.controllers.formulation import (
+    Evaluated,
+    Formulation,
+    fast_reduced_dynamics,
+)
 from wbc.controllers.least_squares import (
     QP_REGULARIZATION,
     adaptive_damping,
@@ -93,6 +99,11 @@ from wbc.controllers.least_squares import (
 )
 from wbc.controllers.qp_controller import QPController
 from wbc.exceptions import QPBackendError
+from wbc.model.robot_state import RobotState
+from wbc.tasks.task import Task
+
+if TYPE_CHECKING:
+    from wbc.controllers.command import Command, Status
 
 # [unit of the row] the first level's bounds are widened by this when its rows
 # have no common point to the solvers' tolerance (a third of the controller's
@@ -497,14 +508,208 @@ def _c_arrays(*arrays: np.ndarray) -> list[np.ndarray]:
     return [np.ascontiguousarray(a, dtype=float) for a in arrays]
 
 
+class _RowWriters:
+    """The tasks and constraints of a problem that write their rows in place.
+
+    Made from a tick's formulation (:meth:`make`), kept while the same robot,
+    level, task and constraint objects come back (:meth:`matches`). Per task
+    ``(writer, k, writes_J, scratch)`` or None (its methods are called):
+    ``writes_J`` False for a writer that leaves ``J_out`` as it is (a
+    constant Jacobian: :meth:`Task.compute_jacobian` gives J, the writer b
+    only; it writes into ``scratch``, which nothing reads). Whether a writer
+    writes J is found once, by running it on the formulation's state into
+    arrays filled with NaN; a writer that writes part of J, or whose rows
+    differ from the methods' beyond rounding, is not used. Per constraint
+    ``(writer, C)`` or None: velocity level only (as the weighted QP), for
+    rows on u whose C is a read-only array (the writers' C never changes).
+    """
+
+    __slots__ = (
+        "robot",
+        "level",
+        "tasks",
+        "constraints",
+        "task_plan",
+        "bound_plan",
+        "wrench_tasks",
+        "used",
+    )
+
+    def __init__(
+        self,
+        f: Formulation,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+    ) -> None:
+        state = f.state
+        self.robot = state.robot
+        self.level = f.level
+        self.tasks = tuple(tasks)
+        self.constraints = tuple(constraints)
+        velocity = f.level == "velocity"
+        nu = f.nu
+        plan: list[tuple[Any, int, bool, np.ndarray] | None] = []
+        for task, rows in zip(self.tasks, f.tasks, strict=True):
+            plan.append(
+                self._task_entry(task, rows.jacobian, rows.b, state, nu, velocity)
+            )
+        self.task_plan = tuple(plan)
+        bound_plan: list[tuple[Any, np.ndarray] | None] = []
+        for constraint, bounds in zip(self.constraints, f.all_bounds, strict=True):
+            entry = None
+            if velocity and bounds is not None:
+                C, lower, upper, var = bounds
+                if (
+                    var == "u"
+                    and C.shape[0]
+                    and type(C) is np.ndarray
+                    and not C.flags.writeable
+                    and lower.shape == upper.shape == (C.shape[0],)
+                ):
+                    writer = constraint._bounds_writer()
+                    if writer is not None:
+                        entry = (writer, C)
+            bound_plan.append(entry)
+        self.bound_plan = tuple(bound_plan)
+        # the tasks that may model contact wrenches (Task's own method gives none)
+        self.wrench_tasks = tuple(
+            task
+            for task in self.tasks
+            if type(task).external_wrenches is not Task.external_wrenches
+            or "external_wrenches" in getattr(task, "__dict__", {})
+        )
+        self.used = any(plan) or any(bound_plan)
+
+    @staticmethod
+    def _task_entry(
+        task: Task,
+        J: np.ndarray,
+        b: np.ndarray,
+        state: RobotState,
+        nu: int,
+        velocity: bool,
+    ) -> tuple[Any, int, bool, np.ndarray] | None:
+        """The task's plan entry (see the class), or None."""
+        try:
+            writer = (
+                task._velocity_row_writer() if velocity else task._torque_row_writer()
+            )
+            if writer is None:
+                return None
+            k = b.shape[0]
+            if J.shape != (k, nu) or b.ndim != 1:
+                return None
+            J_out, b_out = np.full((k, nu), np.nan), np.full(k, np.nan)
+            writer(state, J_out, b_out)
+        except Exception:  # the methods say what is wrong, each tick
+            return None
+        nan = np.isnan(J_out)
+        if nan.all():
+            writes_J = False
+        elif not nan.any():
+            writes_J = True
+            if not np.allclose(J_out, J, rtol=1e-9, atol=1e-12, equal_nan=True):
+                return None
+        else:
+            return None  # part of J: not a case the protocol knows
+        if not np.allclose(b_out, b, rtol=1e-9, atol=1e-12, equal_nan=True):
+            return None
+        return writer, k, writes_J, np.empty((k, nu))
+
+    def matches(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        level: str,
+    ) -> bool:
+        """The same robot, level, task and constraint objects as the plan's."""
+        return (
+            state.robot is self.robot
+            and level == self.level
+            and len(tasks) == len(self.tasks)
+            and len(constraints) == len(self.constraints)
+            and all(map(operator.is_, tasks, self.tasks))
+            and all(map(operator.is_, constraints, self.constraints))
+        )
+
+    def evaluate(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> Evaluated:
+        """The tick's task rows and bounds, as :class:`Formulation` would call them.
+
+        The same calls in the same order (torque level: the reduced dynamics
+        and the wrenches first), a writer in place of a task's or
+        constraint's methods; the arrays written are new ones every tick (a
+        status may read them later).
+        """
+        velocity = self.level == "velocity"
+        wrenches = None
+        if not velocity:
+            fast_reduced_dynamics(state)  # (stored on the state, as Formulation)
+            found: list[Any] = []
+            for task in self.wrench_tasks:  # the others have none
+                more = task.external_wrenches(state)
+                if more:
+                    found.extend(more)
+            wrenches = tuple(found)
+        nu = self.robot.nu
+        values: list[tuple[np.ndarray, np.ndarray]] = []
+        for task, entry in zip(tasks, self.task_plan, strict=True):
+            if entry is None:
+                J = task.compute_jacobian(state)
+                if velocity:
+                    b = task.compute_desired_velocity(state)
+                else:
+                    b = task.compute_desired_acceleration(state) - task.compute_drift(
+                        state
+                    )
+            else:
+                writer, k, writes_J, scratch = entry
+                b = np.empty(k)
+                if writes_J:
+                    J = np.empty((k, nu))
+                    writer(state, J, b)
+                else:
+                    J = task.compute_jacobian(state)
+                    writer(state, scratch, b)
+            values.append((J, b))
+        bounds: list[Bounds | None] = []
+        for constraint, bound_entry in zip(constraints, self.bound_plan, strict=True):
+            if bound_entry is None:
+                bounds.append(constraint.compute_bounds(state, dt))
+            else:
+                C = bound_entry[1]
+                m = C.shape[0]
+                lower, upper = np.empty(m), np.empty(m)
+                bound_entry[0](state, dt, lower, upper)
+                bounds.append(Bounds(C, lower, upper, "u"))
+        return Evaluated(wrenches, values, bounds)
+
+
 class HierarchicalQPController(QPController):
     """Strict task hierarchy by priority, hard inequalities at every level.
 
     See :class:`~wbc.controllers.qp_controller.QPController` for the arguments.
+
+    Ticks with the same task and constraint objects as the last let the tasks
+    and constraints that can write their rows in place
+    (:meth:`Task._velocity_row_writer`, :meth:`Task._torque_row_writer`,
+    :meth:`Constraint._bounds_writer`; :class:`_RowWriters`), as the
+    weighted QP does: the same rows to rounding. Set ``fast_path = False``
+    to call every task's methods.
     """
+
+    fast_path: bool = True
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        # the row writers of the last problem (None: none made yet)
+        self._writers: _RowWriters | None = None
         # per level: the z-frame of its last QP (aligns the next one to it)
         self._frames: dict[tuple[int, int, int], np.ndarray] = {}
         # the first level's rows active at its last QP's optimum (by size and
@@ -520,7 +725,44 @@ class HierarchicalQPController(QPController):
         """Without the level buffers (their views would be copies once unpickled)."""
         state = self.__dict__.copy()
         state["_buffers"] = {}
+        state["_writers"] = None  # (made again on the next tick)
         return state
+
+    def _compute(
+        self,
+        state: RobotState,
+        tasks: list[Task],
+        constraints: list[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status]:
+        """The base class's tick, the rows written in place where the tasks can.
+
+        The writers are found on the first tick of a problem (its rows by
+        the tasks' methods) and used from the next one while the robot,
+        level, tasks and constraints are the same objects.
+        """
+        if not self.fast_path:
+            return super()._compute(state, tasks, constraints, dt)
+        writers = self.__dict__.get("_writers")
+        evaluated = None
+        known = writers is not None and writers.matches(
+            state, tasks, constraints, self.level
+        )
+        if known and writers is not None and writers.used:
+            evaluated = writers.evaluate(state, tasks, constraints, dt)
+        f = Formulation(
+            state,
+            tasks,
+            constraints,
+            dt,
+            self.level,
+            self.torque_weight,
+            evaluated=evaluated,
+        )
+        out = self._compute_formulation(f)
+        if not known:
+            self._writers = _RowWriters(f, tasks, constraints)
+        return out
 
     def _level_rows(
         self, f: Formulation
