@@ -254,7 +254,10 @@ class _RobotTerms:
         self.default_weight = 1.0 / robot.motor_torque_limit**2
         self.default_weight.setflags(write=False)  # shared: reused as it is
         self.nu = robot.nu
-        self.actuation: tuple[bytes, np.ndarray, np.ndarray] | None = None
+        # (W's bytes, M*, N, W if read-only) while M_bar is constant
+        self.actuation: (
+            tuple[bytes, np.ndarray, np.ndarray, np.ndarray | None] | None
+        ) = None
         self.weights: _WeightCache | None = None
         # S constant (no steered wheel): M_bar = S^T M is too, and S_dot u = 0
         constant = robot._motor_rate_map_constant
@@ -264,6 +267,8 @@ class _RobotTerms:
         self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale
         # S's possibly non-zero entries (_dynamics_kernel.pattern), on first use
         self.columns: np.ndarray | None = None
+        # dt C of read-only rows on u (the same each tick): id -> (C, dt, dt C)
+        self.scaled_rows: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
 
 
 _ROBOT_TERMS: weakref.WeakKeyDictionary[MobileManipulator, _RobotTerms] = (
@@ -291,9 +296,12 @@ def actuation(
 ) -> tuple[np.ndarray, np.ndarray]:
     r""":math:`\bar M^\star` and N, reused while :math:`\bar M` is constant."""
     constant = robot.platform.n_steered == 0  # then S, hence M_bar, are constant
+    cached = terms.actuation
+    if constant and cached is not None and cached[3] is weight:  # read-only: same
+        return cached[1], cached[2]
     key = weight.tobytes()
-    if constant and terms.actuation is not None and terms.actuation[0] == key:
-        return terms.actuation[1], terms.actuation[2]
+    if constant and cached is not None and cached[0] == key:
+        return cached[1], cached[2]
     if M_bar.shape[0] == M_bar.shape[1]:  # not over-actuated: M* = M_bar^-1
         M_star = np.linalg.inv(M_bar)
         N = np.zeros((M_bar.shape[1], 0))
@@ -301,7 +309,7 @@ def actuation(
         M_star = weighted_inverse(M_bar, weight)
         N = null_space(M_bar)
     if constant:
-        terms.actuation = (key, M_star, N)
+        terms.actuation = (key, M_star, N, None if weight.flags.writeable else weight)
     return M_star, N
 
 
@@ -633,7 +641,7 @@ class Formulation:
             else:
                 if var == "u":  # u = u_prev + dt u_dot
                     shift = C.dot(state.u)
-                    C, lower, upper = dt * C, lower - shift, upper - shift
+                    C, lower, upper = self._scaled(C, dt), lower - shift, upper - shift
                 if self.n_null:
                     C = np.hstack([C, np.zeros((C.shape[0], self.n_null))])
             self._blocks.append((constraint, bounds))
@@ -656,6 +664,20 @@ class Formulation:
             owners,
             starts,
         )
+
+    def _scaled(self, C: np.ndarray, dt: float) -> np.ndarray:
+        """``dt * C``, made once for read-only rows (a constraint's constant C)."""
+        cache = self._robot_terms.scaled_rows
+        found = cache.get(id(C))
+        if found is not None and found[0] is C and found[1] == dt:
+            return found[2]
+        scaled = dt * C
+        if not C.flags.writeable:  # the same values while the cache holds C
+            scaled.setflags(write=False)
+            if len(cache) > 16:
+                cache.clear()
+            cache[id(C)] = (C, dt, scaled)
+        return scaled
 
     @property
     def inequalities(self) -> list[InequalityRows]:
