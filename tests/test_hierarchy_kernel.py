@@ -27,6 +27,8 @@ from wbc.model.dynamics import forward_dynamics
 
 DECLARED = {
     "polish": _hierarchy_kernel.POLISH_SIGNATURE,
+    "_rows_qr": _hierarchy_kernel.ROWS_QR_SIGNATURE,
+    "_ridge": _hierarchy_kernel.RIDGE_SIGNATURE,
     "_advance": _hierarchy_kernel.ADVANCE_SIGNATURE,
     "_working_set_kkt": _hierarchy_kernel.KKT_SIGNATURE,
     "level_step": _hierarchy_kernel.LEVEL_STEP_SIGNATURE,

@@ -61,6 +61,8 @@ _N = types.int64
 _BOOL = types.boolean
 
 POLISH_SIGNATURE = _BOOL(_R2, _R1, _R1, _R2, _R1, _R1, _R1, _F, _F, _W1)
+ROWS_QR_SIGNATURE = _BOOL(_R2, _R1, _W1, _W2)
+RIDGE_SIGNATURE = _BOOL(_R2, _R1, _F, _W1)
 ADVANCE_SIGNATURE = types.void(_W1, _R2, _R1)
 KKT_SIGNATURE = _BOOL(_R2, _R1, _R1, _BOOL, _W1)
 LEVEL_STEP_SIGNATURE = _N(
@@ -72,6 +74,171 @@ FIRST_LEVEL_STEP_SIGNATURE = _N(
 LEVEL_FACTORS_SIGNATURE = types.Tuple((_F, _N))(
     _R2, _R1, _R1, _R2, _BOOL, _F, _F, _F, _W2, _W1, _W2, _W2, _W2, _W1, _W1, _W1, _W1
 )
+
+
+# a factorisation is used only when its rank (or conditioning) is beyond doubt:
+# the smallest singular value of the active rows at least this fraction of
+# max(1, |C_w|_F) (the SVD's rank threshold is RANK_TOLERANCE), and the ridge
+# regression's Gram matrix at most this condition number (so its solve
+# agrees with the SVD's formula to ~1e-12)
+CLEAR_RANK = 1e-6
+CLEAR_CONDITION = 1e4
+
+
+@njit(ROWS_QR_SIGNATURE, cache=True)
+def _rows_qr(
+    C_w: np.ndarray, d: np.ndarray, s_p: np.ndarray, Q: np.ndarray
+) -> bool:  # pragma: no cover - compiled
+    r"""Least-norm point and kernel of :math:`C_w s = d` by Householder QR, or False.
+
+    :math:`C_w^T = QR` (Q (n, n) orthogonal, R (k, k) upper triangular):
+    :math:`s_p = Q_1 R^{-T} d` (the least-norm point, into ``s_p``) and the
+    last n - k columns of Q (into ``Q``) an orthonormal basis of
+    :math:`\ker C_w`. True only when C_w (k, n), k < n, has full row rank
+    beyond doubt: :math:`\sigma_{min} \ge 1/\|R^{-1}\|_F` above
+    :data:`CLEAR_RANK` :math:`\max(1, \|C_w\|_F)` (then the SVD's rank is
+    k too); else False (the caller takes the SVD).
+    """
+    k, n = C_w.shape
+    if k == 0 or k >= n:
+        return False
+    M = np.empty((n, k))
+    total = 0.0
+    for a in range(k):
+        for j in range(n):
+            value = C_w[a, j]
+            M[j, a] = value
+            total += value * value
+    if not np.isfinite(total):
+        return False
+    for i in range(n):
+        for j in range(n):
+            Q[i, j] = 0.0
+        Q[i, i] = 1.0
+    v = np.empty(n)
+    for c in range(k):
+        sq = 0.0
+        for i in range(c, n):
+            sq += M[i, c] * M[i, c]
+        norm = np.sqrt(sq)
+        if norm == 0.0:
+            return False
+        alpha = -norm if M[c, c] >= 0.0 else norm
+        vv = 0.0
+        for i in range(c, n):
+            v[i] = M[i, c]
+        v[c] -= alpha
+        for i in range(c, n):
+            vv += v[i] * v[i]
+        if vv == 0.0:
+            return False
+        for col in range(c, k):  # M <- H M
+            t = 0.0
+            for i in range(c, n):
+                t += v[i] * M[i, col]
+            f = 2.0 * t / vv
+            for i in range(c, n):
+                M[i, col] -= f * v[i]
+        for row in range(n):  # Q <- Q H
+            t = 0.0
+            for i in range(c, n):
+                t += Q[row, i] * v[i]
+            f = 2.0 * t / vv
+            for i in range(c, n):
+                Q[row, i] -= f * v[i]
+    # R = M[:k, :k]; its inverse (upper triangular) for sigma_min >= 1/|R^-1|_F
+    inv_sq = 0.0
+    x = np.empty(k)
+    for col in range(k):
+        for a in range(k - 1, -1, -1):
+            acc = 1.0 if a == col else 0.0
+            for b in range(a + 1, k):
+                acc -= M[a, b] * x[b]
+            x[a] = acc / M[a, a]
+            inv_sq += x[a] * x[a]
+    if not 1.0 / np.sqrt(inv_sq) > CLEAR_RANK * max(1.0, np.sqrt(total)):
+        return False
+    # R^T y = d (forward), s_p = Q_1 y
+    for a in range(k):
+        acc = d[a]
+        for b in range(a):
+            acc -= M[b, a] * x[b]
+        x[a] = acc / M[a, a]
+    for j in range(n):
+        acc = 0.0
+        for a in range(k):
+            acc += Q[j, a] * x[a]
+        s_p[j] = acc
+    return True
+
+
+@njit(RIDGE_SIGNATURE, cache=True)
+def _ridge(
+    B: np.ndarray, e: np.ndarray, mu: float, delta: np.ndarray
+) -> bool:  # pragma: no cover - compiled
+    r"""The ridge regression :math:`\min \|B\delta - e\|^2 + \mu\|\delta\|^2`, or False.
+
+    :math:`\delta = B^T(BB^T + \mu I)^{-1}e` (B (m, t), m <= t) or
+    :math:`(B^TB + \mu I)^{-1}B^Te`, the same as the SVD's
+    :math:`V\,\mathrm{diag}(\sigma/(\sigma^2 + \mu))U^Te`; into ``delta``
+    (t,) when the Gram matrix G's condition bound
+    :math:`\mathrm{tr}(G)\|L^{-1}\|_F^2` is below :data:`CLEAR_CONDITION`,
+    else False (the caller takes the SVD).
+    """
+    m, t = B.shape
+    small = m <= t
+    g = m if small else t
+    G = np.empty((g, g))
+    rhs = np.empty(g)
+    for a in range(g):
+        for b in range(a + 1):
+            acc = 0.0
+            if small:
+                for j in range(t):
+                    acc += B[a, j] * B[b, j]
+            else:
+                for i in range(m):
+                    acc += B[i, a] * B[i, b]
+            G[a, b] = acc
+            G[b, a] = acc
+        G[a, a] += mu
+        if small:
+            rhs[a] = e[a]
+        else:
+            acc = 0.0
+            for i in range(m):
+                acc += B[i, a] * e[i]
+            rhs[a] = acc
+    trace = 0.0
+    for a in range(g):
+        trace += G[a, a]
+    if not kernel_linalg.cholesky(G):  # G's lower triangle <- L
+        return False
+    # |L^-1|_F^2 (L^-1 lower triangular, column by column)
+    inv_sq = 0.0
+    x = np.empty(g)
+    for col in range(g):
+        for a in range(g):
+            acc = 1.0 if a == col else 0.0
+            for b in range(col, a):
+                acc -= G[a, b] * x[b]
+            x[a] = acc / G[a, a] if a >= col else 0.0
+            inv_sq += x[a] * x[a]
+    if not trace * inv_sq < CLEAR_CONDITION:
+        return False
+    w = np.empty(g)
+    kernel_linalg.forward(G, rhs, x)
+    kernel_linalg.backward(G, x, w)
+    if small:
+        for j in range(t):
+            acc = 0.0
+            for a in range(m):
+                acc += B[a, j] * w[a]
+            delta[j] = acc
+    else:
+        for j in range(t):
+            delta[j] = w[j]
+    return True
 
 
 @njit(POLISH_SIGNATURE, cache=True)
@@ -121,32 +288,41 @@ def polish(
     for a in range(k):
         for j in range(n):
             C_w[a, j] = C[rows[a], j]
-    U, sigma, Vt = np.linalg.svd(C_w, full_matrices=True)
-    threshold = RANK_TOLERANCE * max(1.0, sigma[0])
-    rank = 0
-    for a in range(sigma.shape[0]):
-        if sigma[a] > threshold:
-            rank += 1
-    if rank == n:
-        return False
-    # s_p = V_r diag(1/sigma) U_r^T d_w: the least-norm point of the active rows
-    coef = np.zeros(rank)
-    for a in range(rank):
-        acc = 0.0
-        for b in range(k):
-            acc += U[b, a] * d[b]
-        coef[a] = acc / sigma[a]
     s_p = np.zeros(n)
-    for j in range(n):
-        acc = 0.0
+    Q = np.empty((n, n))
+    if _rows_qr(C_w, d[:k], s_p, Q):  # full row rank beyond doubt: QR
+        rank = k
+        n_t = n - rank
+        N = np.empty((n, n_t))  # orthonormal basis of ker C_w
+        for j in range(n):
+            for a in range(n_t):
+                N[j, a] = Q[j, rank + a]
+    else:
+        U, sigma, Vt = np.linalg.svd(C_w, full_matrices=True)
+        threshold = RANK_TOLERANCE * max(1.0, sigma[0])
+        rank = 0
+        for a in range(sigma.shape[0]):
+            if sigma[a] > threshold:
+                rank += 1
+        if rank == n:
+            return False
+        # s_p = V_r diag(1/sigma) U_r^T d_w: the least-norm point of the active rows
+        coef = np.zeros(rank)
         for a in range(rank):
-            acc += Vt[a, j] * coef[a]
-        s_p[j] = acc
-    n_t = n - rank
-    N = np.empty((n, n_t))  # orthonormal basis of ker C_w
-    for j in range(n):
-        for a in range(n_t):
-            N[j, a] = Vt[rank + a, j]
+            acc = 0.0
+            for b in range(k):
+                acc += U[b, a] * d[b]
+            coef[a] = acc / sigma[a]
+        for j in range(n):
+            acc = 0.0
+            for a in range(rank):
+                acc += Vt[a, j] * coef[a]
+            s_p[j] = acc
+        n_t = n - rank
+        N = np.empty((n, n_t))  # orthonormal basis of ker C_w
+        for j in range(n):
+            for a in range(n_t):
+                N[j, a] = Vt[rank + a, j]
     mu = w + hold2
     g = np.empty(n)
     for j in range(n):
@@ -177,9 +353,17 @@ def polish(
             acc -= A[i, j] * x0[j]
         e[i] = acc
     delta = np.zeros(n_t)
-    if m > 0 and n_t > 0:
+    if m > 0 and n_t > 0 and not _ridge(B, e, mu, delta):
+        # (B nearly rank deficient: its SVD's formula, stable there)
+        for a in range(n_t):
+            delta[a] = 0.0
         Ub, sb, Vbt = np.linalg.svd(B, full_matrices=False)
+        # singular values at rounding level are zero (as the levels' step
+        # maps): sigma / (sigma^2 + mu) would scale their noise by 1 / mu
+        cut = max(m, n_t) * 2.220446049250313e-16 * sb[0]
         for a in range(sb.shape[0]):
+            if not sb[a] > cut:
+                continue
             acc = 0.0
             for i in range(m):
                 acc += Ub[i, a] * e[i]

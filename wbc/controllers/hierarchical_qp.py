@@ -1340,7 +1340,11 @@ class HierarchicalQPController(QPController):
         B = A @ N_w  # (m, n - rank)
         Ub, sb, Vbt = _svd(B, full_matrices=False)
         e = r - A @ x0
-        delta = Vbt.T @ ((sb / (sb * sb + mu)) * (Ub.T @ e))
+        # singular values at rounding level are zero (as the levels' step
+        # maps): sigma / (sigma^2 + mu) would scale their noise by 1 / mu
+        cut = max(B.shape) * _EPS * (float(sb[0]) if sb.shape[0] else 0.0)
+        factor = np.where(sb > cut, sb / (sb * sb + mu), 0.0)
+        delta = Vbt.T @ (factor * (Ub.T @ e))
         s_exact = x0 + N_w @ delta
         if not _holds_tightly(C, lower, upper, s_exact):
             return s
