@@ -189,7 +189,6 @@ def test_world_position_rows_at_torque_level(preset, rng):
                 - drift
             )
             np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-12 * size)
-    assert FrameTask(preset, frame, axes="pose")._torque_row_writer() is None
 
 
 def test_posture_rows_at_torque_level(preset, rng):
@@ -231,3 +230,48 @@ def test_a_writer_follows_local_set_later(preset, rng):
             else:
                 b = task.compute_desired_acceleration(state) - task.compute_drift(state)
             np.testing.assert_array_equal(b_out, b)
+
+
+@pytest.mark.parametrize("axes", ["pose", "orientation", ("x", "rz"), ("ry",)])
+def test_world_frame_rows_at_torque_level(preset, rng, axes):
+    frame = wbc.robots.PRESETS[preset.name].end_effector
+    task = FrameTask(preset, frame, axes=axes, gain=3.0)
+    writer = task._torque_row_writer()
+    assert writer is not None
+    k = task.dimension
+    for n, state in enumerate(states(preset, rng, n=8)):
+        here = state.frame_placement(frame)
+        turn = pin.exp3(rng.normal(size=3) * (1e-3 if n % 3 == 0 else 0.7))
+        target = pin.SE3(turn @ here.rotation, here.translation + rng.normal(size=3))
+        moving = n % 2 == 0  # with and without feed-forward
+        task.set_target(
+            target,
+            velocity=rng.normal(size=6) if moving else None,
+            acceleration=rng.normal(size=6) if moving else None,
+        )
+        J_out, b_out = written(writer, state, k, preset.nu)
+        J = task.compute_jacobian(state)
+        scale = 1.0 + np.abs(J).max()
+        np.testing.assert_allclose(J_out, J, rtol=0, atol=1e-13 * scale)
+        b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+        size = 1.0 + np.abs(b).max() + task.kd * np.abs(J @ state.u).max()
+        np.testing.assert_allclose(b_out, b, rtol=0, atol=1e-12 * size)
+        # independent: the drift is the error's second derivative at u_dot = 0,
+        # by central differences of the error rate along the motion (a fixed,
+        # still target: J_e u is then the error's rate)
+        task.set_target(target)
+        J_still, b_still = written(writer, state, k, preset.nu)
+        h = 1e-6
+
+        def error_rate(sign, state=state, h=h):
+            q = pin.integrate(
+                preset.model, state.q, preset.S(state.q) @ state.u * sign * h
+            )
+            moved = RobotState(preset, q, state.u)
+            return task.compute_jacobian(moved) @ state.u
+
+        second = (error_rate(1.0) - error_rate(-1.0)) / (2 * h)
+        e = task.compute_error(state)
+        e_dot = J_still @ state.u
+        expected = -task.kp * e - task.kd * e_dot - second
+        np.testing.assert_allclose(b_still, expected, rtol=1e-5, atol=1e-5 * size)

@@ -10,6 +10,8 @@ numpy's BLAS). Compiled (or loaded from numba's on-disk cache) on import.
 
 from __future__ import annotations
 
+import cmath
+
 import numpy as np
 from numba import njit, types
 
@@ -232,3 +234,166 @@ def frame_rows(
             if moving:
                 reference = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
             b_out[r] = reference - gain * phi[a]
+
+
+_STEP = 1e-30  # the complex step of wbc.tasks._so3.jacobian_rate
+_SMALL2 = 1e-4  # (1e-2 rad)^2: below, c(theta) by its Taylor series (as _so3)
+
+
+@njit(cache=True)
+def _left_inverse_rate(phi: np.ndarray, phi_dot: np.ndarray, out: np.ndarray) -> None:
+    r""":math:`\frac{d}{dt}J_l^{-1}(\varphi)` along :math:`\dot\varphi` (complex step).
+
+    :math:`J_l^{-1}(\varphi) = J_r^{-1}(-\varphi)`, written as
+    :func:`wbc.tasks._so3.jacobian_rate` does (``left=True``).
+    """
+    x = complex(-phi[0], -_STEP * phi_dot[0])
+    y = complex(-phi[1], -_STEP * phi_dot[1])
+    z = complex(-phi[2], -_STEP * phi_dot[2])
+    theta2 = x * x + y * y + z * z
+    if abs(theta2) < _SMALL2:
+        c = 1.0 / 12.0 + theta2 * (
+            1.0 / 720.0 + theta2 * (1.0 / 30240.0 + theta2 / 1209600.0)
+        )
+    else:
+        theta = cmath.sqrt(theta2)
+        c = 1.0 / theta2 - (1.0 + cmath.cos(theta)) / (2.0 * theta * cmath.sin(theta))
+    d = 1.0 - c * theta2
+    cx, cy, cz = c * x, c * y, c * z
+    hx, hy, hz = 0.5 * x, 0.5 * y, 0.5 * z
+    out[0, 0] = (d + cx * x).imag / _STEP
+    out[0, 1] = (cx * y - hz).imag / _STEP
+    out[0, 2] = (cx * z + hy).imag / _STEP
+    out[1, 0] = (cx * y + hz).imag / _STEP
+    out[1, 1] = (d + cy * y).imag / _STEP
+    out[1, 2] = (cy * z - hx).imag / _STEP
+    out[2, 0] = (cx * z - hy).imag / _STEP
+    out[2, 1] = (cy * z + hx).imag / _STEP
+    out[2, 2] = (d + cz * z).imag / _STEP
+
+
+@njit(cache=True)
+def _mapped(
+    J_inv: np.ndarray, E: np.ndarray, twist: np.ndarray, out: np.ndarray
+) -> None:
+    """``out = [twist_linear; J_inv E twist_angular]`` (a target's twist as rates)."""
+    moving = False
+    for i in range(6):
+        if twist[i] != 0.0:
+            moving = True
+    if not moving:
+        out[:] = 0.0
+        return
+    w = np.empty(3)
+    for i in range(3):
+        out[i] = twist[i]
+        w[i] = E[i, 0] * twist[3] + E[i, 1] * twist[4] + E[i, 2] * twist[5]
+    for a in range(3):
+        out[3 + a] = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
+
+
+@njit(
+    (
+        _R2, _R2, _R1, _R1, _R1, _R1, _R2, _R1, _R2A, _R1, _R1, _R1, _I1,
+        types.float64, types.float64, _W2, _W1,
+    ),
+    cache=True,
+)  # fmt: skip
+def frame_torque_rows(
+    J: np.ndarray,
+    S: np.ndarray,
+    v: np.ndarray,
+    u: np.ndarray,
+    p: np.ndarray,
+    p_d: np.ndarray,
+    E: np.ndarray,
+    phi: np.ndarray,
+    J_inv: np.ndarray,
+    v_d: np.ndarray,
+    a_d: np.ndarray,
+    drift: np.ndarray,
+    coordinates: np.ndarray,
+    kp: float,
+    kd: float,
+    J_out: np.ndarray,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r"""Selected world-axes rows of a frame task at torque level (eq. 25–26), in place.
+
+    The rows of :func:`frame_rows` and the targets
+    :math:`\ddot\xi_{ref} - K_p e - K_d \dot e - \dot{\bar J}u`, with
+    :math:`\dot e = \bar J u - \dot\xi_{ref}`, the references the target's
+    twist and acceleration mapped as in :func:`frame_rows`, and the drift
+    :math:`[a;\ J_l^{-1}\alpha + \dot J_l^{-1}\omega]`,
+    :math:`\dot J_l^{-1}` along :math:`\dot\varphi = J_l^{-1}\omega`.
+
+    Args:
+        J: Frame Jacobian on v, LOCAL_WORLD_ALIGNED, shape (6, nv).
+        S: S(q), shape (nv, nu).
+        v: Joint velocity S u, (nv,).
+        u: Reduced velocity, (nu,).
+        p: Frame position in the world [m], (3,).
+        p_d: Target position [m], (3,).
+        E: :math:`R R_d^T`, (3, 3).
+        phi: :math:`\log E` [rad], (3,).
+        J_inv: :math:`J_l^{-1}(\varphi)`, (3, 3).
+        v_d: Target twist [m/s; rad/s], world axes, (6,).
+        a_d: Target acceleration [m/s²; rad/s²], world axes, (6,).
+        drift: The frame's classical acceleration at :math:`\dot u = 0`
+            [a; α], world axes, (6,).
+        coordinates: The selected coordinates (0–5), in order, (k,).
+        kp: :math:`K_p` [1/s²].
+        kd: :math:`K_d` [1/s].
+        J_out: Receives the rows, shape (k, nu).
+        b_out: Receives the targets [m/s², rad/s²], (k,).
+    """
+    nv, nu = S.shape
+    J_bar = np.empty((6, nu))
+    for i in range(6):
+        for j in range(nu):
+            total = 0.0
+            for c in range(nv):
+                total += J[i, c] * S[c, j]
+            J_bar[i, j] = total
+    w = np.empty(3)  # the frame's angular velocity, world axes
+    for i in range(3):
+        total = 0.0
+        for c in range(nv):
+            total += J[3 + i, c] * v[c]
+        w[i] = total
+    phi_dot = np.empty(3)
+    for a in range(3):
+        phi_dot[a] = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
+    rate = np.empty((3, 3))
+    _left_inverse_rate(phi, phi_dot, rate)
+    rows_drift = np.empty(6)
+    for i in range(3):
+        rows_drift[i] = drift[i]
+    for a in range(3):
+        rows_drift[3 + a] = (
+            J_inv[a, 0] * drift[3] + J_inv[a, 1] * drift[4] + J_inv[a, 2] * drift[5]
+        ) + (rate[a, 0] * w[0] + rate[a, 1] * w[1] + rate[a, 2] * w[2])
+    reference_v = np.empty(6)
+    reference_a = np.empty(6)
+    _mapped(J_inv, E, v_d, reference_v)
+    _mapped(J_inv, E, a_d, reference_a)
+    for r in range(coordinates.shape[0]):
+        i = coordinates[r]
+        if i < 3:
+            for j in range(nu):
+                J_out[r, j] = J_bar[i, j]
+            error = p[i] - p_d[i]
+        else:
+            a = i - 3
+            for j in range(nu):
+                J_out[r, j] = (
+                    J_inv[a, 0] * J_bar[3, j]
+                    + J_inv[a, 1] * J_bar[4, j]
+                    + J_inv[a, 2] * J_bar[5, j]
+                )
+            error = phi[a]
+        total = 0.0
+        for j in range(nu):
+            total += J_out[r, j] * u[j]
+        e_dot = total - reference_v[i]
+        b_out[r] = reference_a[i] - kp * error - kd * e_dot - rows_drift[i]

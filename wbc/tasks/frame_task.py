@@ -415,13 +415,65 @@ class FrameTask(Task):
         )
 
     def _torque_row_writer(self) -> RowWriter | None:
-        """:meth:`_write_position_torque_rows` for world position rows (see Task)."""
-        if type(self) is not FrameTask or not self._all_position or self.local:
+        """A writer of the torque-level rows in world axes (see Task); local: None.
+
+        :meth:`_write_position_torque_rows` for the three position rows,
+        :meth:`_write_frame_torque_rows` for any other selection.
+        """
+        if type(self) is not FrameTask or self.local:
             return None
         from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
 
-        self._position_torque_rows = _rows_kernel.position_torque_rows
-        return self._write_position_torque_rows
+        if self._all_position:
+            self._position_torque_rows = _rows_kernel.position_torque_rows
+            return self._write_position_torque_rows
+        self._frame_torque_rows = _rows_kernel.frame_torque_rows
+        self._coordinates = np.flatnonzero(self.mask).astype(np.int64)
+        return self._write_frame_torque_rows
+
+    def _write_frame_torque_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        r"""The selected rows in world axes at torque level (one compiled call).
+
+        :meth:`compute_jacobian` and :meth:`compute_desired_acceleration`
+        minus :meth:`compute_drift`, as the controllers stack them
+        (:func:`wbc.tasks._rows_kernel.frame_torque_rows`).
+        """
+        if self.local:  # set after the writer was made: the methods
+            self._write_generic_torque(state, J_out, b_out)
+            return
+        target = self.target
+        parts = self._target_arrays
+        if parts is None or parts[0] is not target:
+            parts = self._target_parts(self._require_target())
+        fid = self.frame_index
+        model = self.robot.model
+        drift = state.frame_drift_acceleration(fid)  # second-order kinematics
+        data = state._kinematics()
+        placement = pin.updateFramePlacement(model, data, fid)
+        E = placement.rotation.dot(parts[1].T)
+        kp = self.kp
+        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
+        self._frame_torque_rows(
+            pin.getFrameJacobian(model, data, fid, _LWA),
+            state.S,
+            state.v,
+            state.u,
+            placement.translation,
+            parts[2],
+            E,
+            pin.log3(E),
+            pin.Jlog3(E).T,
+            self.target_velocity,
+            self.target_acceleration,
+            drift,
+            self._coordinates,
+            kp,
+            kd,
+            J_out,
+            b_out,
+        )
 
     def _write_position_torque_rows(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
