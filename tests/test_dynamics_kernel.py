@@ -170,3 +170,16 @@ def test_the_kernel_projects_every_preset(preset: MobileManipulator) -> None:
         scale = np.abs(full).max()
         np.testing.assert_allclose(A_bar, S.T @ full @ S, rtol=0, atol=1e-13 * scale)
         np.testing.assert_array_equal(A_bar, A_bar.T)
+
+
+def test_mirror_and_symmetrise_are_the_numpy_operations() -> None:
+    """Bit for bit: the upper triangle mirrored; (X + Xᵀ)/2 (x + x = 2x exactly)."""
+    rng = np.random.default_rng(18)
+    for n in (1, 5, 16, 28):
+        A = rng.standard_normal((n, n)) * 10.0 ** rng.integers(-3, 4, (n, n))
+        mirrored = A.copy()
+        _dynamics_kernel.mirror_upper(mirrored)
+        np.testing.assert_array_equal(mirrored, np.triu(A) + np.triu(A, 1).T)
+        X = A.copy()
+        _dynamics_kernel.symmetrise(X)
+        np.testing.assert_array_equal(X, (A + A.T) * 0.5)

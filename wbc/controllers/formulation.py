@@ -263,8 +263,6 @@ class _RobotTerms:
         constant = robot._motor_rate_map_constant
         self.constant_M_bar = None if constant is None else constant.T  # read-only
         self.zero_drift = robot._zero_velocity
-        nv = robot.model.nv
-        self.strictly_lower = np.tri(nv, nv, -1, dtype=bool)  # CRBA leaves it stale
         # S's possibly non-zero entries (_dynamics_kernel.pattern), on first use
         self.columns: np.ndarray | None = None
         # dt C of read-only rows on u (the same each tick): id -> (C, dt, dt C)
@@ -351,10 +349,10 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     else:  # steered: numpy's products, whose order the kernel does not follow
         # everywhere (BLAS adds some columns of A S in 8 lanes: other last bits)
         bias = pin.rnea(model, data, q, state.v, state.drift_joint_acceleration)
-        A = np.where(terms.strictly_lower, A.T, A)  # symmetric
+        kernel = _dynamics_kernel()
+        kernel.mirror_upper(A)  # symmetric
         A_bar = S.T.dot(A.dot(S))
-        A_bar += A_bar.T  # numpy buffers the overlapping operand: A_bar + A_bar.T
-        A_bar *= 0.5
+        kernel.symmetrise(A_bar)  # (A_bar + A_bar^T) / 2
         n_bar = S.T.dot(bias)
         M_bar = state.motor_rate_map.T
     A.setflags(write=False)

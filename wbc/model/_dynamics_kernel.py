@@ -118,3 +118,27 @@ def project(
                 value = (x_ij + x_ji) * 0.5
             A_bar[i, j] = value
             A_bar[j, i] = value
+
+
+@njit(types.void(_W2), cache=True)  # compiled (or loaded from the cache) on import
+def mirror_upper(A: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The strictly lower triangle of A (n, n) overwritten with the upper one's."""
+    n = A.shape[0]
+    for i in range(1, n):
+        for j in range(i):
+            A[i, j] = A[j, i]
+
+
+@njit(types.void(_W2), cache=True)  # compiled (or loaded from the cache) on import
+def symmetrise(X: np.ndarray) -> None:  # pragma: no cover - compiled
+    r""":math:`X \leftarrow (X + X^T)/2` in place, as numpy's ``X += X.T; X *= 0.5``.
+
+    The same floats: :math:`x_{ij} + x_{ji}` is the same sum both ways, and
+    on the diagonal :math:`(x + x)/2 = x`.
+    """
+    n = X.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            value = (X[i, j] + X[j, i]) * 0.5
+            X[i, j] = value
+            X[j, i] = value
