@@ -107,8 +107,14 @@ def test_the_end_of_tick_rows_are_the_linearised_rates(
     robot = preset
     limit = MotorVelocityLimit(robot, end_of_tick=True)
     moving = limit._moving
-    if moving.size == 0:
-        pytest.skip("no steering-dependent motor")
+    if moving.size == 0:  # no steered wheel: the rows are the motor rows alone
+        assert robot.platform.n_steered == 0
+        state = RobotState(robot, robot.neutral(), np.ones(robot.nu))
+        plain = MotorVelocityLimit(robot).compute_bounds(state, 0.01)
+        with_rows = limit.compute_bounds(state, 0.01)
+        for a, b in zip(with_rows[:3], plain[:3], strict=True):
+            np.testing.assert_array_equal(a, b)
+        return
     rng = np.random.default_rng(10)
     dt = 0.01
     for _ in range(5):
