@@ -123,3 +123,59 @@ def test_polish_ignores_rounding_noise_where_its_cost_sees_nothing(rng):
         if first:
             worst = max(worst, float(np.abs(out - out2).max()))
     assert worst <= 1e-10
+
+
+def test_jacobi_eigh_diagonalises_a_symmetric_matrix(rng):
+    for g in (1, 2, 3, 6, 8):
+        M = rng.normal(size=(g, g))
+        G = M @ M.T + 1e-3 * np.eye(g)
+        W, lam = np.empty((g, g)), np.empty(g)
+        assert hk._jacobi_eigh(G.copy(), W, lam)
+        np.testing.assert_allclose(W.T @ W, np.eye(g), atol=1e-14)
+        np.testing.assert_allclose(W.T @ G @ W, np.diag(lam), atol=1e-13 * lam[0])
+        assert np.all(np.diff(lam) <= 0.0)  # descending
+        np.testing.assert_allclose(lam, np.linalg.eigvalsh(G)[::-1], rtol=1e-12)
+
+
+@pytest.mark.parametrize("shape", [(3, 10), (3, 7), (1, 5), (8, 6), (6, 6)])
+def test_gram_svd_is_an_svd(rng, shape):
+    m, n = shape
+    k = min(m, n)
+    for _ in range(10):
+        # singular values within a factor 10: the Gram path applies
+        U0 = np.linalg.qr(rng.normal(size=(m, m)))[0]
+        V0 = np.linalg.qr(rng.normal(size=(n, n)))[0]
+        s0 = np.sort(rng.uniform(0.1, 1.0, k))[::-1]
+        A = U0[:, :k] @ np.diag(s0) @ V0[:, :k].T
+        U, sigma, Vt = np.empty((m, m)), np.empty(k), np.empty((n, n))
+        assert hk._gram_svd(A, U, sigma, Vt)
+        np.testing.assert_allclose(sigma, s0, rtol=1e-12)
+        np.testing.assert_allclose(Vt @ Vt.T, np.eye(n), atol=1e-12)
+        np.testing.assert_allclose(U[:, :k].T @ U[:, :k], np.eye(k), atol=1e-12)
+        np.testing.assert_allclose(U[:, :k] * sigma @ Vt[:k], A, atol=1e-13)
+        np.testing.assert_allclose(A @ Vt[k:].T, 0.0, atol=1e-13)  # the kernel
+
+
+def test_gram_svd_of_rows_with_exact_zeros(rng):
+    """The base orientation rows of a planar base: roll and pitch exactly zero."""
+    A = np.zeros((3, 7))
+    A[2] = rng.normal(size=7)
+    U, sigma, Vt = np.empty((3, 3)), np.empty(3), np.empty((7, 7))
+    assert hk._gram_svd(A, U, sigma, Vt)
+    np.testing.assert_allclose(sigma, [np.linalg.norm(A[2]), 0.0, 0.0], rtol=1e-14)
+    np.testing.assert_allclose(U.T @ U, np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(Vt @ Vt.T, np.eye(7), atol=1e-14)
+    np.testing.assert_allclose(U * sigma @ Vt[:3], A, atol=1e-14)
+    np.testing.assert_allclose(A @ Vt[1:].T, 0.0, atol=1e-14)  # ker A: 6 columns
+
+
+def test_gram_svd_declines_rank_deficient_and_ill_conditioned_rows(rng):
+    U, sigma, Vt = np.empty((3, 3)), np.empty(3), np.empty((7, 7))
+    A = rng.normal(size=(3, 7))
+    A[1] = 2.0 * A[0]  # dependent rows, not zero ones
+    assert not hk._gram_svd(A, U, sigma, Vt)
+    A = rng.normal(size=(3, 7))
+    A[2] = A[0] + 1e-3 * rng.normal(size=7)  # condition ~1e3: Gram ~1e6
+    assert not hk._gram_svd(A, U, sigma, Vt)
+    A[0, 0] = np.nan
+    assert not hk._gram_svd(A, U, sigma, Vt)

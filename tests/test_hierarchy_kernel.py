@@ -29,6 +29,8 @@ DECLARED = {
     "polish": _hierarchy_kernel.POLISH_SIGNATURE,
     "_rows_qr": _hierarchy_kernel.ROWS_QR_SIGNATURE,
     "_ridge": _hierarchy_kernel.RIDGE_SIGNATURE,
+    "_jacobi_eigh": _hierarchy_kernel.EIGH_SIGNATURE,
+    "_gram_svd": _hierarchy_kernel.GRAM_SVD_SIGNATURE,
     "_advance": _hierarchy_kernel.ADVANCE_SIGNATURE,
     "_working_set_kkt": _hierarchy_kernel.KKT_SIGNATURE,
     "level_step": _hierarchy_kernel.LEVEL_STEP_SIGNATURE,

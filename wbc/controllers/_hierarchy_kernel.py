@@ -63,6 +63,8 @@ _BOOL = types.boolean
 POLISH_SIGNATURE = _BOOL(_R2, _R1, _R1, _R2, _R1, _R1, _R1, _F, _F, _W1)
 ROWS_QR_SIGNATURE = _BOOL(_R2, _R1, _W1, _W2)
 RIDGE_SIGNATURE = _BOOL(_R2, _R1, _F, _W1)
+EIGH_SIGNATURE = _BOOL(_W2, _W2, _W1)
+GRAM_SVD_SIGNATURE = _BOOL(_R2, _W2, _W1, _W2)
 ADVANCE_SIGNATURE = types.void(_W1, _R2, _R1)
 KKT_SIGNATURE = _BOOL(_R2, _R1, _R1, _BOOL, _W1)
 LEVEL_STEP_SIGNATURE = _N(
@@ -238,6 +240,181 @@ def _ridge(
     else:
         for j in range(t):
             delta[j] = w[j]
+    return True
+
+
+@njit(EIGH_SIGNATURE, cache=True)
+def _jacobi_eigh(
+    G: np.ndarray, W: np.ndarray, lam: np.ndarray
+) -> bool:  # pragma: no cover - compiled
+    r"""Eigenvalues (descending, into ``lam``) and vectors (columns of ``W``) of G.
+
+    Cyclic Jacobi rotations on the symmetric G (g, g) (destroyed) until every
+    off-diagonal entry is below 1e-17 of its diagonal's geometric mean
+    (Golub and Van Loan, alg. 8.5.3; high relative accuracy). False if 30
+    sweeps do not get there (or NaN).
+    """
+    g = G.shape[0]
+    for i in range(g):
+        for j in range(g):
+            W[i, j] = 0.0
+        W[i, i] = 1.0
+    done = False
+    for _ in range(30):
+        rotated = False
+        for p in range(g - 1):
+            for q in range(p + 1, g):
+                apq = G[p, q]
+                app, aqq = G[p, p], G[q, q]
+                if not abs(apq) > 1e-17 * np.sqrt(abs(app * aqq)):
+                    if apq != apq:
+                        return False
+                    continue
+                rotated = True
+                theta = (aqq - app) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                sn = t * c
+                for k in range(g):  # G <- G J
+                    gkp, gkq = G[k, p], G[k, q]
+                    G[k, p] = c * gkp - sn * gkq
+                    G[k, q] = sn * gkp + c * gkq
+                for k in range(g):  # G <- J^T G
+                    gpk, gqk = G[p, k], G[q, k]
+                    G[p, k] = c * gpk - sn * gqk
+                    G[q, k] = sn * gpk + c * gqk
+                G[p, q] = 0.0
+                G[q, p] = 0.0
+                for k in range(g):  # W <- W J
+                    wkp, wkq = W[k, p], W[k, q]
+                    W[k, p] = c * wkp - sn * wkq
+                    W[k, q] = sn * wkp + c * wkq
+        if not rotated:
+            done = True
+            break
+    if not done:
+        return False
+    for i in range(g):
+        lam[i] = G[i, i]
+    for i in range(g):  # selection sort, descending, with the vectors
+        best = i
+        for j in range(i + 1, g):
+            if lam[j] > lam[best]:
+                best = j
+        if best != i:
+            lam[i], lam[best] = lam[best], lam[i]
+            for k in range(g):
+                W[k, i], W[k, best] = W[k, best], W[k, i]
+    return True
+
+
+@njit(GRAM_SVD_SIGNATURE, cache=True)
+def _gram_svd(
+    A: np.ndarray, U: np.ndarray, sigma: np.ndarray, Vt: np.ndarray
+) -> bool:  # pragma: no cover - compiled
+    r"""An SVD :math:`A = U\Sigma V^T` from the eigenvectors of the smaller Gram matrix.
+
+    m <= n: :math:`AA^T = U\Lambda U^T` (rows exactly zero aside:
+    singular value 0, a unit vector of U), :math:`V_1 = A^TU\Sigma^{-1}`, the
+    rest of V an orthonormal completion (Householder, :func:`_rows_qr`);
+    m > n: :math:`A^TA = V\Lambda V^T`, the first n columns of U
+    :math:`AV\Sigma^{-1}` (the others zero: ``level_factors`` reads the
+    first min(m, n) only). Into U (m, m), sigma (min(m, n),) descending,
+    Vt (n, n). Only when the Gram matrix's condition number is below
+    :data:`CLEAR_CONDITION` (then its eigenvectors are orthonormal and
+    singular to ~1e-12, and every singular value is well above the rank
+    threshold); else False (the caller takes LAPACK's SVD).
+    """
+    m, n = A.shape
+    small = m <= n
+    if min(m, n) == 0:
+        return False
+    # m <= n: rows exactly zero (e.g. a planar base's roll and pitch) have
+    # singular value 0 and a unit vector of U; the Gram matrix of the others
+    rows = np.empty(m, np.int64)
+    g = 0
+    if small:
+        for i in range(m):
+            for j in range(n):
+                if A[i, j] != 0.0:
+                    rows[g] = i
+                    g += 1
+                    break
+        if g == 0:
+            return False
+    else:
+        g = n
+    G = np.empty((g, g))
+    for a in range(g):
+        for b in range(a + 1):
+            acc = 0.0
+            if small:
+                ra, rb = rows[a], rows[b]
+                for j in range(n):
+                    acc += A[ra, j] * A[rb, j]
+            else:
+                for i in range(m):
+                    acc += A[i, a] * A[i, b]
+            G[a, b] = acc
+            G[b, a] = acc
+    W = np.empty((g, g))
+    lam = np.empty(g)
+    if not _jacobi_eigh(G, W, lam):
+        return False
+    if not (lam[g - 1] > 0.0 and lam[0] < CLEAR_CONDITION * lam[g - 1]):
+        return False
+    for a in range(g):
+        sigma[a] = np.sqrt(lam[a])
+    if small:
+        for i in range(m):
+            for a in range(m):
+                U[i, a] = 0.0
+        for a in range(g):
+            for b in range(g):
+                U[rows[b], a] = W[b, a]
+        zero = g  # the zero rows: sigma 0, last
+        for i in range(m):
+            found = False
+            for b in range(g):
+                if rows[b] == i:
+                    found = True
+                    break
+            if not found:
+                U[i, zero] = 1.0
+                sigma[zero] = 0.0
+                zero += 1
+        V1 = np.empty((g, n))  # rows: V_1^T
+        for a in range(g):
+            for j in range(n):
+                acc = 0.0
+                for b in range(g):
+                    acc += A[rows[b], j] * W[b, a]
+                V1[a, j] = acc / sigma[a]
+        for a in range(g):
+            for j in range(n):
+                Vt[a, j] = V1[a, j]
+        if n > g:
+            Q = np.empty((n, n))
+            s_p = np.empty(n)
+            if not _rows_qr(V1, np.zeros(g), s_p, Q):
+                return False
+            for b in range(n - g):
+                for j in range(n):
+                    Vt[g + b, j] = Q[j, g + b]
+    else:
+        for a in range(n):
+            for j in range(n):
+                Vt[a, j] = W[j, a]
+        for i in range(m):
+            for a in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += A[i, j] * W[j, a]
+                U[i, a] = acc / sigma[a]
+            for a in range(n, m):
+                U[i, a] = 0.0
     return True
 
 
@@ -924,7 +1101,11 @@ def level_factors(
             for j in range(nz):
                 A[i, j] = A_z[i, j]
     m, n = A.shape
-    U, sigma, Vt = np.linalg.svd(A, full_matrices=True)
+    U = np.empty((m, m))
+    sigma = np.empty(min(m, n))
+    Vt = np.empty((n, n))
+    if not _gram_svd(A, U, sigma, Vt):  # (well conditioned: the Gram matrix's)
+        U, sigma, Vt = np.linalg.svd(A, full_matrices=True)
     k = sigma.shape[0]
     top = sigma[0]
     sigma_min = sigma[k - 1]
