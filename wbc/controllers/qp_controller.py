@@ -26,7 +26,13 @@ import numpy.typing as npt
 
 from wbc.constraints.constraint import Constraint
 from wbc.constraints.joint_position_limit import JointPositionLimit
-from wbc.controllers.command import Command, Level, Status
+from wbc.controllers.command import (
+    Command,
+    Level,
+    Status,
+    steady_command,
+    steady_status,
+)
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import Formulation
 from wbc.controllers.least_squares import largest_fraction_within, relax_constraints
@@ -66,8 +72,8 @@ def _joints_past_their_limits(f: Formulation) -> list[str]:
     for constraint, bounds in f._blocks:
         if not isinstance(constraint, JointPositionLimit):
             continue
-        if bounds.upper.min() >= 0.0 and bounds.lower.max() <= 0.0:
-            continue  # the common case: every joint inside (cheap test)
+        if min(bounds.upper.tolist()) >= 0.0 and max(bounds.lower.tolist()) <= 0.0:
+            continue  # the common case: every joint inside (cheap test; finite q)
         past = constraint.past_limits(f.state)
         if past:
             out.append(past)
@@ -186,26 +192,42 @@ class QPController(Controller):
         if not math.isfinite(x.dot(x)) and not np.isfinite(x).all():
             raise QPBackendError(f"{self.solver} returned a non-finite point")
         violations = rows.violations(z)
-        broken = {  # a backend may return a wrong point: never pass it on
-            name: value
-            for name, value in violations.items()
-            if name not in relaxed and value > SOLUTION_TOLERANCE
-        }
-        if broken:
-            shown = ", ".join(f"{n!r} by {v:.3g}" for n, v in broken.items())
+        active_names = []
+        broken = False
+        for name, value in violations.items():
+            if value > -ACTIVE_TOLERANCE:
+                active_names.append(name)
+                if value > SOLUTION_TOLERANCE and name not in relaxed:
+                    broken = True
+        if broken:  # a backend may return a wrong point: never pass it on
+            shown = ", ".join(
+                f"{n!r} by {v:.3g}"
+                for n, v in violations.items()
+                if n not in relaxed and v > SOLUTION_TOLERANCE
+            )
             raise QPBackendError(f"{self.solver} returned a point violating {shown}")
-        active = tuple(n for n, v in violations.items() if v > -ACTIVE_TOLERANCE)
+        active = tuple(active_names)
         messages += _joints_past_their_limits(f)
         u, u_dot, torque = f.split(x)
-        command = Command(u=u, level=self.level, u_dot=u_dot, torque=torque)
-        status = Status(
-            ok=not relaxed and not failures and not messages,
-            message="; ".join(messages),
-            alpha_s=self._alpha(f, problem, C, lower, upper) if active else 1.0,
-            active_constraints=active,
-            task_residuals=lambda: f.residuals(x),  # computed when read
-            relaxed=tuple(relaxed),
-        )
+        command = steady_command(u, self.level, u_dot, torque)
+        alpha = self._alpha(f, problem, C, lower, upper) if active else 1.0
+        if relaxed:
+            status = Status(
+                ok=False,
+                message="; ".join(messages),
+                alpha_s=alpha,
+                active_constraints=active,
+                task_residuals=lambda: f.residuals(x),  # computed when read
+                relaxed=tuple(relaxed),
+            )
+        else:  # the common case, built without Status.__init__ (the same object)
+            status = steady_status(
+                not failures and not messages,
+                "; ".join(messages),
+                alpha,
+                active,
+                lambda: f.residuals(x),  # computed when read
+            )
         return command, status
 
     def _alpha(
