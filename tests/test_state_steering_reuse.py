@@ -75,8 +75,12 @@ def test_the_partials_are_one_fill_per_steering_joint(
 ) -> None:
     """fill_partials row k = fill of Ṡ with the rates e_k (bit for bit), = dS/dβ_k."""
     robot = preset
-    if robot.platform.n_steered == 0:
-        pytest.skip("S constant")
+    if robot.platform.n_steered == 0:  # S constant: Ṡ and its partials are zero
+        q = robot.random_configuration(np.random.default_rng(14))
+        u = np.ones(robot.nu)
+        np.testing.assert_array_equal(robot.S_dot(q, u), 0.0)
+        np.testing.assert_array_equal(robot.drift_jacobian(q, u), 0.0)
+        return
     from wbc.model import _rate_maps_kernel as kernel
 
     floats, header = robot._kernel_constants  # type: ignore[misc]
