@@ -21,6 +21,61 @@ _W2 = types.Array(types.float64, 2, "C")
 _W1 = types.Array(types.float64, 1, "C")
 
 
+@njit(cache=True)
+def _reduced_rows(
+    J: np.ndarray, S: np.ndarray, rows: int, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``out[:rows] = J[:rows] S`` by plain-order dot products."""
+    nv, nu = S.shape
+    for i in range(rows):
+        for j in range(nu):
+            total = 0.0
+            for c in range(nv):
+                total += J[i, c] * S[c, j]
+            out[i, j] = total
+
+
+@njit(cache=True)
+def _selected_rows(
+    coordinates: np.ndarray, J_bar: np.ndarray, J_inv: np.ndarray, J_out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    r"""The selected rows of :math:`[\bar J_{1:3};\ J_l^{-1}\bar J_{4:6}]`."""
+    nu = J_bar.shape[1]
+    for r in range(coordinates.shape[0]):
+        i = coordinates[r]
+        if i < 3:
+            for j in range(nu):
+                J_out[r, j] = J_bar[i, j]
+        else:
+            a = i - 3
+            for j in range(nu):
+                J_out[r, j] = (
+                    J_inv[a, 0] * J_bar[3, j]
+                    + J_inv[a, 1] * J_bar[4, j]
+                    + J_inv[a, 2] * J_bar[5, j]
+                )
+
+
+@njit(cache=True)
+def _mapped(
+    J_inv: np.ndarray, E: np.ndarray, twist: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``out = [twist_linear; J_inv E twist_angular]`` (a target's twist as rates)."""
+    moving = False
+    for i in range(6):
+        if twist[i] != 0.0:
+            moving = True
+    if not moving:
+        out[:] = 0.0
+        return
+    w = np.empty(3)
+    for i in range(3):
+        out[i] = twist[i]
+        w[i] = E[i, 0] * twist[3] + E[i, 1] * twist[4] + E[i, 2] * twist[5]
+    for a in range(3):
+        out[3 + a] = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
+
+
 @njit((_R2, _R2, _R1, _R1, _R1, types.float64, _W2, _W1), cache=True)
 def position_rows(
     J: np.ndarray,
@@ -44,13 +99,8 @@ def position_rows(
         J_out: Receives :math:`J_{1:3} S`, shape (3, nu).
         b_out: Receives :math:`v_{d} - K (p - p_d)` [m/s], (3,).
     """
-    nv, nu = S.shape
+    _reduced_rows(J, S, 3, J_out)
     for i in range(3):
-        for j in range(nu):
-            total = 0.0
-            for c in range(nv):
-                total += J[i, c] * S[c, j]
-            J_out[i, j] = total
         b_out[i] = v_d[i] - gain * (p[i] - p_d[i])
 
 
@@ -89,13 +139,9 @@ def position_torque_rows(
         b_out: Receives :math:`\ddot p_d - K_p e - K_d \dot e - \dot{\bar J} u`
             [m/s²], :math:`\dot e = \bar J u - \dot p_d`, (3,).
     """
-    nv, nu = S.shape
+    nu = S.shape[1]
+    _reduced_rows(J, S, 3, J_out)
     for i in range(3):
-        for j in range(nu):
-            total = 0.0
-            for c in range(nv):
-                total += J[i, c] * S[c, j]
-            J_out[i, j] = total
         rate = 0.0
         for j in range(nu):
             rate += J_out[i, j] * u[j]
@@ -199,41 +245,15 @@ def frame_rows(
         J_out: Receives the rows, shape (k, nu).
         b_out: Receives the targets [m/s, rad/s], (k,).
     """
-    nv, nu = S.shape
-    J_bar = np.empty((6, nu))
-    for i in range(6):
-        for j in range(nu):
-            total = 0.0
-            for c in range(nv):
-                total += J[i, c] * S[c, j]
-            J_bar[i, j] = total
-    moving = False
-    for i in range(6):
-        if v_d[i] != 0.0:
-            moving = True
-    w = np.zeros(3)  # E omega_d
-    if moving:
-        for i in range(3):
-            w[i] = E[i, 0] * v_d[3] + E[i, 1] * v_d[4] + E[i, 2] * v_d[5]
+    J_bar = np.empty((6, S.shape[1]))
+    _reduced_rows(J, S, 6, J_bar)
+    _selected_rows(coordinates, J_bar, J_inv, J_out)
+    reference = np.empty(6)
+    _mapped(J_inv, E, v_d, reference)
     for r in range(coordinates.shape[0]):
         i = coordinates[r]
-        if i < 3:
-            for j in range(nu):
-                J_out[r, j] = J_bar[i, j]
-            reference = v_d[i] if moving else 0.0
-            b_out[r] = reference - gain * (p[i] - p_d[i])
-        else:
-            a = i - 3
-            for j in range(nu):
-                J_out[r, j] = (
-                    J_inv[a, 0] * J_bar[3, j]
-                    + J_inv[a, 1] * J_bar[4, j]
-                    + J_inv[a, 2] * J_bar[5, j]
-                )
-            reference = 0.0
-            if moving:
-                reference = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
-            b_out[r] = reference - gain * phi[a]
+        error = p[i] - p_d[i] if i < 3 else phi[i - 3]
+        b_out[r] = reference[i] - gain * error
 
 
 _STEP = 1e-30  # the complex step of wbc.tasks._so3.jacobian_rate
@@ -270,26 +290,6 @@ def _left_inverse_rate(phi: np.ndarray, phi_dot: np.ndarray, out: np.ndarray) ->
     out[2, 0] = (cx * z - hy).imag / _STEP
     out[2, 1] = (cy * z + hx).imag / _STEP
     out[2, 2] = (d + cz * z).imag / _STEP
-
-
-@njit(cache=True)
-def _mapped(
-    J_inv: np.ndarray, E: np.ndarray, twist: np.ndarray, out: np.ndarray
-) -> None:
-    """``out = [twist_linear; J_inv E twist_angular]`` (a target's twist as rates)."""
-    moving = False
-    for i in range(6):
-        if twist[i] != 0.0:
-            moving = True
-    if not moving:
-        out[:] = 0.0
-        return
-    w = np.empty(3)
-    for i in range(3):
-        out[i] = twist[i]
-        w[i] = E[i, 0] * twist[3] + E[i, 1] * twist[4] + E[i, 2] * twist[5]
-    for a in range(3):
-        out[3 + a] = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
 
 
 @njit(
@@ -349,12 +349,8 @@ def frame_torque_rows(
     """
     nv, nu = S.shape
     J_bar = np.empty((6, nu))
-    for i in range(6):
-        for j in range(nu):
-            total = 0.0
-            for c in range(nv):
-                total += J[i, c] * S[c, j]
-            J_bar[i, j] = total
+    _reduced_rows(J, S, 6, J_bar)
+    _selected_rows(coordinates, J_bar, J_inv, J_out)
     w = np.empty(3)  # the frame's angular velocity, world axes
     for i in range(3):
         total = 0.0
@@ -379,19 +375,7 @@ def frame_torque_rows(
     _mapped(J_inv, E, a_d, reference_a)
     for r in range(coordinates.shape[0]):
         i = coordinates[r]
-        if i < 3:
-            for j in range(nu):
-                J_out[r, j] = J_bar[i, j]
-            error = p[i] - p_d[i]
-        else:
-            a = i - 3
-            for j in range(nu):
-                J_out[r, j] = (
-                    J_inv[a, 0] * J_bar[3, j]
-                    + J_inv[a, 1] * J_bar[4, j]
-                    + J_inv[a, 2] * J_bar[5, j]
-                )
-            error = phi[a]
+        error = p[i] - p_d[i] if i < 3 else phi[i - 3]
         total = 0.0
         for j in range(nu):
             total += J_out[r, j] * u[j]

@@ -25,7 +25,6 @@ coordinates ``x, y, z, rx, ry, rz``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -272,6 +271,13 @@ class FrameTask(Task):
             parts = self._target_arrays = (target, target.rotation, target.translation)
         return parts
 
+    def _current_target(self) -> tuple[pin.SE3, np.ndarray, np.ndarray]:
+        """:meth:`_target_parts` of the target set now (raises if none)."""
+        parts = self._target_arrays
+        if parts is None or parts[0] is not self.target:
+            parts = self._target_parts(self._require_target())
+        return parts
+
     def _world_position_error(self, state: RobotState) -> np.ndarray:
         """:math:`p - p_d` in world axes [m], shape (3,)."""
         p_d = self._target_parts(self._require_target())[2]
@@ -323,10 +329,7 @@ class FrameTask(Task):
         if not self._all_position or self.local:
             return super().compute_desired_velocity(state)
         # world position rows (the common case): the same terms, fewer calls
-        target = self.target
-        parts = self._target_arrays
-        if parts is None or parts[0] is not target:
-            parts = self._target_parts(self._require_target())
+        parts = self._current_target()
         H = state.frame_pose_matrix(self.frame_index)
         return self.target_velocity[:3] - self.gain * (H[:3, 3] - parts[2])
 
@@ -336,16 +339,27 @@ class FrameTask(Task):
         :meth:`_write_position_rows` for the three position rows,
         :meth:`_write_frame_rows` for any other selection.
         """
+        return self._row_writer(torque=False)
+
+    def _torque_row_writer(self) -> RowWriter | None:
+        """As :meth:`_velocity_row_writer` at torque level.
+
+        :meth:`_write_position_torque_rows` or :meth:`_write_frame_torque_rows`.
+        """
+        return self._row_writer(torque=True)
+
+    def _row_writer(self, torque: bool) -> RowWriter | None:
         if type(self) is not FrameTask or self.local:
             return None
         from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
 
+        self._rows_kernel = _rows_kernel
         if self._all_position:
-            self._position_rows = _rows_kernel.position_rows
+            if torque:
+                return self._write_position_torque_rows
             return self._write_position_rows
-        self._frame_rows = _rows_kernel.frame_rows
         self._coordinates = np.flatnonzero(self.mask).astype(np.int64)
-        return self._write_frame_rows
+        return self._write_frame_torque_rows if torque else self._write_frame_rows
 
     def _write_frame_rows(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
@@ -359,17 +373,14 @@ class FrameTask(Task):
         if self.local:  # set after the writer was made: the methods
             self._write_generic_velocity(state, J_out, b_out)
             return
-        target = self.target
-        parts = self._target_arrays
-        if parts is None or parts[0] is not target:
-            parts = self._target_parts(self._require_target())
+        parts = self._current_target()
         fid = self.frame_index
         model = self.robot.model
         data = state._kinematics()
         J = pin.getFrameJacobian(model, data, fid, _LWA)
         placement = pin.updateFramePlacement(model, data, fid)
         E = placement.rotation.dot(parts[1].T)
-        self._frame_rows(
+        self._rows_kernel.frame_rows(
             J,
             state.S,
             placement.translation,
@@ -396,14 +407,11 @@ class FrameTask(Task):
         if self.local:  # set after the writer was made: the methods
             self._write_generic_velocity(state, J_out, b_out)
             return
-        target = self.target
-        parts = self._target_arrays
-        if parts is None or parts[0] is not target:
-            parts = self._target_parts(self._require_target())
+        parts = self._current_target()
         fid = self.frame_index
         model = self.robot.model
         data = state._kinematics()
-        self._position_rows(
+        self._rows_kernel.position_rows(
             pin.getFrameJacobian(model, data, fid, _LWA),
             state.S,
             pin.updateFramePlacement(model, data, fid).translation,
@@ -413,23 +421,6 @@ class FrameTask(Task):
             J_out,
             b_out,
         )
-
-    def _torque_row_writer(self) -> RowWriter | None:
-        """A writer of the torque-level rows in world axes (see Task); local: None.
-
-        :meth:`_write_position_torque_rows` for the three position rows,
-        :meth:`_write_frame_torque_rows` for any other selection.
-        """
-        if type(self) is not FrameTask or self.local:
-            return None
-        from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
-
-        if self._all_position:
-            self._position_torque_rows = _rows_kernel.position_torque_rows
-            return self._write_position_torque_rows
-        self._frame_torque_rows = _rows_kernel.frame_torque_rows
-        self._coordinates = np.flatnonzero(self.mask).astype(np.int64)
-        return self._write_frame_torque_rows
 
     def _write_frame_torque_rows(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
@@ -443,19 +434,15 @@ class FrameTask(Task):
         if self.local:  # set after the writer was made: the methods
             self._write_generic_torque(state, J_out, b_out)
             return
-        target = self.target
-        parts = self._target_arrays
-        if parts is None or parts[0] is not target:
-            parts = self._target_parts(self._require_target())
+        parts = self._current_target()
         fid = self.frame_index
         model = self.robot.model
         drift = state.frame_drift_acceleration(fid)  # second-order kinematics
         data = state._kinematics()
         placement = pin.updateFramePlacement(model, data, fid)
         E = placement.rotation.dot(parts[1].T)
-        kp = self.kp
-        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
-        self._frame_torque_rows(
+        kp, kd = self._torque_gains()
+        self._rows_kernel.frame_torque_rows(
             pin.getFrameJacobian(model, data, fid, _LWA),
             state.S,
             state.v,
@@ -487,17 +474,13 @@ class FrameTask(Task):
         if self.local:  # set after the writer was made: the methods
             self._write_generic_torque(state, J_out, b_out)
             return
-        target = self.target
-        parts = self._target_arrays
-        if parts is None or parts[0] is not target:
-            parts = self._target_parts(self._require_target())
+        parts = self._current_target()
         fid = self.frame_index
         model = self.robot.model
         drift = state.frame_drift_acceleration(fid)  # second-order kinematics
         data = state._kinematics()
-        kp = self.kp
-        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
-        self._position_torque_rows(
+        kp, kd = self._torque_gains()
+        self._rows_kernel.position_torque_rows(
             pin.getFrameJacobian(model, data, fid, _LWA),
             state.S,
             pin.updateFramePlacement(model, data, fid).translation,
@@ -532,8 +515,7 @@ class FrameTask(Task):
         e_p = self._world_position_error(state)
         J = state.frame_jacobian_u(self.frame_index)
         e_dot = J[:3].dot(state.u) - self.target_velocity[:3]
-        kp = self.kp
-        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
+        kp, kd = self._torque_gains()
         return self.target_acceleration[:3] - kp * e_p - kd * e_dot
 
     def compute_jacobian(self, state: RobotState) -> np.ndarray:

@@ -6,7 +6,6 @@ The Jacobian is a selection of rows of the identity on :math:`u_m`
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -199,8 +198,7 @@ class PostureTask(Task):
         same operations, the same bits;
         :func:`wbc.tasks._rows_kernel.posture_torque_rows`).
         """
-        kp = self.kp
-        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
+        kp, kd = self._torque_gains()
         self._posture_torque_rows(
             state.q, self._q_index, self.target, state.u, self._u_index, kp, kd, b_out
         )
@@ -218,8 +216,7 @@ class PostureTask(Task):
         ):
             return super().compute_desired_acceleration(state)
         e = self.compute_error(state)
-        kp = self.kp
-        kd = 2.0 * math.sqrt(kp) if self._kd is None else self._kd  # self.kd
+        kp, kd = self._torque_gains()
         return -kp * e - kd * state.u[self._u_slice]
 
     def __repr__(self) -> str:

@@ -154,6 +154,11 @@ class Task(abc.ABC):
         r"""Torque-level damping :math:`K_d` [1/s] (default :math:`2\sqrt{K_p}`)."""
         return 2.0 * math.sqrt(self.kp) if self._kd is None else self._kd
 
+    def _torque_gains(self) -> tuple[float, float]:
+        """(:attr:`kp`, :attr:`kd`) in one call (the same values)."""
+        kp = float(self.gain) ** 2 if self._kp is None else self._kp
+        return kp, (2.0 * math.sqrt(kp) if self._kd is None else self._kd)
+
     def _default_name(self) -> str:
         return type(self).__name__
 
