@@ -35,7 +35,6 @@ reference path): writeable task weights.
 from __future__ import annotations
 
 import math
-import operator
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -51,7 +50,10 @@ from wbc.controllers.formulation import (
     _robot_terms,
     actuation,
     fast_reduced_dynamics,
+    gathered_wrenches,
     residual_mapping,
+    same_objects,
+    wrench_tasks,
 )
 from wbc.controllers.qp_controller import ACTIVE_TOLERANCE as _ACTIVE_TOLERANCE
 from wbc.controllers.qp_controller import SOLUTION_TOLERANCE as _SOLUTION_TOLERANCE
@@ -102,12 +104,7 @@ class FastTick:
         self.weights = tuple(rows.weight for rows in f.tasks)
         self.terms = _robot_terms(robot)
         # the tasks that may model contact wrenches (Task's own method gives none)
-        self.wrench_tasks = tuple(
-            task
-            for task in self.tasks
-            if type(task).external_wrenches is not Task.external_wrenches
-            or "external_wrenches" in getattr(task, "__dict__", {})
-        )
+        self.wrench_tasks = wrench_tasks(self.tasks)
         self.supported = not any(w.flags.writeable for w in self.weights)
         if self.supported:
             self._make(f)
@@ -281,10 +278,8 @@ class FastTick:
         """The same robot, task and constraint objects as the workspace's."""
         return (
             state.robot is self.robot
-            and len(tasks) == len(self.tasks)
-            and len(constraints) == len(self.constraints)
-            and all(map(operator.is_, tasks, self.tasks))
-            and all(map(operator.is_, constraints, self.constraints))
+            and same_objects(tasks, self.tasks)
+            and same_objects(constraints, self.constraints)
         )
 
     def steady_tick(
@@ -332,12 +327,7 @@ class FastTick:
             if weight.ndim != 1 or not weight.flags.c_contiguous:
                 return None
             dyn = fast_reduced_dynamics(state)
-            found: list[ExternalWrench] = []
-            for task in self.wrench_tasks:  # the others have none
-                more = task.external_wrenches(state)
-                if more:
-                    found.extend(more)
-            wrenches = tuple(found)
+            wrenches = gathered_wrenches(self.wrench_tasks, state)  # (the others: none)
         values = self.task_values(state, tasks)
         bounds = self.bounds(state, constraints, dt)
         if not self._pack(tasks, values, bounds):

@@ -122,7 +122,6 @@ takes the base class's checks and the reference path.
 from __future__ import annotations
 
 import math
-import operator
 import time
 import weakref
 from collections.abc import Callable, Sequence
@@ -155,8 +154,11 @@ from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import (
     _robot_terms,
     fast_reduced_dynamics,
+    gathered_wrenches,
+    same_objects,
     scaled_identity,
     weighted_inverse,
+    wrench_tasks,
 )
 from wbc.controllers.least_squares import adaptive_damping
 from wbc.controllers.qp_backend import QPBackend, available_solvers
@@ -877,12 +879,8 @@ class _VelocityPlan:
 
     def matches(self, tasks: Sequence[Task], constraints: Sequence[Constraint]) -> bool:
         """The same tasks and constraints (the same objects, in order)?"""
-        old_tasks, old_constraints = self.tasks, self.constraints
-        return (
-            len(tasks) == len(old_tasks)
-            and len(constraints) == len(old_constraints)
-            and all(map(operator.is_, tasks, old_tasks))
-            and all(map(operator.is_, constraints, old_constraints))
+        return same_objects(tasks, self.tasks) and same_objects(
+            constraints, self.constraints
         )
 
     def set_weight(self, index: int, weight: np.ndarray) -> None:
@@ -969,11 +967,7 @@ class _TorquePlan:
         self.weights: list[np.ndarray | None] = [None] * len(rows)
         self.potentials = [t for t in tasks if isinstance(t, Potential)]
         # the tasks that may model contact wrenches (the others give none)
-        self.wrenching = [
-            t
-            for t in tasks
-            if getattr(type(t), "external_wrenches", None) is not Task.external_wrenches
-        ]
+        self.wrenching = wrench_tasks(tasks)
         k = rows[-1][2] if rows else 0
         layout = kernel.torque_layout(k, nu, n_m, len(rows))
         self.ws = ws = np.zeros(layout["all"].stop)
@@ -1020,12 +1014,8 @@ class _TorquePlan:
 
     def matches(self, tasks: Sequence[Task], constraints: Sequence[Constraint]) -> bool:
         """The same tasks and constraints (the same objects, in order)?"""
-        old_tasks, old_constraints = self.tasks, self.constraints
-        return (
-            len(tasks) == len(old_tasks)
-            and len(constraints) == len(old_constraints)
-            and all(map(operator.is_, tasks, old_tasks))
-            and all(map(operator.is_, constraints, old_constraints))
+        return same_objects(tasks, self.tasks) and same_objects(
+            constraints, self.constraints
         )
 
     def set_weight(self, index: int, weight: np.ndarray) -> None:
@@ -1739,9 +1729,7 @@ class ClosedFormController(Controller):
         dyn = fast_reduced_dynamics(state)
         n_bar_c = dyn.n_bar
         if plan.wrenching:
-            wrenches = tuple(
-                w for t in plan.wrenching for w in t.external_wrenches(state)
-            )
+            wrenches = gathered_wrenches(plan.wrenching, state)
             if wrenches:
                 n_bar_c = n_bar_c + state.S.T @ generalized_wrench_force(
                     state, wrenches

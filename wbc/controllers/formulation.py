@@ -37,6 +37,7 @@ kinematics the tasks read stay valid.
 
 from __future__ import annotations
 
+import operator
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -175,6 +176,33 @@ class ConstraintRows:
             previous = out.get(name)
             out[name] = value if previous is None or value > previous else previous
         return out
+
+
+def same_objects(given: Sequence[object], kept: Sequence[object]) -> bool:
+    """The same objects in the same order (identity, not equality)."""
+    return len(given) == len(kept) and all(map(operator.is_, given, kept))
+
+
+def wrench_tasks(tasks: Sequence[Task]) -> tuple[Task, ...]:
+    """The tasks that may model contact wrenches (Task's own method gives none)."""
+    return tuple(
+        task
+        for task in tasks
+        if type(task).external_wrenches is not Task.external_wrenches
+        or "external_wrenches" in getattr(task, "__dict__", {})
+    )
+
+
+def gathered_wrenches(
+    tasks: Sequence[Task], state: RobotState
+) -> tuple[ExternalWrench, ...]:
+    """Every wrench the tasks model at ``state``, in task order."""
+    found: list[ExternalWrench] = []
+    for task in tasks:
+        more = task.external_wrenches(state)
+        if more:
+            found.extend(more)
+    return tuple(found)
 
 
 def residual_mapping(tasks: Sequence[Task], norms: Sequence[float]) -> dict[str, float]:
@@ -534,12 +562,7 @@ class Formulation:
         if evaluated is not None and evaluated.wrenches is not None:
             self.wrenches = evaluated.wrenches
         else:
-            wrenches: list[ExternalWrench] = []
-            for task in tasks:
-                found = task.external_wrenches(state)
-                if found:
-                    wrenches.extend(found)
-            self.wrenches = tuple(wrenches)
+            self.wrenches = gathered_wrenches(tasks, state)
         self._contact_force = None
         if self.wrenches:
             self._contact_force = state.S.T @ generalized_wrench_force(

@@ -66,7 +66,6 @@ How a tick is solved (issues 6 and 7):
 
 from __future__ import annotations
 
-import operator
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -90,6 +89,9 @@ from wbc.controllers.formulation import (
     Evaluated,
     Formulation,
     fast_reduced_dynamics,
+    gathered_wrenches,
+    same_objects,
+    wrench_tasks,
 )
 from wbc.controllers.least_squares import (
     QP_REGULARIZATION,
@@ -572,12 +574,7 @@ class _RowWriters:
             bound_plan.append(entry)
         self.bound_plan = tuple(bound_plan)
         # the tasks that may model contact wrenches (Task's own method gives none)
-        self.wrench_tasks = tuple(
-            task
-            for task in self.tasks
-            if type(task).external_wrenches is not Task.external_wrenches
-            or "external_wrenches" in getattr(task, "__dict__", {})
-        )
+        self.wrench_tasks = wrench_tasks(self.tasks)
         self.used = any(plan) or any(bound_plan)
 
     @staticmethod
@@ -627,10 +624,8 @@ class _RowWriters:
         return (
             state.robot is self.robot
             and level == self.level
-            and len(tasks) == len(self.tasks)
-            and len(constraints) == len(self.constraints)
-            and all(map(operator.is_, tasks, self.tasks))
-            and all(map(operator.is_, constraints, self.constraints))
+            and same_objects(tasks, self.tasks)
+            and same_objects(constraints, self.constraints)
         )
 
     def evaluate(
@@ -651,12 +646,7 @@ class _RowWriters:
         wrenches = None
         if not velocity:
             fast_reduced_dynamics(state)  # (stored on the state, as Formulation)
-            found: list[Any] = []
-            for task in self.wrench_tasks:  # the others have none
-                more = task.external_wrenches(state)
-                if more:
-                    found.extend(more)
-            wrenches = tuple(found)
+            wrenches = gathered_wrenches(self.wrench_tasks, state)  # (the others: none)
         nu = self.robot.nu
         values: list[tuple[np.ndarray, np.ndarray]] = []
         for task, entry in zip(tasks, self.task_plan, strict=True):
