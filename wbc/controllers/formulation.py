@@ -293,6 +293,8 @@ class _RobotTerms:
         self.zero_drift = robot._zero_velocity
         # S's possibly non-zero entries (_dynamics_kernel.pattern), on first use
         self.columns: np.ndarray | None = None
+        # _dynamics_kernel.reduce_terms (S constant), on first use
+        self.reduce_terms: Any = None
         # dt C of read-only rows on u (the same each tick): id -> (C, dt, dt C)
         self.scaled_rows: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
 
@@ -349,33 +351,38 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     calls, so a torque-level tick has one CRBA and one RNEA, shared with the
     constraints that read them (:class:`~wbc.constraints.JointPositionLimit`).
 
-    With S constant, A and Ā are one compiled call
-    (:func:`wbc.model._dynamics_kernel.project`; TIAGo: 12.6 -> 7.3 µs above
-    the state), the same floats as numpy's there. With steered wheels numpy's
-    products are kept: there the kernel's order gives other last bits of Ā
-    (≤ 5e-16 relative on pr2 and trike_panda), and so other commands.
+    With S constant, A, Ā and n̄ are one compiled call
+    (:func:`wbc.model._dynamics_kernel.reduce_terms`; TIAGo: 7.7 -> ~5 µs
+    above the state): Ā the same floats as numpy's there, n̄ summed in S's
+    pattern order (BLAS's order may give other last bits, ~1e-16 relative).
+    With steered wheels numpy's products are kept: there the kernel's order
+    gives other last bits of Ā (≤ 5e-16 relative on pr2 and trike_panda), and
+    so other commands.
     """
     cached = getattr(state, "_dynamics", None)
     if cached is not None:
         return cached
     robot = state.robot
-    terms = _robot_terms(robot)
-    model, data, q, S = robot.model, terms.data, state.q, state.S
-    A = pin.crba(model, data, q)  # a copy; its upper triangle only is valid
+    last = _last_terms  # _robot_terms(robot), its common case inlined
+    terms = last[1] if last is not None and last[0]() is robot else _robot_terms(robot)
+    q = state.q
+    A = pin.crba(robot.model, terms.data, q)  # a copy; its upper triangle is valid
     M_bar = terms.constant_M_bar
     if M_bar is not None:  # S constant: S_dot u = 0; the products compiled
-        bias = pin.rnea(model, data, q, state.v, terms.zero_drift)
-        kernel = _dynamics_kernel()
-        columns = terms.columns
-        if columns is None:
-            columns = terms.columns = kernel.pattern(
-                robot._S_template, robot._flat_maps
-            )
-        A_bar = np.empty((terms.nu, terms.nu))
-        kernel.project(A, S, columns, A_bar)  # A symmetric in place
-        n_bar = bias.dot(S)  # BLAS's S^T b (the kernel's order: other last bits)
+        reduce_terms = terms.reduce_terms
+        if reduce_terms is None:
+            reduce_terms = _reduce_terms(terms, robot)
+        bias = pin.rnea(robot.model, terms.data, q, state.v, terms.zero_drift)
+        nu = terms.nu
+        out = np.empty((nu + 1, nu))  # [A_bar; n_bar]: one array, made read-only
+        reduce_terms(A, bias, state.S, terms.columns, out)  # A made symmetric
+        A.setflags(write=False)
+        out.setflags(write=False)
+        A_bar = out[:nu]  # (views of a read-only array: read-only)
+        n_bar = out[nu]
     else:  # steered: numpy's products, whose order the kernel does not follow
         # everywhere (BLAS adds some columns of A S in 8 lanes: other last bits)
+        model, data, S = robot.model, terms.data, state.S
         bias = pin.rnea(model, data, q, state.v, state.drift_joint_acceleration)
         kernel = _dynamics_kernel()
         kernel.mirror_upper(A)  # symmetric
@@ -383,12 +390,35 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
         kernel.symmetrise(A_bar)  # (A_bar + A_bar^T) / 2
         n_bar = S.T.dot(bias)
         M_bar = state.motor_rate_map.T
-    A.setflags(write=False)
-    A_bar.setflags(write=False)
-    n_bar.setflags(write=False)
-    dyn = ReducedDynamics(A, A_bar, n_bar, M_bar)
-    state._dynamics = dyn
+        A.setflags(write=False)
+        A_bar.setflags(write=False)
+        n_bar.setflags(write=False)
+    dyn = state._dynamics = _new_tuple(ReducedDynamics, (A, A_bar, n_bar, M_bar))
     return dyn
+
+
+def _reduce_terms(terms: _RobotTerms, robot: MobileManipulator) -> Any:
+    """The compiled Ā, n̄ (S constant) and S's pattern, kept on ``terms``.
+
+    The kernel's one compiled signature is called without numba's dispatch
+    (its type checks, ~0.2 µs): the arrays fast_reduced_dynamics passes are
+    of those types by construction (CRBA's and RNEA's float64 C arrays, the
+    robot's read-only S, the pattern, a new float64 array).
+    """
+    kernel = _dynamics_kernel()
+    terms.columns = kernel.pattern(robot._S_template, robot._flat_maps)
+    dispatcher = kernel.reduce_terms
+    function = dispatcher
+    try:
+        (signature,) = dispatcher.signatures
+        function = dispatcher.overloads[signature].entry_point
+    except (AttributeError, KeyError, ValueError):  # another numba: dispatched
+        pass
+    terms.reduce_terms = function
+    return function
+
+
+_new_tuple: Any = tuple.__new__  # ReducedDynamics(...) without its __new__'s frame
 
 
 class Evaluated(NamedTuple):

@@ -4,9 +4,9 @@ r"""The inertia's projection of eq. (24)–(25) in one compiled call (numba).
 (symmetric) and :math:`\bar A = S^TAS` (symmetrised): what
 :func:`wbc.model.dynamics.reduced_dynamics` does with numpy (``np.where``,
 two matrix products, a sum with the transpose), without its temporaries and
-its numpy calls of ~0.5–1 µs each. (:math:`\bar n = S^Tb` stays numpy's: a
-matrix-vector product of BLAS adds in an order of its own, which changes
-last bits, and costs ~0.4 µs.)
+its numpy calls of ~0.5–1 µs each. :func:`reduce_terms` adds
+:math:`\bar n = S^Tb` to the same call (a product of BLAS, ~0.4 µs, may add
+in another order: last bits differ).
 
 S is sparse: most of its columns (the arm joints', the centred steering
 joints') are unit vectors, and the others have a few entries that may be
@@ -142,3 +142,44 @@ def symmetrise(X: np.ndarray) -> None:  # pragma: no cover - compiled
             value = (X[i, j] + X[j, i]) * 0.5
             X[i, j] = value
             X[j, i] = value
+
+
+_R1 = types.Array(types.float64, 1, "C", readonly=True)
+
+
+@njit(
+    types.void(_W2, _R1, _R2, _I1, _W2), cache=True, fastmath={"contract"}
+)  # compiled (or loaded from the cache) on import
+def reduce_terms(
+    A: np.ndarray,
+    bias: np.ndarray,
+    S: np.ndarray,
+    columns: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":func:`project` and :math:`\bar n = S^T b` (eq. 25) in one call.
+
+    n̄'s sums run over S's pattern in increasing row order, each product
+    added with one rounding (a unit column's entry is a copy): numpy's BLAS
+    product may add in another order (other last bits).
+
+    Args:
+        A: CRBA's inertia matrix, shape (nv, nv), made symmetric in place.
+        bias: RNEA's :math:`A\dot S u + C v + g`, shape (nv,).
+        S: S(q), shape (nv, nu).
+        columns: S's possibly non-zero entries (:func:`pattern`).
+        out: Output, shape (nu + 1, nu): Ā in rows 0..nu-1, n̄ in row nu.
+    """
+    nu = S.shape[1]
+    project(A, S, columns, out[:nu])
+    o = 2 * nu + 1
+    for j in range(nu):
+        unit = columns[j]
+        if unit >= 0:
+            out[nu, j] = bias[unit] + 0.0
+            continue
+        s = 0.0
+        for p in range(o + columns[nu + j], o + columns[nu + j + 1]):
+            k = columns[p]
+            s += S[k, j] * bias[k]
+        out[nu, j] = s

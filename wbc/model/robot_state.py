@@ -81,20 +81,22 @@ class RobotState:
         q_arr.setflags(write=False)
         u_arr.setflags(write=False)
         self.q, self.u = q_arr, u_arr
-        if robot._S_constant is not None:
-            self.S = robot._S_constant  # (nv, nu), read-only
-        else:  # the steering angles once per state (S, S_dot, drift_jacobian)
+        S = robot._S_constant  # (nv, nu), read-only
+        if S is None:  # the steering angles once per state (S, S_dot, drift_jacobian)
             steering = robot.steering_angles(q_arr)
             steering.setflags(write=False)
             self.__dict__["steering_angles"] = steering  # the cached property's
-            self.S = robot.shared_S(q_arr, steering)
+            S = robot.shared_S(q_arr, steering)
+        self.S = S
         self._frame_jacobians: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_jacobians_u: dict[tuple[str | int, bool], np.ndarray] = {}
         self._frame_poses: dict[str | int, np.ndarray] = {}
         self._second_order = False
         self._complete = False
         self._dynamics: ReducedDynamics | None = None
-        self._compute_kinematics()
+        # _compute_kinematics, inlined: joint placements and Jacobians, one pass
+        pin.computeJointJacobians(robot.model, robot.data, q_arr)
+        robot._owner = self
 
     @cached_property
     def v(self) -> np.ndarray:
@@ -314,21 +316,32 @@ class RobotState:
         r"""Frame acceleration at :math:`\dot u = 0`: :math:`J\dot S u + \dot J v`.
 
         Classical (not spatial) linear acceleration of the frame origin
-        [m/s²] and angular acceleration [rad/s²], shape (6,). The frame's
-        acceleration is ``frame_jacobian_u(frame) @ u_dot + drift``.
+        [m/s²] and angular acceleration [rad/s²], shape (6,), a new array,
+        ``LOCAL_WORLD_ALIGNED`` unless ``local=True``. The frame's
+        acceleration is ``frame_jacobian_u(frame) @ u_dot + drift``
+        (eq. 16–17 differentiated). The first call of a state runs
+        pinocchio's second-order kinematics with :math:`\ddot q = \dot S u`
+        on the shared data; later calls read it.
         """
         robot = self.robot
-        data = self._kinematics()
+        data = robot.data
+        if robot._owner is not self:  # another state's kinematics: recomputed
+            data = self._kinematics()
         if not self._second_order:
-            pin.forwardKinematics(
-                robot.model, data, self.q, self.v, self.drift_joint_acceleration
-            )
+            if robot._S_constant is not None:  # S_dot u = 0
+                a = robot._zero_velocity
+            else:
+                a = self.drift_joint_acceleration
+            pin.forwardKinematics(robot.model, data, self.q, self.v, a)
             self._second_order = True
-        fid = robot.frame_id(frame)
+        try:
+            fid = robot._frame_ids[frame]  # a name or index already checked
+        except (KeyError, TypeError):
+            fid = robot.frame_id(frame)  # checks it (FrameNotFound)
         acc = pin.getFrameClassicalAcceleration(
             robot.model, data, fid, _LOCAL if local else _LWA
         )
-        return np.array(acc.vector)
+        return acc.vector.copy()  # (the view's Motion is freed with acc)
 
     def __repr__(self) -> str:
         return (
