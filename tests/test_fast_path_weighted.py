@@ -318,6 +318,65 @@ def test_a_closed_loop_runs_the_same(rng):
     assert sum(fast._fast.solved) > 150  # (the others: a QP solved)
 
 
+class Alternating(Constraint):
+    """Two read-only Bounds objects on the last joints' rates, in turn by ``pick``."""
+
+    def __init__(self, robot, limits):
+        super().__init__("alternating", priority=2)
+        self.pick = 0
+        self.choices = []
+        for limit in limits:
+            C = np.zeros((2, robot.nu))
+            C[:, -2:] = np.eye(2)
+            upper = np.full(2, limit)
+            lower = -upper
+            for array in (C, lower, upper):
+                array.setflags(write=False)
+            self.choices.append(Bounds(C, lower, upper, "u"))
+
+    def compute_inequalities(self, state, dt):  # pragma: no cover - bounds used
+        raise NotImplementedError
+
+    def compute_bounds(self, state, dt):
+        return self.choices[self.pick]
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_read_only_rows_and_weights_that_alternate(rng, level):
+    """The same read-only Bounds (or torque weight) coming back after another one.
+
+    The workspace skips the copy of a Bounds it has already copied while it
+    is the one it holds; after another one, the first must be copied again
+    (the commands would follow the other's limits otherwise).
+    """
+    # torque level: tiago_pro's base is over-actuated, M* depends on the weight
+    robot = wbc.robots.load("tiago" if level == "velocity" else "tiago_pro")
+    fast, reference = pair(level, torque_regularization=1e-2)  # the weight shows
+    home = robot.arm_positions(home_configuration(robot))
+    frame, tasks, constraints = problem(robot, level, rng, posture=home)
+    alternating = Alternating(robot, [0.02, 0.3])
+    constraints = constraints + [alternating]
+    weights = [np.ones(robot.n_motors), np.linspace(0.5, 3.0, robot.n_motors)]
+    for w in weights:
+        w.setflags(write=False)
+    speed = 0.5 if level == "velocity" else 0.05  # (torque limits: slower)
+    states = random_walk(robot, rng, 160, jump=0.05, speed=speed, home=True)
+    narrow, workspaces = 0, {}
+    for k, state in states:
+        if k % 9 == 0 or frame.target is None:
+            set_random_target(frame, state, rng, rng.choice([0.05, 0.3]))
+        alternating.pick = [0, 0, 1, 0, 1, 1][k % 6]
+        if level == "torque":
+            fast.torque_weight = reference.torque_weight = weights[(k // 4) % 2]
+        out, ref = step(fast, reference, state, tasks, constraints)
+        assert_same(out, ref, f"tick {k}")
+        workspaces[id(fast._fast)] = fast._fast
+        if alternating.pick == 0 and "alternating" in out[1].active_constraints:
+            narrow += 1
+    assert narrow > 10  # the narrow limit is met: its rows shape the commands
+    assert sum(sum(w.solved) for w in workspaces.values()) > 30
+
+
 def test_kernel_constants_are_the_controllers():
     assert kernel.CONDITION_LIMIT == weighted_qp.CONDITION_LIMIT
     assert kernel.PROBE_THRESHOLD == weighted_qp._PROBE_THRESHOLD

@@ -683,7 +683,7 @@ _F2 = types.Array(types.float64, 2, "C", readonly=True)  # writeable ones conver
 _F1 = types.Array(types.float64, 1, "C", readonly=True)
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
 _W1 = types.Array(types.float64, 1, "C")
-SIGNATURE = (_F2, _F2, _F1, _I1, _F1, _F2, _F2, _F1, _F1, _F2, _W1, _W1, _W1)
+SIGNATURE = (_F2, _F2, _F1, _I1, _F1, _F2, _F2, _F1, _F1, _F2, _W1, _W1, _W1, _W1)
 
 
 @njit(SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
@@ -700,6 +700,7 @@ def weighted_tick(
     N: np.ndarray,
     z_out: np.ndarray,
     torque_out: np.ndarray,
+    u_next_out: np.ndarray,
     out: np.ndarray,
 ) -> tuple[int, float, int]:  # pragma: no cover
     """:func:`_weighted_tick` on packed arguments.
@@ -718,14 +719,18 @@ def weighted_tick(
         N: Torque level, over-actuated base: a basis of ker M_bar, else (0, 0).
         z_out: Receives z, shape (nz,) (nu + the columns of N).
         torque_out: Receives the torques, shape (n_m,) ((0,) at velocity level).
+        u_next_out: Torque level: receives u + dt u_dot, shape (nu,) (the command's u);
+            (0,) at velocity level.
         out: Receives ``[excess (n_blocks), flags (n_blocks), norms (n_tasks),
             a, rows found active (m slots), their sides (m slots)]`` (a and
             the rows: ``SEARCHED`` only).
 
     Returns:
-        (code, alpha_s, active key); z_out, torque_out and out are written
-        when code >= 0. The key has bit i set when block i has an active row
-        (0: none; -1: some, with more than :data:`MASK_BLOCKS` blocks).
+        (code, alpha_s, active key); z_out, torque_out, u_next_out and out are
+        written when code >= 0. Torques that are not finite give
+        ``NOT_FINITE`` (the reference path says why). The key has bit i set
+        when block i has an active row (0: none; -1: some, with more than
+        :data:`MASK_BLOCKS` blocks).
     """
     k = J.shape[0]
     m = C_raw.shape[0]
@@ -768,6 +773,15 @@ def weighted_tick(
     )
     code, z, excess, flags, norms, alpha, torque, n_active = result[:8]
     found, found_side, n_found = result[8], result[9], result[10]
+    if code >= 0 and torque.shape[0]:
+        total = 0.0
+        for i in range(torque.shape[0]):
+            total += torque[i] * torque[i]
+        if not math.isfinite(total):  # as numpy's dot of the torques would say
+            return NOT_FINITE, 1.0, 0
+        dt = params[P_DT]
+        for i in range(u_next_out.shape[0]):
+            u_next_out[i] = u[i] + dt * z[i]
     if code >= 0:
         for i in range(z.shape[0]):
             z_out[i] = z[i]
@@ -810,5 +824,6 @@ def weighted_velocity_tick(
     none2 = np.zeros((0, 0))
     none1 = np.zeros(0)
     return weighted_tick(
-        J, C_raw, floats, ints, u, none2, none2, none1, none1, none2, z_out, none1, out
-    )
+        J, C_raw, floats, ints, u, none2, none2, none1, none1, none2, z_out, none1,
+        none1, out,
+    )  # fmt: skip

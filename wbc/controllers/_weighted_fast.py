@@ -112,6 +112,10 @@ class FastTick:
     def _make(self, f: Formulation) -> None:
         self.level = f.level
         self.torque = f.level == "torque"
+        self.weight_checked: object = None  # a read-only torque weight, checked
+        # (weight, M*, N or (0, 0)) kept while M_bar is constant (no steering)
+        self.acting: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.constant_actuation = self.robot.platform.n_steered == 0
         self.task_rows = tuple(rows.b.shape[0] for rows in f.tasks)
         nu = self.nu = f.nu
         self.nz = f.nz  # nu + the torque distribution (over-actuated, torque level)
@@ -177,6 +181,8 @@ class FastTick:
         self.bound_sources: list[tuple[object, object, object]] = [
             (None, None, None)
         ] * len(kinds)
+        # per block: a Bounds of read-only arrays checked and copied (see _pack)
+        self.steady_bounds: list[object] = [None] * len(kinds)
         names = [owner.name for owner in self.owners]
         self.unique_names = len(set(names)) == len(names)
         self.settings: tuple[float, ...] = ()
@@ -321,13 +327,17 @@ class FastTick:
         torque = self.torque
         wrenches: tuple[ExternalWrench, ...] | None = None
         if torque:
-            terms = self.terms
             given = controller.torque_weight
-            weight = terms.default_weight if given is None else given
-            if weight.ndim != 1 or not weight.flags.c_contiguous:
-                return None
+            weight = self.terms.default_weight if given is None else given
+            if weight is not self.weight_checked:
+                if weight.ndim != 1 or not weight.flags.c_contiguous:
+                    return None
+                if not weight.flags.writeable:  # read-only: checked once
+                    self.weight_checked = weight
             dyn = fast_reduced_dynamics(state)
-            wrenches = gathered_wrenches(self.wrench_tasks, state)  # (the others: none)
+            wrenches = (
+                gathered_wrenches(self.wrench_tasks, state) if self.wrench_tasks else ()
+            )
         values = self.task_values(state, tasks)
         bounds = self.bounds(state, constraints, dt)
         if not self._pack(tasks, values, bounds):
@@ -352,18 +362,20 @@ class FastTick:
             params[kernel.P_SOLUTION_TOL] = _SOLUTION_TOLERANCE
             params[kernel.P_ACTIVE_TOL] = _ACTIVE_TOLERANCE
         if torque:
-            M_star, N = actuation(terms, self.robot, dyn.M_bar, weight)
-            if N.shape[1] != self.nz - self.nu:  # M_bar's rank changed
-                self.stale = True
-                return self._evaluated(wrenches, values, bounds)
-            M_star, N = np.ascontiguousarray(M_star), np.ascontiguousarray(N)
+            acting = self.acting
+            if acting is None or acting[0] is not weight:
+                M_star, N = actuation(self.terms, self.robot, dyn.M_bar, weight)
+                if N.shape[1] != self.nz - self.nu:  # M_bar's rank changed
+                    self.stale = True
+                    return self._evaluated(wrenches, values, bounds)
+                M_star, N = np.ascontiguousarray(M_star), np.ascontiguousarray(N)
+                acting = (weight, M_star, N if N.size else _EMPTY_2)
+                if self.constant_actuation and not weight.flags.writeable:
+                    self.acting = acting  # M_bar constant: M* and N too
+            M_star, N = acting[1], acting[2]
             n_bar = dyn.n_bar
             if wrenches:
                 n_bar = n_bar + state.S.T @ generalized_wrench_force(state, wrenches)
-            torque_args = (M_star, dyn.A_bar, n_bar, weight, N if N.size else _EMPTY_2)
-            torques = np.empty(M_star.shape[0])
-        else:
-            torques = _EMPTY_1
         backend = controller.backend
         guess = backend._active_sets.get(self.key)
         if guess is not self.guess:
@@ -377,9 +389,11 @@ class FastTick:
         out = self.out
         try:
             if torque:
+                torques = np.empty(self.n_motors)
+                u_next = np.empty(self.nu)
                 code, alpha, key = kernel.weighted_tick(
-                    self.J, self.C_raw, self.floats, self.ints, u, *torque_args, z,
-                    torques, out,
+                    self.J, self.C_raw, self.floats, self.ints, u, M_star, dyn.A_bar,
+                    n_bar, weight, N, z, torques, u_next, out,
                 )  # fmt: skip
             else:
                 code, alpha, key = kernel.weighted_velocity_tick(
@@ -387,8 +401,8 @@ class FastTick:
                 )
         except TypeError:  # an array of another layout: the reference path
             return self._evaluated(wrenches, values, bounds)
-        if code < 0 or (torque and not math.isfinite(torques.dot(torques))):
-            self.handed_over += 1  # the kernel checked z (so u), not the torques
+        if code < 0:  # (the kernel checked z, so u, and the torques)
+            self.handed_over += 1
             return self._evaluated(wrenches, values, bounds)
         self.solved[code] += 1
         nb = self.nb
@@ -418,7 +432,7 @@ class FastTick:
                     messages.append(past)
         if torque:
             u_dot = z if self.nz == self.nu else z[: self.nu].copy()
-            command = steady_command(u + dt * u_dot, "torque", u_dot, torques)
+            command = steady_command(u_next, "torque", u_dot, torques)
         else:
             command = steady_command(z, "velocity")
         status = steady_status(  # ok, message, alpha_s, active, residuals
@@ -558,7 +572,7 @@ class FastTick:
                 elif values:
                     np.concatenate([v[1] for v in values], out=self.b)
             block = 0
-            sources = self.bound_sources
+            sources, steady = self.bound_sources, self.steady_bounds
             for found, (kind, rows, var, span) in zip(
                 bounds, self.expected, strict=True
             ):
@@ -566,6 +580,9 @@ class FastTick:
                     block += 1
                     continue
                 if kind >= 0 and found is not None:  # the same read-only rows?
+                    if found is steady[block]:  # the same Bounds (a named tuple)
+                        block += 1
+                        continue
                     C, lower, upper, variable = found
                     last = sources[block]
                     if (
@@ -577,6 +594,7 @@ class FastTick:
                         and not lower.flags.writeable
                         and not upper.flags.writeable
                     ):  # checked and copied when first seen
+                        steady[block] = found
                         block += 1
                         continue
                 if found is None or found.C.shape[0] == 0:
@@ -605,6 +623,7 @@ class FastTick:
                 if upper is not last[2] or upper.flags.writeable:
                     self.upper_raw[where] = upper
                 sources[block] = (C, lower, upper)
+                steady[block] = None  # (another Bounds may come back: check it)
                 block += 1
         except (AttributeError, TypeError, ValueError):  # the reference path says
             return False
