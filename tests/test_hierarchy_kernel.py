@@ -12,6 +12,7 @@
 """
 
 import pickle
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -36,6 +37,7 @@ DECLARED = {
     "level_step": _hierarchy_kernel.LEVEL_STEP_SIGNATURE,
     "first_level_step": _hierarchy_kernel.FIRST_LEVEL_STEP_SIGNATURE,
     "level_factors": _hierarchy_kernel.LEVEL_FACTORS_SIGNATURE,
+    "hierarchy_tick": _hierarchy_kernel.HIERARCHY_SIGNATURE,
 }
 
 
@@ -193,3 +195,41 @@ def test_rows_of_the_wrong_size_raise(rng, monkeypatch, enabled):
             task.weight = task.weight[:1].copy()
         with pytest.raises(ValueError):
             HierarchicalQPController()._prepare(f)
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.05])
+def test_the_fused_call_gives_the_levels_calls_solution_bit_for_bit(rng, damping):
+    """hierarchy_tick (every level's factors and the levels it solves, one
+    call) against the same controller's call per level (_prepare_levels and
+    the level loop), on drifting rows that bind, tick after tick (the working
+    sets the next ticks start from come from the same solves). Damped levels
+    take the fused steps, undamped ones the steps after the free z."""
+    for _ in range(8):
+        n = int(rng.integers(5, 11))
+        level_rows = [int(rng.integers(1, max(2, n // 2))) for _ in range(3)]
+        f = fake_formulation(rng, n, level_rows)
+        if damping and rng.uniform() < 0.5:
+            f.tasks[0].jacobian[-1] = 1e-3 * f.tasks[0].jacobian[0]  # damped
+        m = 2 * n
+        C = rng.normal(size=(m, n))
+        x_in = 0.1 * rng.normal(size=n)
+        fused = HierarchicalQPController(damping=damping)
+        per_level = HierarchicalQPController(damping=damping)
+        solved = 0
+        for _tick in range(30):
+            for t in f.tasks:  # the targets drift, the rows stay
+                t.b = t.b + 0.02 * rng.normal(size=t.b.shape[0])
+            lower, upper = C @ x_in - 0.05, C @ x_in + 0.05
+            f.rows = SimpleNamespace(C=C, lower=lower, upper=upper)
+            problem = fused._prepare(f)
+            z, failures = fused._solve_z(f, problem, C, lower, upper)
+            solved += problem.fused is not None or problem.steps is not None
+            reference = per_level._prepare_levels(f, per_level._level_rows(f))
+            expected, expected_failures = per_level._solve_z(
+                f, reference, C, lower, upper
+            )
+            np.testing.assert_array_equal(z, expected)
+            assert failures == expected_failures
+            np.testing.assert_array_equal(problem.z_free, reference.z_free)
+            assert problem.damped_above_last == reference.damped_above_last
+        assert solved

@@ -1184,3 +1184,210 @@ def level_factors(
         for j in range(nz):
             z_free[j] += step[j]
     return lam2, rank
+
+
+# the layout of hierarchy_tick's int64 arguments and outputs
+_I1W = types.Array(types.int64, 1, "C")
+HIERARCHY_SIGNATURE = _N(
+    _R1, _I1, _R1, _W1, _R2, _R1, _R1, _I1, _B1, _I1, _W1, _W1, _W1, _I1W
+)
+# layout: [levels L, nz0, steps (1: solve if damped), has_active0, then per
+# level: m, width, offset in rows, offset in store]
+LAYOUT_HEAD = 4
+LAYOUT_LEVEL = 4
+# out: [levels built, damped, levels solved, then per level n_k, rank]
+OUT_HEAD = 3
+
+
+@njit(HIERARCHY_SIGNATURE, cache=True)
+def hierarchy_tick(
+    rows: np.ndarray,
+    layout: np.ndarray,
+    params: np.ndarray,
+    store: np.ndarray,
+    C: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    active0: np.ndarray,
+    at_upper0: np.ndarray,
+    working: np.ndarray,
+    z_free: np.ndarray,
+    z: np.ndarray,
+    lam2s: np.ndarray,
+    out: np.ndarray,
+) -> int:  # pragma: no cover - compiled
+    r"""``_prepare`` (each level's :func:`level_factors`) and ``_solve_z``'s steps.
+
+    One call for what the controller did in one call per level. The levels'
+    rows come flat in ``rows`` (per level J (m, width), b (m) and the
+    weights (m), at the offsets of ``layout``); their arrays go to
+    ``store`` (per level, at its offset: A_z (m, nz0), b (m), A, step_map,
+    V, sigma2, null and the next basis, each sized for n_k = nz0); ``params``
+    is [damping, singular threshold, the extra damping of each level]. The
+    levels stop after the one that leaves no freedom. ``z_free`` gets the
+    unconstrained hierarchy's z, ``lam2s`` each level's damping, ``out``
+    [levels built, a level above the last damped, levels solved, then n_k
+    and the rank of each level].
+
+    If ``layout`` asks for the steps (``layout[2]`` 1) and a level above the
+    last is damped, or for the steps only (2: the levels are those of the
+    last call, ``store`` and ``out`` as it left them; rows and params are
+    not read), the levels are then solved from z = 0 as ``_solve_z`` does where it
+    calls the compiled steps: the first by :func:`first_level_step` on the
+    rows ``active0`` (if ``layout`` says there are such rows and C has rows),
+    the others by :func:`level_step` on their last working set, packed in
+    ``working`` per level below the first as [n_k it was kept for, 1 if there
+    is one, its row count, its size, its rows]. The first level they do not
+    solve (a code -1, a working set kept for another n_k, the end of
+    ``working``) stops them: z holds the levels solved (their count in
+    ``out``), the caller solves the rest. Returns the levels built.
+    """
+    n_levels = layout[0]
+    nz0 = layout[1]
+    damping = params[0]
+    threshold = params[1]
+    n = nz0
+    has_basis = False
+    basis = np.zeros((0, 0))
+    damped = False
+    lam2 = 0.0
+    built = 0
+    steps_only = layout[2] == 2
+    if steps_only:  # the levels of the last call (this tick's)
+        n_levels = 0
+        built = out[0]
+        damped = out[1] == 1
+    for k in range(n_levels):
+        base = LAYOUT_HEAD + LAYOUT_LEVEL * k
+        m = layout[base]
+        width = layout[base + 1]
+        ro = layout[base + 2]
+        o = layout[base + 3]
+        J = rows[ro : ro + m * width].reshape((m, width))
+        ro += m * width
+        b_raw = rows[ro : ro + m]
+        weight = rows[ro + m : ro + 2 * m]
+        A_z = store[o : o + m * nz0].reshape((m, nz0))
+        o += m * nz0
+        b = store[o : o + m]
+        o += m
+        A = store[o : o + m * n].reshape((m, n))
+        o += m * nz0
+        step_map = store[o : o + n * m].reshape((n, m))
+        o += nz0 * m
+        V = store[o : o + n * n].reshape((n, n))
+        o += nz0 * nz0
+        sigma2 = store[o : o + n]
+        o += nz0
+        null = store[o : o + n * n]
+        o += nz0 * nz0
+        next_basis = store[o : o + nz0 * n]
+        damped = damped or lam2 != 0.0  # (the level above)
+        lam2, rank = level_factors(
+            J,
+            b_raw,
+            weight,
+            basis,
+            has_basis,
+            damping,
+            threshold,
+            params[2 + k],
+            A_z,
+            b,
+            A,
+            step_map,
+            V,
+            sigma2,
+            null,
+            next_basis,
+            z_free,
+        )
+        lam2s[k] = lam2
+        out[OUT_HEAD + 2 * k] = n
+        out[OUT_HEAD + 2 * k + 1] = rank
+        built = k + 1
+        n_null = n - rank
+        if not n_null:
+            break
+        basis = next_basis[: nz0 * n_null].reshape((nz0, n_null))
+        has_basis = True
+        n = n_null
+    out[0] = built
+    out[1] = 1 if damped else 0
+    out[2] = 0
+    for j in range(nz0):
+        z[j] = 0.0
+    if layout[2] == 0 or not (damped or steps_only):
+        return built
+    p = C.shape[0]
+    position = 0  # in working
+    no_rows = np.zeros(0, np.int64)
+    for k in range(built):
+        base = LAYOUT_HEAD + LAYOUT_LEVEL * k
+        m = layout[base]
+        o = layout[base + 3]
+        n = out[OUT_HEAD + 2 * k]
+        n_null = n - out[OUT_HEAD + 2 * k + 1]
+        A_z = store[o : o + m * nz0].reshape((m, nz0))
+        o += m * nz0
+        b = store[o : o + m]
+        o += m
+        A = store[o : o + m * n].reshape((m, n))
+        o += m * nz0
+        step_map = store[o : o + n * m].reshape((n, m))
+        o += nz0 * m
+        V = store[o : o + n * n].reshape((n, n))
+        o += nz0 * nz0
+        sigma2 = store[o : o + n]
+        if k == 0:
+            if p == 0 or layout[3] == 0:
+                return built
+            code = first_level_step(
+                b,
+                A,
+                step_map,
+                V,
+                sigma2,
+                n_null,
+                lam2s[0],
+                C,
+                lower,
+                upper,
+                active0,
+                at_upper0,
+                z,
+            )
+        else:
+            if position + 4 > working.shape[0] or working[position] != n:
+                return built
+            present = working[position + 1]
+            guess_rows = working[position + 2]
+            count = working[position + 3]
+            start = position + 4
+            position = start + count
+            # the basis of this level: the level above's next basis
+            above = LAYOUT_HEAD + LAYOUT_LEVEL * (k - 1)
+            m_above = layout[above]
+            o_above = layout[above + 3] + m_above * (3 * nz0 + 1) + 2 * nz0 * nz0 + nz0
+            basis = store[o_above : o_above + nz0 * n].reshape((nz0, n))
+            code = level_step(
+                z,
+                basis,
+                A_z,
+                b,
+                A,
+                step_map,
+                V,
+                sigma2,
+                n_null,
+                lam2s[k],
+                C,
+                lower,
+                upper,
+                working[start:position] if present else no_rows,
+                guess_rows if present else -1,
+            )
+        if code < 0:
+            return built
+        out[2] = k + 1
+    return built

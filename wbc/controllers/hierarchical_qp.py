@@ -114,6 +114,8 @@ WIDENING = 3e-8
 _EPS = float(np.finfo(float).eps)
 _NO_ROWS = np.zeros(0, dtype=np.int64)  # no working set
 _NO_BASIS = np.zeros((0, 0))  # the identity, to the compiled level_factors
+_NO_C, _NO_VALUES = np.zeros((0, 0)), np.zeros(0)  # no rows, to hierarchy_tick
+_NO_ACTIVE = (_NO_ROWS, np.zeros(0, dtype=bool))  # no active rows, likewise
 
 
 def _svd(
@@ -231,24 +233,251 @@ class _LevelBuffers:
         return views
 
 
-class _Hierarchy:
-    __slots__ = ("levels", "nz", "damped_above_last", "z_free")
+class _Plan:
+    """The flat arrays of :func:`~wbc.controllers._hierarchy_kernel.hierarchy_tick`.
+
+    Made for one structure (the levels' row counts and widths, nz0) and kept
+    while it stays (:meth:`pack` says when it does not). ``rows`` holds each
+    level's J, b and weights (copied in each tick; a read-only array that
+    comes back is not copied again), ``store`` the levels' arrays (see the
+    kernel); the :class:`_Level` views of them are made only when a tick
+    reads its levels (:meth:`levels`). The store is overwritten by the next
+    tick, as the level buffers are.
+    """
+
+    __slots__ = (
+        "nz0",
+        "shapes",
+        "views",
+        "sources",
+        "rows",
+        "layout",
+        "store",
+        "params",
+        "settings",
+        "out",
+        "lam2s",
+        "level_views",
+        "working",
+        "working_key",
+        "priorities",
+        "level",
+        "names",
+    )
 
     def __init__(
         self,
-        levels: list[_Level],
+        rows: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
+        nz0: int,
+        f: Formulation,
+    ) -> None:
+        self.nz0 = nz0
+        # the formulation's (one task per level, in order; :meth:`pack_formulation`)
+        self.priorities = tuple([t.task.priority for t in f.tasks])
+        self.level = f.level
+        self.names = [item[0] for item in rows]
+        shapes: list[tuple[tuple[int, int], tuple[int], tuple[int]]] = []
+        layout = [len(rows), nz0, 0, 0]
+        size = store = 0
+        for _, J, _, _ in rows:
+            m, width = J.shape
+            shapes.append(((m, width), (m,), (m,)))
+            layout += [m, width, size, store]
+            size += m * width + 2 * m
+            store += m * (3 * nz0 + 1) + nz0 * (3 * nz0 + 1)
+        self.shapes = tuple(shapes)
+        self.rows = np.zeros(size)
+        self.layout = np.array(layout, dtype=np.int64)
+        self.store = np.zeros(store)
+        views = []
+        for k, ((m, width), _, _) in enumerate(self.shapes):
+            start = int(self.layout[_hierarchy_kernel.LAYOUT_HEAD + 4 * k + 2])
+            J = self.rows[start : start + m * width].reshape(m, width)
+            start += m * width
+            views.append(
+                (J, self.rows[start : start + m], self.rows[start + m : start + 2 * m])
+            )
+        self.views = tuple(views)
+        # per level: the (J, b, weight) copied last, if read-only (else None)
+        self.sources: list[list[np.ndarray | None]] = [[None] * 3 for _ in rows]
+        self.params = np.zeros(2 + len(rows))
+        self.settings: tuple[Any, ...] = ()
+        self.out = np.zeros(_hierarchy_kernel.OUT_HEAD + 2 * len(rows), dtype=np.int64)
+        self.lam2s = np.zeros(len(rows))
+        # (level, n_k, rank) -> its _Level of views and its next basis (nz0, n_null)
+        self.level_views: dict[tuple[int, int, int], tuple[_Level, np.ndarray]] = {}
+        self.working = _NO_ROWS
+        self.working_key = -1  # the controller's _working_version it was packed at
+
+    def pack(self, rows: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]) -> bool:
+        """Copy the tick's rows in; False if their structure is not the plan's."""
+        if len(rows) != len(self.shapes):
+            return False
+        try:
+            for (_, J, b, weight), shape, view, source in zip(
+                rows, self.shapes, self.views, self.sources, strict=True
+            ):
+                for k, given in enumerate((J, b, weight)):
+                    if given is source[k]:
+                        continue  # the same read-only array as last tick
+                    if given.shape != shape[k]:
+                        return False
+                    view[k][...] = given
+                    source[k] = None if given.flags.writeable else given
+        except (AttributeError, TypeError, ValueError):  # the level code says
+            for source in self.sources:
+                source[:] = [None] * 3
+            return False
+        return True
+
+    def pack_formulation(self, f: Formulation) -> bool:
+        """:meth:`pack` on the formulation's levels (those of ``_level_rows``).
+
+        One task per level in the plan's order of priorities, then (torque
+        level) the torque distribution and the minimum-norm level, as
+        ``_level_rows`` lists them; False if the formulation is not that.
+        """
+        tasks = f.tasks
+        priorities = self.priorities
+        if len(tasks) != len(priorities) or f.level != self.level:
+            return False
+        views, sources, shapes = self.views, self.sources, self.shapes
+        try:
+            k = 0
+            for t in tasks:
+                if t.task.priority != priorities[k]:
+                    return False
+                view, source, shape = views[k], sources[k], shapes[k]
+                k += 1
+                J, b, weight = t.jacobian, t.b, t.weight
+                if J is not source[0]:
+                    if J.shape != shape[0]:
+                        return False
+                    view[0][...] = J
+                    source[0] = None if J.flags.writeable else J
+                if b is not source[1]:
+                    if b.shape != shape[1]:
+                        return False
+                    view[1][...] = b
+                    source[1] = None if b.flags.writeable else b
+                if weight is not source[2]:
+                    if weight.shape != shape[2]:
+                        return False
+                    view[2][...] = weight
+                    source[2] = None if weight.flags.writeable else weight
+            if self.level == "torque":  # (torque_map, -torque_offset, torque_weight)
+                view, source, shape = views[k], sources[k], shapes[k]
+                k += 1
+                J, offset, weight = f.torque_map, f.torque_offset, f.torque_weight
+                if J.shape != shape[0] or offset.shape != shape[1]:
+                    return False
+                view[0][...] = J
+                np.negative(offset, out=view[1])
+                if weight is not source[2]:
+                    if weight.shape != shape[2]:
+                        return False
+                    view[2][...] = weight
+                    source[2] = None if weight.flags.writeable else weight
+            # the minimum-norm level: its constant rows, copied when made
+            _, J, b, weight = _minimum_norm_rows(f.nu)
+            source = sources[k]
+            if J is not source[0] or b is not source[1] or weight is not source[2]:
+                return False
+        except (AttributeError, TypeError, ValueError):  # the level code says
+            for source in sources:
+                source[:] = [None] * 3
+            return False
+        return True
+
+    def levels(self) -> list[_Level]:
+        """The levels the last call built, as :class:`_Level` views of the store."""
+        nz0, layout, out, names = self.nz0, self.layout, self.out, self.names
+        head = _hierarchy_kernel.OUT_HEAD
+        levels: list[_Level] = []
+        basis: np.ndarray | None = None
+        for k in range(int(out[0])):
+            n, rank = int(out[head + 2 * k]), int(out[head + 2 * k + 1])
+            found = self.level_views.get((k, n, rank))
+            if found is None:
+                m = int(layout[_hierarchy_kernel.LAYOUT_HEAD + 4 * k])
+                o = int(layout[_hierarchy_kernel.LAYOUT_HEAD + 4 * k + 3])
+                store = self.store
+                sizes = (m * nz0, m, m * nz0, nz0 * m, nz0 * nz0, nz0, nz0 * nz0)
+                starts = np.cumsum((o,) + sizes).tolist()
+                A_z = store[starts[0] : starts[0] + m * nz0].reshape(m, nz0)
+                b = store[starts[1] : starts[1] + m]
+                A = store[starts[2] : starts[2] + m * n].reshape(m, n)
+                step_map = store[starts[3] : starts[3] + n * m].reshape(n, m)
+                V = store[starts[4] : starts[4] + n * n].reshape(n, n)
+                sigma2 = store[starts[5] : starts[5] + n]
+                null = store[starts[6] : starts[6] + n * (n - rank)].reshape(
+                    n, n - rank
+                )
+                after = starts[7]
+                next_basis = store[after : after + nz0 * (n - rank)].reshape(
+                    nz0, n - rank
+                )
+                level = _Level("", A_z, b, None, A, 0.0, step_map, V, sigma2, null)
+                found = self.level_views[(k, n, rank)] = (level, next_basis)
+            level, next_basis = found
+            level.name = names[k]
+            level.basis = basis
+            level.lam2 = float(self.lam2s[k])
+            levels.append(level)
+            basis = next_basis
+        return levels
+
+
+class _Hierarchy:
+    """A tick's levels, the unconstrained hierarchy's z and what the fused call solved.
+
+    ``levels`` may be built when first read (``build``: the fused call's
+    levels are views of its plan's arrays, made only if a tick needs them).
+    ``fused`` (the fused call's C, lower, upper, z and levels solved) is set
+    when :func:`~wbc.controllers._hierarchy_kernel.hierarchy_tick` already
+    solved levels on those rows.
+    """
+
+    __slots__ = (
+        "_levels",
+        "_build",
+        "nz",
+        "damped_above_last",
+        "z_free",
+        "fused",
+        "steps",
+    )
+
+    def __init__(
+        self,
+        levels: list[_Level] | None,
         nz: int,
         damped_above_last: bool | None = None,
         z_free: np.ndarray | None = None,
+        build: Callable[[], list[_Level]] | None = None,
+        fused: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]
+        | None = None,
     ) -> None:
-        self.levels = levels
+        self._levels = levels
+        self._build = build
         self.nz = nz
         # a level above the last is damped (then level by level, always)
         if damped_above_last is None:
-            damped_above_last = any(level.lam2 != 0.0 for level in levels[:-1])
+            damped_above_last = any(level.lam2 != 0.0 for level in self.levels[:-1])
         self.damped_above_last = damped_above_last
         # the unconstrained hierarchy's z (compiled, for alpha_s), if known
         self.z_free = z_free
+        self.fused = fused
+        # the levels solved on given rows (the fused call's, steps only), or None
+        self.steps: Callable[..., tuple[np.ndarray, int]] | None = None
+
+    @property
+    def levels(self) -> list[_Level]:
+        levels = self._levels
+        if levels is None:
+            assert self._build is not None
+            levels = self._levels = self._build()
+        return levels
 
 
 def _free_rows(
@@ -710,11 +939,16 @@ class HierarchicalQPController(QPController):
         self._working: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
         # the compiled level_factors' arrays, by (level index, m, n_k, nz0)
         self._buffers: dict[tuple[int, int, int, int], _LevelBuffers] = {}
+        # the fused call's arrays (None: none made yet) and a count of the
+        # changes of _working (its packed copy is made again after one)
+        self._plan: _Plan | None = None
+        self._working_version = 0
 
     def __getstate__(self) -> dict[str, Any]:
         """Without the level buffers (their views would be copies once unpickled)."""
         state = self.__dict__.copy()
         state["_buffers"] = {}
+        state["_plan"] = None
         state["_writers"] = None  # (made again on the next tick)
         return state
 
@@ -814,9 +1048,183 @@ class HierarchicalQPController(QPController):
         yield _minimum_norm_rows(f.nu)
 
     def _prepare(self, f: Formulation) -> _Hierarchy:
-        """Each level's factors (compiled ``level_factors``), in reused arrays."""
+        """Each level's factors and, when it can, the levels solved: one compiled call.
+
+        The levels' rows are copied into the plan's arrays
+        (:class:`_Plan`, kept while the structure stays) and
+        :func:`~wbc.controllers._hierarchy_kernel.hierarchy_tick` factors
+        every level and, if a level above the last is damped (else the
+        unconstrained hierarchy may be the answer: ``_solve_z``), solves the
+        levels it can on the formulation's rows, as ``_solve_z`` would
+        (which then takes it from there). Rows the plan does not cover (a
+        level without rows, a generator of levels, rows of the wrong size)
+        take :meth:`_prepare_levels`.
+        """
         if not _hierarchy_kernel.ENABLED:
             return self._prepare_numpy(f)
+        nz0 = f.nz
+        plan = self.__dict__.get("_plan")
+        if plan is None or plan.nz0 != nz0 or not plan.pack_formulation(f):
+            rows = self._level_rows(f)
+            if type(rows) is not list or any(
+                not J.shape[0] or J.shape[1] > nz0 for _, J, _, _ in rows
+            ):
+                self._plan = None
+                return self._prepare_levels(f, rows)  # (wider than z: it raises)
+            plan = _Plan(rows, nz0, f)
+            if not plan.pack(rows):
+                self._plan = None
+                return self._prepare_levels(f, rows)
+            self._plan = plan
+        settings = (self.damping, self.singular_threshold, self.regularization)
+        if settings != plan.settings:
+            plan.settings = settings
+            params = [self.damping, self.singular_threshold]
+            params += [
+                self.regularization if name == "minimum norm" else 0.0
+                for name in plan.names
+            ]
+            plan.params = np.array(params, dtype=float)
+        constraint_rows = getattr(f, "rows", None)
+        layout = plan.layout
+        if constraint_rows is not None:
+            C = constraint_rows.C
+            lower, upper = constraint_rows.lower, constraint_rows.upper
+            active = self._active0.get((nz0, C.shape[0]))
+            layout[2] = 1
+            if active is None:
+                layout[3] = 0
+                active = _NO_ACTIVE
+            else:
+                layout[3] = 1
+            working = self._packed_working(plan)
+        else:
+            C, lower, upper, active = _NO_C, _NO_VALUES, _NO_VALUES, _NO_ACTIVE
+            layout[2] = 0
+            working = _NO_ROWS
+        z_free = np.zeros(nz0)
+        z = np.empty(nz0)
+        try:
+            _hierarchy_kernel.hierarchy_tick(
+                plan.rows,
+                layout,
+                plan.params,
+                plan.store,
+                C,
+                lower,
+                upper,
+                active[0],
+                active[1],
+                working,
+                z_free,
+                z,
+                plan.lam2s,
+                plan.out,
+            )
+        except TypeError:  # rows not C-contiguous float64: the levels alone
+            C, lower, upper = _NO_C, _NO_VALUES, _NO_VALUES
+            layout[2] = 0
+            _hierarchy_kernel.hierarchy_tick(
+                plan.rows,
+                layout,
+                plan.params,
+                plan.store,
+                C,
+                lower,
+                upper,
+                _NO_ACTIVE[0],
+                _NO_ACTIVE[1],
+                _NO_ROWS,
+                z_free,
+                z,
+                plan.lam2s,
+                plan.out,
+            )
+        built, damped, solved = plan.out[:3].tolist()
+        fused = None
+        if layout[2] and damped:
+            fused = (C, lower, upper, z, solved, built)
+        problem = _Hierarchy(
+            None, nz0, damped == 1, z_free, build=plan.levels, fused=fused
+        )
+        if constraint_rows is not None and not damped:
+            problem.steps = self._steps_of(plan)
+        return problem
+
+    def _steps_of(self, plan: _Plan) -> Callable[..., tuple[np.ndarray, int]]:
+        """The levels this tick's fused call built, solved on rows: (z, levels solved).
+
+        ``hierarchy_tick`` in steps only (read when the unconstrained
+        hierarchy does not hold the rows, within the tick).
+        """
+
+        def steps(
+            C: np.ndarray, lower: np.ndarray, upper: np.ndarray
+        ) -> tuple[np.ndarray, int]:
+            nz0 = plan.nz0
+            active = self._active0.get((nz0, C.shape[0]))
+            layout = plan.layout
+            layout[2] = 2
+            layout[3] = 0 if active is None else 1
+            z = np.empty(nz0)
+            try:
+                _hierarchy_kernel.hierarchy_tick(
+                    plan.rows,
+                    layout,
+                    plan.params,
+                    plan.store,
+                    C,
+                    lower,
+                    upper,
+                    _NO_ACTIVE[0] if active is None else active[0],
+                    _NO_ACTIVE[1] if active is None else active[1],
+                    self._packed_working(plan),
+                    _NO_VALUES,
+                    z,
+                    plan.lam2s,
+                    plan.out,
+                )
+            except TypeError:  # rows not C-contiguous float64: the levels here
+                z[:] = 0.0
+                return z, 0
+            solved = int(plan.out[2])
+            if solved < plan.out[0]:
+                plan.working_key = -1  # packed again on the next tick
+            return z, solved
+
+        return steps
+
+    def _packed_working(self, plan: _Plan) -> np.ndarray:
+        """The last working sets of the levels below the first, for the plan.
+
+        Per level, for the n_k it had on the last tick: [n_k, 1 if a working
+        set is kept, its row count, its size, its rows] (see
+        ``hierarchy_tick``); made again only when a working set changed or a
+        level the fused call could not solve was solved here (its n_k may
+        have changed: ``_solve_z``).
+        """
+        key = self._working_version
+        if key == plan.working_key:
+            return plan.working
+        out, head = plan.out, _hierarchy_kernel.OUT_HEAD
+        sizes = out[head + 2 : head + 2 * int(out[0]) : 2].tolist()
+        packed: list[int] = []
+        for index, n in enumerate(sizes, start=1):
+            last = self._working.get((index, n))
+            if last is None:
+                packed += [n, 0, -1, 0]
+            else:
+                packed += [n, 1, last[0], last[1].shape[0]] + last[1].tolist()
+        plan.working = np.array(packed, dtype=np.int64)
+        plan.working_key = key
+        return plan.working
+
+    def _prepare_levels(
+        self,
+        f: Formulation,
+        rows: Iterable[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
+    ) -> _Hierarchy:
+        """Each level's factors (compiled ``level_factors``), in reused arrays."""
         nz0 = f.nz
         n_k = nz0
         basis: np.ndarray | None = None  # identity
@@ -827,7 +1235,7 @@ class HierarchicalQPController(QPController):
         z_free = np.zeros(nz0)
         damped = False  # a level above the last is damped
         lam2 = 0.0
-        for index, (name, J, b_raw, weight) in enumerate(self._level_rows(f)):
+        for index, (name, J, b_raw, weight) in enumerate(rows):
             m = J.shape[0]
             if not m:  # (rare) a level without rows: the numpy code
                 damped = damped or lam2 != 0.0
@@ -1002,6 +1410,22 @@ class HierarchicalQPController(QPController):
         upper: np.ndarray,
     ) -> tuple[np.ndarray, list[str]]:
         assert isinstance(problem, _Hierarchy)
+        fused = problem.fused
+        if (
+            fused is not None
+            and C is fused[0]
+            and lower is fused[1]
+            and upper is fused[2]
+        ):
+            # the fused call solved the first levels on these rows (a level
+            # above the last is damped: no shortcut below)
+            z, solved, built = fused[3], fused[4], fused[5]
+            if solved == built:
+                return z, []
+            plan = self.__dict__.get("_plan")
+            if plan is not None:
+                plan.working_key = -1  # packed again on the next tick
+            return self._solve_levels(problem, C, lower, upper, z, solved)
         levels = problem.levels
         if not problem.damped_above_last:
             # no inequality active at the unconstrained hierarchy: it is the
@@ -1012,7 +1436,25 @@ class HierarchicalQPController(QPController):
                 z_free = self._free_z(f, problem)
             if holds(C, lower, upper, z_free):
                 return z_free, []
-        z = np.zeros(problem.nz)  # accumulated in the coordinates of Z_0
+            steps = problem.steps
+            if steps is not None and C.shape[0]:
+                z, solved = steps(C, lower, upper)
+                if solved == len(levels):
+                    return z, []
+                return self._solve_levels(problem, C, lower, upper, z, solved)
+        return self._solve_levels(problem, C, lower, upper, np.zeros(problem.nz), 0)
+
+    def _solve_levels(
+        self,
+        problem: _Hierarchy,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        z: np.ndarray,
+        start: int,
+    ) -> tuple[np.ndarray, list[str]]:
+        """The levels from ``start`` on; z (in Z_0's coordinates) holds those above."""
+        levels = problem.levels
         failures: list[str] = []
         m = C.shape[0]
         row_norms: np.ndarray | None = None  # |C_i|, when a level needs them
@@ -1025,6 +1467,8 @@ class HierarchicalQPController(QPController):
         ):
             C, lower, upper = _c_arrays(C, lower, upper)
         for index, level in enumerate(levels):
+            if index < start:
+                continue  # solved by the fused call
             basis = level.basis
             if compiled and basis is None and m:
                 # the first level compiled, if its free step holds or the
@@ -1171,6 +1615,7 @@ class HierarchicalQPController(QPController):
             guess = last[1] if last is not None and last[0] == G.shape[0] else None
             y_w, working = projection_active_set(q, G, h, y0, guess)
             self._working[key] = (G.shape[0], np.asarray(working, dtype=np.int64))
+            self._working_version = self.__dict__.get("_working_version", 0) + 1
             return self._exact_on_active(level, r, c, C, lower, upper, c + T @ y_w)
         P = np.eye(n)  # writable: proxsuite rejects a read-only P
         backend_key = ("level", index, n)
