@@ -352,12 +352,13 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     constraints that read them (:class:`~wbc.constraints.JointPositionLimit`).
 
     With S constant, A, Ā and n̄ are one compiled call
-    (:func:`wbc.model._dynamics_kernel.reduce_terms`; TIAGo: 7.7 -> ~5 µs
-    above the state): Ā the same floats as numpy's there, n̄ summed in S's
-    pattern order (BLAS's order may give other last bits, ~1e-16 relative).
-    With steered wheels numpy's products are kept: there the kernel's order
-    gives other last bits of Ā (≤ 5e-16 relative on pr2 and trike_panda), and
-    so other commands.
+    (:func:`wbc.model._dynamics_kernel.reduce_terms`; TIAGo: 7.7 -> 6.4 µs
+    above the state, of which CRBA and RNEA ~3.3, v = S u ~0.9): Ā the same
+    floats as numpy's there, n̄ summed in S's pattern order (BLAS's order may
+    give other last bits, ≤ 1e-16 relative). With steered wheels numpy's
+    products are kept: there the kernel's order gives other last bits of Ā
+    and n̄ (≤ 2e-15 relative on the steered presets), which ill-conditioned
+    ticks amplify (trike_panda's closed form: commands up to 5e-11 relative).
     """
     cached = getattr(state, "_dynamics", None)
     if cached is not None:

@@ -41,6 +41,22 @@ class cached_property(Generic[_T]):  # noqa: N801 - named like functools'
         return value
 
 
+class _JointVelocity:
+    """Joint velocity v = S u, shape (nv,) (read-only; computed on first read).
+
+    :class:`cached_property` with the body inlined: one Python call less on
+    each state's first read (~0.1 µs).
+    """
+
+    def __get__(self, instance: Any, owner: type | None = None) -> np.ndarray:
+        if instance is None:
+            return self  # type: ignore[return-value]
+        v = instance.S.dot(instance.u)
+        v.setflags(write=False)
+        instance.__dict__["v"] = v
+        return v
+
+
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _LOCAL = pin.ReferenceFrame.LOCAL
 
@@ -98,12 +114,7 @@ class RobotState:
         pin.computeJointJacobians(robot.model, robot.data, q_arr)
         robot._owner = self
 
-    @cached_property
-    def v(self) -> np.ndarray:
-        """Joint velocity v = S u, shape (nv,) (read-only; computed on first read)."""
-        v = self.S.dot(self.u)
-        v.setflags(write=False)
-        return v
+    v = _JointVelocity()  # v = S u, (nv,), read-only, on first read
 
     # ------------------------------------------------------------ pinocchio data
     def _compute_kinematics(self) -> None:
