@@ -377,6 +377,26 @@ def test_read_only_rows_and_weights_that_alternate(rng, level):
     assert sum(sum(w.solved) for w in workspaces.values()) > 30
 
 
+class MyState(RobotState):
+    """A subclass: the fast tick calls its kernel through numba's type checks."""
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_a_robot_state_subclass_gets_the_same_commands(rng, level):
+    robot = wbc.robots.load("tiago")
+    fast, reference = pair(level)
+    home = robot.arm_positions(home_configuration(robot))
+    frame, tasks, constraints = problem(robot, level, rng, posture=home)
+    for k, state in random_walk(robot, rng, 40, jump=0.0, speed=0.05, home=True):
+        if k == 0:
+            set_random_target(frame, state, rng, 0.05)
+        if k % 2:
+            state = MyState(robot, state.q, state.u)
+        out, ref = step(fast, reference, state, tasks, constraints)
+        assert_same(out, ref, f"tick {k}")
+    assert sum(fast._fast.solved) > 20
+
+
 def test_kernel_constants_are_the_controllers():
     assert kernel.CONDITION_LIMIT == weighted_qp.CONDITION_LIMIT
     assert kernel.PROBE_THRESHOLD == weighted_qp._PROBE_THRESHOLD

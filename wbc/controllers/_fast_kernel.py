@@ -407,17 +407,18 @@ def _weighted_tick(
     # ---- torque level: T = [M* A_bar, N], Gamma_0 = M* n_bar
     T = np.empty((n_m, nz))
     offset = np.empty(n_m)
-    if torque_level:
+    if torque_level:  # M* is sparse (the arm's motors: a diagonal): its zeros skipped
         for i in range(n_m):
             s = 0.0
-            for j in range(nu):
-                s += M_star[i, j] * n_bar[j]
-            offset[i] = s
             for c in range(nu):
-                s = 0.0
-                for j in range(nu):
-                    s += M_star[i, j] * A_bar[j, c]
-                T[i, c] = s
+                T[i, c] = 0.0
+            for j in range(nu):
+                factor = M_star[i, j]
+                if factor != 0.0:  # (the sums keep their order: the same floats)
+                    s += factor * n_bar[j]
+                    for c in range(nu):
+                        T[i, c] += factor * A_bar[j, c]
+            offset[i] = s
             for c in range(nu, nz):
                 T[i, c] = N[i, c - nu]
     # ---- rows on z

@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from wbc._compiled import entry_point
 from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.controllers import _fast_kernel as kernel
@@ -116,6 +117,10 @@ class FastTick:
         # (weight, M*, N or (0, 0)) kept while M_bar is constant (no steering)
         self.acting: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.constant_actuation = self.robot.platform.n_steered == 0
+        self.run_checked: Any = (
+            kernel.weighted_tick if self.torque else kernel.weighted_velocity_tick
+        )
+        self.run: Any = entry_point(self.run_checked)  # (see tick)
         self.task_rows = tuple(rows.b.shape[0] for rows in f.tasks)
         nu = self.nu = f.nu
         self.nz = f.nz  # nu + the torque distribution (over-actuated, torque level)
@@ -329,8 +334,12 @@ class FastTick:
         if torque:
             given = controller.torque_weight
             weight = self.terms.default_weight if given is None else given
-            if weight is not self.weight_checked:
-                if weight.ndim != 1 or not weight.flags.c_contiguous:
+            if weight is not self.weight_checked:  # (the kernel's entry point: float64)
+                if (
+                    weight.ndim != 1
+                    or not weight.flags.c_contiguous
+                    or weight.dtype != np.float64
+                ):
                     return None
                 if not weight.flags.writeable:  # read-only: checked once
                     self.weight_checked = weight
@@ -387,16 +396,20 @@ class FastTick:
             ).astype(np.int64)
         z = np.empty(self.nz)
         out = self.out
+        # the compiled entry point when every array's type is certain: the
+        # workspace's, a RobotState's u, fast_reduced_dynamics' and actuation()'s
+        # float64 C arrays, the weight checked above; else numba's dispatch
+        run = self.run if type(state) is RobotState else self.run_checked
         try:
             if torque:
                 torques = np.empty(self.n_motors)
                 u_next = np.empty(self.nu)
-                code, alpha, key = kernel.weighted_tick(
+                code, alpha, key = run(
                     self.J, self.C_raw, self.floats, self.ints, u, M_star, dyn.A_bar,
                     n_bar, weight, N, z, torques, u_next, out,
                 )  # fmt: skip
             else:
-                code, alpha, key = kernel.weighted_velocity_tick(
+                code, alpha, key = run(
                     self.J, self.C_raw, self.floats, self.ints, u, z, out
                 )
         except TypeError:  # an array of another layout: the reference path
