@@ -79,6 +79,8 @@ def checkout_controller(root: str, level: str) -> Any:
         )
         assert spec is not None and spec.loader is not None
         module = importlib.util.module_from_spec(spec)
+        # (registered: numba's cache imports a kernel's module by its name)
+        sys.modules[spec.name] = module
         spec.loader.exec_module(module)
         modules.append(module)
     kernel, hierarchy = modules

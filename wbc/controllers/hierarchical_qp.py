@@ -66,13 +66,15 @@ How a tick is solved (issues 6 and 7):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from scipy.linalg import lapack
 
 from wbc.constraints.constraint import Bounds, Constraint
+from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.controllers import _hierarchy_kernel
 from wbc.controllers._hierarchy_kernel import (
     ACTIVE_SET_TOLERANCE,
@@ -85,7 +87,10 @@ from wbc.controllers._hierarchy_kernel import (
     ROW_ROUNDING,
     ROW_TOLERANCE,
 )
+from wbc.controllers.command import steady_command, steady_status
+from wbc.controllers.controller import _clock
 from wbc.controllers.formulation import (
+    ConstraintRows,
     Evaluated,
     Formulation,
     fast_reduced_dynamics,
@@ -99,7 +104,12 @@ from wbc.controllers.least_squares import (
     holds,
     largest_fraction_within,
 )
-from wbc.controllers.qp_controller import QPController
+from wbc.controllers.qp_controller import (
+    ACTIVE_TOLERANCE,
+    SOLUTION_TOLERANCE,
+    QPController,
+    _joints_past_their_limits,
+)
 from wbc.exceptions import QPBackendError
 from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
@@ -345,26 +355,11 @@ class _Plan:
         try:
             k = 0
             for t in tasks:
-                if t.task.priority != priorities[k]:
+                if t.task.priority != priorities[k] or not self._copy(
+                    k, t.jacobian, t.b, t.weight
+                ):
                     return False
-                view, source, shape = views[k], sources[k], shapes[k]
                 k += 1
-                J, b, weight = t.jacobian, t.b, t.weight
-                if J is not source[0]:
-                    if J.shape != shape[0]:
-                        return False
-                    view[0][...] = J
-                    source[0] = None if J.flags.writeable else J
-                if b is not source[1]:
-                    if b.shape != shape[1]:
-                        return False
-                    view[1][...] = b
-                    source[1] = None if b.flags.writeable else b
-                if weight is not source[2]:
-                    if weight.shape != shape[2]:
-                        return False
-                    view[2][...] = weight
-                    source[2] = None if weight.flags.writeable else weight
             if self.level == "torque":  # (torque_map, -torque_offset, torque_weight)
                 view, source, shape = views[k], sources[k], shapes[k]
                 k += 1
@@ -387,6 +382,57 @@ class _Plan:
             for source in sources:
                 source[:] = [None] * 3
             return False
+        return True
+
+    def pack_values(
+        self,
+        tasks: Sequence[Task],
+        values: list[tuple[np.ndarray, np.ndarray]],
+        nu: int,
+    ) -> bool:
+        """:meth:`pack_formulation` at velocity level from the tasks' (J, b)."""
+        priorities = self.priorities
+        if len(tasks) != len(priorities) or self.level != "velocity":
+            return False
+        try:
+            k = 0
+            for task, (J, b) in zip(tasks, values, strict=True):
+                if task.priority != priorities[k] or not self._copy(
+                    k, J, b, task.weight
+                ):
+                    return False
+                k += 1
+            _, J, b, weight = _minimum_norm_rows(nu)
+            source = self.sources[k]
+            if J is not source[0] or b is not source[1] or weight is not source[2]:
+                return False
+        except (AttributeError, TypeError, ValueError):  # the level code says
+            for source in self.sources:
+                source[:] = [None] * 3
+            return False
+        return True
+
+    def _copy(self, k: int, J: np.ndarray, b: np.ndarray, weight: np.ndarray) -> bool:
+        """Level k's rows into the plan; False if a shape is not the plan's.
+
+        (A read-only array met last tick is not copied again.)
+        """
+        view, source, shape = self.views[k], self.sources[k], self.shapes[k]
+        if J is not source[0]:
+            if J.shape != shape[0]:
+                return False
+            view[0][...] = J
+            source[0] = None if J.flags.writeable else J
+        if b is not source[1]:
+            if b.shape != shape[1]:
+                return False
+            view[1][...] = b
+            source[1] = None if b.flags.writeable else b
+        if weight is not source[2]:
+            if weight.shape != shape[2]:
+                return False
+            view[2][...] = weight
+            source[2] = None if weight.flags.writeable else weight
         return True
 
     def levels(self) -> list[_Level]:
@@ -446,6 +492,7 @@ class _Hierarchy:
         "z_free",
         "fused",
         "steps",
+        "replay",
     )
 
     def __init__(
@@ -470,6 +517,8 @@ class _Hierarchy:
         self.fused = fused
         # the levels solved on given rows (the fused call's, steps only), or None
         self.steps: Callable[..., tuple[np.ndarray, int]] | None = None
+        # the steady tick's outcome on these rows (C), for the first _solve_z
+        self.replay: tuple[np.ndarray, Any] | None = None
 
     @property
     def levels(self) -> list[_Level]:
@@ -910,6 +959,185 @@ class _RowWriters:
         return Evaluated(wrenches, values, bounds)
 
 
+class _Steady:
+    """What a steady velocity tick reuses (``_steady_tick``).
+
+    Made from a reference tick's formulation and kept while the same robot,
+    task and constraint objects come back (:meth:`matches`). Per constraint
+    the variable of its rows (none, u, u_dot: scaled and shifted by
+    Formulation, torque: not at velocity level) and their count: the
+    structure. :meth:`rows` stacks a tick's rows as Formulation does,
+    keeping what a read-only C gives (C or C / dt, and the stacked C) while
+    the same C comes back.
+    """
+
+    __slots__ = (
+        "robot",
+        "tasks",
+        "constraints",
+        "writers",
+        "supported",
+        "kinds",
+        "counts",
+        "sources",
+        "pieces",
+        "dts",
+        "C",
+        "owners",
+        "starts",
+        "joint_limits",
+    )
+
+    _KINDS = {"u": 1, "u_dot": 2, "torque": 3}  # 0: no rows
+
+    def __init__(
+        self,
+        f: Formulation,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        writers: _RowWriters | None,
+    ) -> None:
+        self.robot = f.state.robot
+        self.writers = writers  # the row writers of these tasks and constraints
+        self.supported = False
+        self.tasks = tuple(tasks)
+        self.constraints = tuple(constraints)
+        kinds, counts = [], []
+        owners, starts = [], [0]
+        for constraint, bounds in zip(self.constraints, f.all_bounds, strict=True):
+            if bounds is None or bounds.C.shape[0] == 0:
+                kinds.append(0)
+                counts.append(0)
+                continue
+            kind = self._KINDS[bounds.variable]  # (KeyError: not covered)
+            kinds.append(kind)
+            counts.append(bounds.C.shape[0])
+            if kind != 3:
+                owners.append(constraint)
+                starts.append(starts[-1] + bounds.C.shape[0])
+        if owners != f.rows.owners or starts != f.rows.starts:
+            raise ValueError("not Formulation's stacking")
+        self.kinds, self.counts = tuple(kinds), tuple(counts)
+        self.owners, self.starts = owners, starts
+        n = len(kinds)
+        # per constraint: the read-only C last seen, its piece of the stacked
+        # C (C, or C / dt at that dt); the stacked C of those pieces
+        self.sources: list[np.ndarray | None] = [None] * n
+        self.pieces: list[np.ndarray | None] = [None] * n
+        self.dts: list[float] = [0.0] * n
+        self.C: np.ndarray | None = None
+        # (index among the constraints, the constraint) of the joint dampers
+        self.joint_limits = tuple(
+            (i, c)
+            for i, c in enumerate(self.constraints)
+            if isinstance(c, JointPositionLimit) and kinds[i] in (1, 2)
+        )
+        self.supported = f.level == "velocity"
+
+    @classmethod
+    def make(
+        cls,
+        f: Formulation,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        writers: _RowWriters | None,
+    ) -> _Steady:
+        """The workspace, ``supported`` False for rows the steady tick does not cover.
+
+        (An unsupported one is kept all the same: not made again while the
+        problem stays.)
+        """
+        try:
+            return cls(f, tasks, constraints, writers)
+        except (AttributeError, KeyError, TypeError, ValueError):
+            unsupported = cls.__new__(cls)
+            unsupported.robot = f.state.robot
+            unsupported.tasks = tuple(tasks)
+            unsupported.constraints = tuple(constraints)
+            unsupported.supported = False
+            return unsupported
+
+    def matches(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+    ) -> bool:
+        """The same robot, task and constraint objects as the workspace's."""
+        return (
+            state.robot is self.robot
+            and same_objects(tasks, self.tasks)
+            and same_objects(constraints, self.constraints)
+        )
+
+    def rows(
+        self, bounds: list[Bounds | None], u: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The tick's C, lower and upper on z, stacked as Formulation stacks them.
+
+        (``Formulation._constraint_rows`` at velocity level: rows on u as they
+        are, rows on u_dot as (C / dt, lower + C u / dt, upper + C u / dt),
+        rows on torques left out.) None if the rows are not of the
+        workspace's structure (a variable or a row count changed).
+        """
+        pieces: list[np.ndarray] = []
+        lowers, uppers = [], []
+        kept = True  # every piece the one the stacked C was made of
+        sources, stored = self.sources, self.pieces
+        for i, (found, kind) in enumerate(zip(bounds, self.kinds, strict=True)):
+            if found is None or found.C.shape[0] == 0:
+                if kind:
+                    return None
+                continue
+            C, lower, upper, var = found
+            if self._KINDS.get(var) != kind or C.shape[0] != self.counts[i]:
+                return None
+            if kind == 3:
+                continue  # torque rows do not apply at velocity level
+            if kind == 2:  # u_dot = (u - u_prev) / dt
+                shift = C.dot(u) / dt
+                lower, upper = lower + shift, upper + shift
+            piece = stored[i]
+            if (
+                piece is None
+                or C is not sources[i]
+                or (kind == 2 and dt != self.dts[i])
+            ):
+                piece = C / dt if kind == 2 else C
+                kept = False
+                if type(C) is np.ndarray and not C.flags.writeable:
+                    sources[i], stored[i], self.dts[i] = C, piece, dt
+                else:
+                    sources[i] = stored[i] = None
+            pieces.append(piece)  # (not None)
+            lowers.append(lower)
+            uppers.append(upper)
+        if len(pieces) == 1:
+            return pieces[0], lowers[0], uppers[0]
+        C_all = self.C
+        if not kept or C_all is None:
+            C_all = np.concatenate(pieces)
+            cached = all(
+                sources[i] is not None
+                for i, kind in enumerate(self.kinds)
+                if kind in (1, 2)
+            )
+            self.C = C_all if cached else None  # (made of the pieces kept)
+        return C_all, np.concatenate(lowers), np.concatenate(uppers)
+
+
+class _Blocks:
+    """The part of a Formulation ``_joints_past_their_limits`` reads."""
+
+    __slots__ = ("state", "_blocks")
+
+    def __init__(
+        self, state: RobotState, blocks: list[tuple[Constraint, Bounds]]
+    ) -> None:
+        self.state = state
+        self._blocks = blocks
+
+
 class HierarchicalQPController(QPController):
     """Strict task hierarchy by priority, hard inequalities at every level.
 
@@ -943,14 +1171,147 @@ class HierarchicalQPController(QPController):
         # changes of _working (its packed copy is made again after one)
         self._plan: _Plan | None = None
         self._working_version = 0
+        # the steady velocity tick's workspace (None: none, or not covered)
+        self._steady: _Steady | None = None
+        # compute_command may take the steady tick (not in a subclass that
+        # overrides a step of the tick)
+        cls = type(self)
+        self._plain = all(
+            getattr(cls, name) is getattr(HierarchicalQPController, name)
+            for name in ("_compute", "_compute_formulation", "_prepare", "_solve_z")
+        )
 
     def __getstate__(self) -> dict[str, Any]:
         """Without the level buffers (their views would be copies once unpickled)."""
         state = self.__dict__.copy()
         state["_buffers"] = {}
         state["_plan"] = None
+        state["_steady"] = None
         state["_writers"] = None  # (made again on the next tick)
         return state
+
+    def compute_command(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status]:
+        """See :meth:`Controller.compute_command`.
+
+        A steady velocity tick (a float dt in (0, inf), finite q and u, the
+        steady workspace matching the tasks and constraints) takes
+        :meth:`_steady_tick`; any other tick, and one it cannot finish
+        (handed over with what it evaluated), the base class's path. A
+        subclass that overrides ``_compute`` always takes the base path.
+        """
+        steady = self.__dict__.get("_steady")
+        if (
+            steady is not None
+            and steady.supported
+            and self.fast_path
+            and self._plain
+            and self.level == "velocity"
+            and type(dt) is float
+            and 0.0 < dt < math.inf
+        ):
+            q, u = state.q, state.u
+            if math.isfinite(q.dot(q) + u.dot(u)) and steady.matches(
+                state, tasks, constraints
+            ):
+                start = _clock()
+                try:
+                    result = self._steady_tick(steady, state, dt)
+                except Exception:  # the base class's path says what went wrong
+                    result = None
+                if type(result) is tuple:  # (command, status), checked finite
+                    command, status = cast("tuple[Command, Status]", result)
+                    status._with_solve_time(_clock() - start)
+                    return command, status
+                self._handed_over = result  # what _compute needs not evaluate
+                try:
+                    return super().compute_command(state, tasks, constraints, dt)
+                finally:  # never kept past the tick
+                    self.__dict__.pop("_handed_over", None)
+                    self.__dict__.pop("_handed_problem", None)
+        return super().compute_command(state, tasks, constraints, dt)
+
+    def _steady_tick(
+        self, steady: _Steady, state: RobotState, dt: float
+    ) -> tuple[Command, Status] | Evaluated | None:
+        """The reference path's tick without a Formulation, or what it evaluated.
+
+        The same calls (the writers' evaluate), the same rows, the same
+        ``_fused`` and ``_solve_z``, then ``_compute_formulation``'s checks
+        and status. A tick it cannot finish (a level failed, the backend
+        raised, a row broken, a non-finite point) goes to the reference path
+        with what it evaluated and solved (``_handed_problem``: that path's
+        ``_prepare`` returns the problem, its first ``_solve_z`` the outcome,
+        so nothing is solved twice and the state the solves keep changes
+        once, as on the reference path alone).
+        """
+        writers = self._writers
+        plan = self._plan
+        if writers is None or writers is not steady.writers or plan is None:
+            return None
+        tasks, constraints = steady.tasks, steady.constraints
+        evaluated = writers.evaluate(state, tasks, constraints, dt)
+        values, bounds = evaluated.task_values, evaluated.bounds
+        stacked = steady.rows(bounds, state.u, dt)
+        if stacked is None or not plan.pack_values(tasks, values, steady.robot.nu):
+            self._steady = None  # made again after the reference tick
+            return evaluated
+        C, lower, upper = stacked
+        problem = self._fused(plan, C, lower, upper)
+        outcome: tuple[np.ndarray, list[str]] | BaseException
+        try:
+            outcome = self._solve_z(None, problem, C, lower, upper)  # type: ignore[arg-type]
+        except Exception as exc:  # the reference path raises it (replayed)
+            outcome = exc
+        if type(outcome) is not tuple or outcome[1]:  # raised, or a level failed
+            self._handed_problem = (problem, C, lower, upper, outcome)
+            return evaluated
+        z = outcome[0]
+        # _compute_formulation's checks and status (no failure, no relaxation)
+        if not math.isfinite(z.dot(z)) and not np.isfinite(z).all():
+            self._handed_problem = (problem, C, lower, upper, outcome)
+            return evaluated  # the reference path raises on it
+        rows = ConstraintRows(C, lower, upper, steady.owners, steady.starts)
+        active_names = []
+        for name, value in rows.violations(z).items():
+            if value > -ACTIVE_TOLERANCE:
+                active_names.append(name)
+                if value > SOLUTION_TOLERANCE:
+                    self._handed_problem = (problem, C, lower, upper, outcome)
+                    return evaluated  # the reference path raises on it
+        active = tuple(active_names)
+        messages: list[str] = []
+        if steady.joint_limits:
+            blocks = [(c, bounds[i]) for i, c in steady.joint_limits]
+            messages = _joints_past_their_limits(_Blocks(state, blocks))  # type: ignore[arg-type]
+        command = steady_command(z, "velocity")
+        alpha: float | Callable[[], float] = 1.0
+        if active:
+            z_free = problem.z_free
+            assert z_free is not None  # (the fused call's)
+            alpha = lambda: largest_fraction_within(C, lower, upper, z_free)  # noqa: E731
+        torque_weight = self.torque_weight
+        status = steady_status(
+            not messages,
+            "; ".join(messages),
+            alpha,
+            active,
+            lambda: Formulation(
+                state,
+                tasks,
+                constraints,
+                dt,
+                "velocity",
+                torque_weight,
+                evaluated=evaluated,
+            ).residuals(z),  # computed when read
+        )
+        return command, status
 
     def _compute(
         self,
@@ -963,16 +1324,19 @@ class HierarchicalQPController(QPController):
 
         The writers are found on the first tick of a problem (its rows by
         the tasks' methods) and used from the next one while the robot,
-        level, tasks and constraints are the same objects.
+        level, tasks and constraints are the same objects. A velocity tick
+        of a problem whose rows the steady tick covers makes its workspace
+        (:class:`_Steady`).
         """
         if not self.fast_path:
             return super()._compute(state, tasks, constraints, dt)
         writers = self.__dict__.get("_writers")
-        evaluated = None
+        # what this tick's steady tick evaluated (its workspace matched), if any
+        evaluated = self.__dict__.pop("_handed_over", None)
         known = writers is not None and writers.matches(
             state, tasks, constraints, self.level
         )
-        if known and writers is not None and writers.used:
+        if evaluated is None and known and writers is not None and writers.used:
             evaluated = writers.evaluate(state, tasks, constraints, dt)
         f = Formulation(
             state,
@@ -986,6 +1350,10 @@ class HierarchicalQPController(QPController):
         out = self._compute_formulation(f)
         if not known:
             self._writers = _RowWriters(f, tasks, constraints)
+        elif self.level == "velocity":
+            steady = self.__dict__.get("_steady")
+            if steady is None or not steady.matches(state, tasks, constraints):
+                self._steady = _Steady.make(f, tasks, constraints, writers)
         return out
 
     def _level_rows(
@@ -1060,6 +1428,17 @@ class HierarchicalQPController(QPController):
         level without rows, a generator of levels, rows of the wrong size)
         take :meth:`_prepare_levels`.
         """
+        handed = self.__dict__.pop("_handed_problem", None)
+        if handed is not None:  # this tick's, from the steady tick
+            problem, C, lower, upper, outcome = handed
+            given = f.rows
+            if (
+                np.array_equal(given.C, C, equal_nan=True)
+                and np.array_equal(given.lower, lower, equal_nan=True)
+                and np.array_equal(given.upper, upper, equal_nan=True)
+            ):  # (they are: the same bounds, stacked alike)
+                problem.replay = (given.C, outcome)
+                return problem
         if not _hierarchy_kernel.ENABLED:
             return self._prepare_numpy(f)
         nz0 = f.nz
@@ -1076,6 +1455,24 @@ class HierarchicalQPController(QPController):
                 self._plan = None
                 return self._prepare_levels(f, rows)
             self._plan = plan
+        found = getattr(f, "rows", None)  # (a test's stand-in may have none)
+        if found is None:
+            return self._fused(plan, None, None, None)
+        return self._fused(plan, found.C, found.lower, found.upper)
+
+    def _fused(
+        self,
+        plan: _Plan,
+        C: np.ndarray | None,
+        lower: np.ndarray | None,
+        upper: np.ndarray | None,
+    ) -> _Hierarchy:
+        """The packed plan's levels by ``hierarchy_tick`` (see :meth:`_prepare`).
+
+        With rows (C, lower, upper; None: the factors only) the levels it can
+        solve on them too.
+        """
+        nz0 = plan.nz0
         settings = (self.damping, self.singular_threshold, self.regularization)
         if settings != plan.settings:
             plan.settings = settings
@@ -1085,11 +1482,10 @@ class HierarchicalQPController(QPController):
                 for name in plan.names
             ]
             plan.params = np.array(params, dtype=float)
-        constraint_rows = getattr(f, "rows", None)
         layout = plan.layout
-        if constraint_rows is not None:
-            C = constraint_rows.C
-            lower, upper = constraint_rows.lower, constraint_rows.upper
+        has_rows = C is not None and lower is not None and upper is not None
+        if has_rows:
+            assert C is not None and lower is not None and upper is not None
             active = self._active0.get((nz0, C.shape[0]))
             layout[2] = 1
             if active is None:
@@ -1147,7 +1543,7 @@ class HierarchicalQPController(QPController):
         problem = _Hierarchy(
             None, nz0, damped == 1, z_free, build=plan.levels, fused=fused
         )
-        if constraint_rows is not None and not damped:
+        if has_rows and not damped:
             problem.steps = self._steps_of(plan)
         return problem
 
@@ -1410,6 +1806,13 @@ class HierarchicalQPController(QPController):
         upper: np.ndarray,
     ) -> tuple[np.ndarray, list[str]]:
         assert isinstance(problem, _Hierarchy)
+        replay = problem.replay
+        if replay is not None and C is replay[0]:  # solved by the steady tick
+            problem.replay = None
+            outcome = replay[1]
+            if isinstance(outcome, BaseException):
+                raise outcome
+            return outcome  # type: ignore[no-any-return]
         fused = problem.fused
         if (
             fused is not None
