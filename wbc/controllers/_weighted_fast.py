@@ -159,6 +159,11 @@ class FastTick:
             starts.append(starts[-1] + C.shape[0])
             self.owners.append(constraint)
         self.expected = tuple(expected)
+        # per constraint: its block, or -1 (no rows on this level's variables)
+        block_of: list[int] = []
+        for kind, *_ in expected:
+            block_of.append(len(block_of) - block_of.count(-1) if kind >= 0 else -1)
+        self.block_of = tuple(block_of)
         m = starts[-1]
         self.m = m
         self.key = (KEY, self.nz, m)  # of the backend's active set
@@ -548,6 +553,29 @@ class FastTick:
             worst[name] = value if previous is None or value > previous else previous
         return tuple(n for n, v in worst.items() if v > -_ACTIVE_TOLERANCE)
 
+    def _all_in_place(
+        self,
+        tasks: Sequence[Task],
+        values: list[Any],
+        bounds: list[Any],
+    ) -> bool:
+        """True if nothing needs a copy: the steady tick's common case.
+
+        Every task wrote its rows in place with its weight unchanged, and
+        every constraint wrote its bounds or gave back the Bounds of
+        read-only arrays last checked (:meth:`_pack`'s ``steady_bounds``).
+        """
+        for task, value, plan in zip(tasks, values, self.task_plan, strict=True):
+            # a task that writes in place is of a type of ours: its _weight is
+            # what its weight property gives
+            if value is not _WRITTEN or task._weight is not plan[0]:
+                return False
+        steady = self.steady_bounds
+        for found, block in zip(bounds, self.block_of, strict=True):
+            if found is not _WRITTEN and (block < 0 or found is not steady[block]):
+                return False
+        return True
+
     def _pack(
         self,
         tasks: Sequence[Task],
@@ -559,6 +587,8 @@ class FastTick:
         A task's J, a constraint's C, lower or upper is not copied when it is
         the same read-only array as last tick.
         """
+        if self._all_in_place(tasks, values, bounds):
+            return True
         J_all, J_sources = self.J, self.J_sources
         written = bool(self.task_writers)
         try:
