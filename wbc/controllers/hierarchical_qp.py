@@ -388,7 +388,6 @@ class _Plan:
         self,
         tasks: Sequence[Task],
         values: list[tuple[np.ndarray, np.ndarray]],
-        nu: int,
     ) -> bool:
         """:meth:`pack_formulation` at velocity level from the tasks' (J, b)."""
         priorities = self.priorities
@@ -402,9 +401,9 @@ class _Plan:
                 ):
                     return False
                 k += 1
-            _, J, b, weight = _minimum_norm_rows(nu)
-            source = self.sources[k]
-            if J is not source[0] or b is not source[1] or weight is not source[2]:
+            # the minimum-norm level: its constant rows, copied when made
+            # (the last level of a velocity plan: ``_level_rows``)
+            if self.sources[k][0] is None:
                 return False
         except (AttributeError, TypeError, ValueError):  # the level code says
             for source in self.sources:
@@ -1258,7 +1257,7 @@ class HierarchicalQPController(QPController):
         evaluated = writers.evaluate(state, tasks, constraints, dt)
         values, bounds = evaluated.task_values, evaluated.bounds
         stacked = steady.rows(bounds, state.u, dt)
-        if stacked is None or not plan.pack_values(tasks, values, steady.robot.nu):
+        if stacked is None or not plan.pack_values(tasks, values):
             self._steady = None  # made again after the reference tick
             return evaluated
         C, lower, upper = stacked
@@ -1286,9 +1285,17 @@ class HierarchicalQPController(QPController):
                     return evaluated  # the reference path raises on it
         active = tuple(active_names)
         messages: list[str] = []
-        if steady.joint_limits:
-            blocks = [(c, bounds[i]) for i, c in steady.joint_limits]
-            messages = _joints_past_their_limits(_Blocks(state, blocks))  # type: ignore[arg-type]
+        for i, _ in steady.joint_limits:
+            found = bounds[i]
+            assert found is not None
+            if not (
+                min(found.upper.tolist()) >= 0.0 and max(found.lower.tolist()) <= 0.0
+            ):
+                # a joint may start past a limit (else the function says
+                # nothing: its common case, checked first)
+                blocks = [(c, bounds[j]) for j, c in steady.joint_limits]
+                messages = _joints_past_their_limits(_Blocks(state, blocks))  # type: ignore[arg-type]
+                break
         command = steady_command(z, "velocity")
         alpha: float | Callable[[], float] = 1.0
         if active:
