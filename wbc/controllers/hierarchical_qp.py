@@ -268,11 +268,13 @@ class _Plan:
         "out",
         "lam2s",
         "level_views",
+        "level_lists",
         "working",
         "working_key",
         "priorities",
         "level",
         "names",
+        "flags",
     )
 
     def __init__(
@@ -316,8 +318,11 @@ class _Plan:
         self.lam2s = np.zeros(len(rows))
         # (level, n_k, rank) -> its _Level of views and its next basis (nz0, n_null)
         self.level_views: dict[tuple[int, int, int], tuple[_Level, np.ndarray]] = {}
+        # the (n_k, rank) of the levels built -> their list (of those views)
+        self.level_lists: dict[tuple[int, ...], list[_Level]] = {}
         self.working = _NO_ROWS
         self.working_key = -1  # the controller's _working_version it was packed at
+        self.flags = (0, 0)  # layout[2:4] as last written
 
     def pack(self, rows: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]) -> bool:
         """Copy the tick's rows in; False if their structure is not the plan's."""
@@ -373,10 +378,10 @@ class _Plan:
                         return False
                     view[2][...] = weight
                     source[2] = None if weight.flags.writeable else weight
-            # the minimum-norm level: its constant rows, copied when made
-            _, J, b, weight = _minimum_norm_rows(f.nu)
-            source = sources[k]
-            if J is not source[0] or b is not source[1] or weight is not source[2]:
+            # the minimum-norm level: its constant rows (of this nu), copied
+            # when made
+            identity = sources[k][0]
+            if identity is None or identity.shape[1] != f.nu:
                 return False
         except (AttributeError, TypeError, ValueError):  # the level code says
             for source in sources:
@@ -436,6 +441,17 @@ class _Plan:
 
     def levels(self) -> list[_Level]:
         """The levels the last call built, as :class:`_Level` views of the store."""
+        out, head = self.out, _hierarchy_kernel.OUT_HEAD
+        key = tuple(out[head : head + 2 * int(out[0])].tolist())  # (n_k, rank)s
+        levels = self.level_lists.get(key)
+        if levels is None:
+            levels = self.level_lists[key] = self._level_list()
+        for level, lam2 in zip(levels, self.lam2s.tolist(), strict=False):
+            level.lam2 = lam2
+        return levels
+
+    def _level_list(self) -> list[_Level]:
+        """:meth:`levels` for the sizes of the last call, made (views kept)."""
         nz0, layout, out, names = self.nz0, self.layout, self.out, self.names
         head = _hierarchy_kernel.OUT_HEAD
         levels: list[_Level] = []
@@ -467,7 +483,6 @@ class _Plan:
             level, next_basis = found
             level.name = names[k]
             level.basis = basis
-            level.lam2 = float(self.lam2s[k])
             levels.append(level)
             basis = next_basis
         return levels
@@ -514,8 +529,8 @@ class _Hierarchy:
         # the unconstrained hierarchy's z (compiled, for alpha_s), if known
         self.z_free = z_free
         self.fused = fused
-        # the levels solved on given rows (the fused call's, steps only), or None
-        self.steps: Callable[..., tuple[np.ndarray, int]] | None = None
+        # the plan whose levels (this tick's) _steps solves on given rows, or None
+        self.steps: _Plan | None = None
         # the steady tick's outcome on these rows (C), for the first _solve_z
         self.replay: tuple[np.ndarray, Any] | None = None
 
@@ -1494,17 +1509,16 @@ class HierarchicalQPController(QPController):
         if has_rows:
             assert C is not None and lower is not None and upper is not None
             active = self._active0.get((nz0, C.shape[0]))
-            layout[2] = 1
+            flags = (1, 0) if active is None else (1, 1)
             if active is None:
-                layout[3] = 0
                 active = _NO_ACTIVE
-            else:
-                layout[3] = 1
             working = self._packed_working(plan)
         else:
             C, lower, upper, active = _NO_C, _NO_VALUES, _NO_VALUES, _NO_ACTIVE
-            layout[2] = 0
+            flags = (0, 0)
             working = _NO_ROWS
+        if flags != plan.flags:  # (layout[2:4]: steps, active rows known)
+            layout[2], layout[3] = plan.flags = flags
         z_free = np.zeros(nz0)
         z = np.empty(nz0)
         try:
@@ -1527,6 +1541,7 @@ class HierarchicalQPController(QPController):
         except TypeError:  # rows not C-contiguous float64: the levels alone
             C, lower, upper = _NO_C, _NO_VALUES, _NO_VALUES
             layout[2] = 0
+            plan.flags = (0, int(layout[3]))
             _hierarchy_kernel.hierarchy_tick(
                 plan.rows,
                 layout,
@@ -1545,57 +1560,50 @@ class HierarchicalQPController(QPController):
             )
         built, damped, solved = plan.out[:3].tolist()
         fused = None
-        if layout[2] and damped:
+        if plan.flags[0] and damped:
             fused = (C, lower, upper, z, solved, built)
-        problem = _Hierarchy(
-            None, nz0, damped == 1, z_free, build=plan.levels, fused=fused
-        )
+        problem = _Hierarchy(None, nz0, damped == 1, z_free, plan.levels, fused)
         if has_rows and not damped:
-            problem.steps = self._steps_of(plan)
+            problem.steps = plan
         return problem
 
-    def _steps_of(self, plan: _Plan) -> Callable[..., tuple[np.ndarray, int]]:
+    def _steps(
+        self, plan: _Plan, C: np.ndarray, lower: np.ndarray, upper: np.ndarray
+    ) -> tuple[np.ndarray, int]:
         """The levels this tick's fused call built, solved on rows: (z, levels solved).
 
-        ``hierarchy_tick`` in steps only (read when the unconstrained
+        ``hierarchy_tick`` in steps only (called when the unconstrained
         hierarchy does not hold the rows, within the tick).
         """
-
-        def steps(
-            C: np.ndarray, lower: np.ndarray, upper: np.ndarray
-        ) -> tuple[np.ndarray, int]:
-            nz0 = plan.nz0
-            active = self._active0.get((nz0, C.shape[0]))
-            layout = plan.layout
-            layout[2] = 2
-            layout[3] = 0 if active is None else 1
-            z = np.empty(nz0)
-            try:
-                _hierarchy_kernel.hierarchy_tick(
-                    plan.rows,
-                    layout,
-                    plan.params,
-                    plan.store,
-                    C,
-                    lower,
-                    upper,
-                    _NO_ACTIVE[0] if active is None else active[0],
-                    _NO_ACTIVE[1] if active is None else active[1],
-                    self._packed_working(plan),
-                    _NO_VALUES,
-                    z,
-                    plan.lam2s,
-                    plan.out,
-                )
-            except TypeError:  # rows not C-contiguous float64: the levels here
-                z[:] = 0.0
-                return z, 0
-            solved = int(plan.out[2])
-            if solved < plan.out[0]:
-                plan.working_key = -1  # packed again on the next tick
-            return z, solved
-
-        return steps
+        nz0 = plan.nz0
+        active = self._active0.get((nz0, C.shape[0]))
+        layout = plan.layout
+        layout[2], layout[3] = plan.flags = (2, 0 if active is None else 1)
+        z = np.empty(nz0)
+        try:
+            _hierarchy_kernel.hierarchy_tick(
+                plan.rows,
+                layout,
+                plan.params,
+                plan.store,
+                C,
+                lower,
+                upper,
+                _NO_ACTIVE[0] if active is None else active[0],
+                _NO_ACTIVE[1] if active is None else active[1],
+                self._packed_working(plan),
+                _NO_VALUES,
+                z,
+                plan.lam2s,
+                plan.out,
+            )
+        except TypeError:  # rows not C-contiguous float64: the levels here
+            z[:] = 0.0
+            return z, 0
+        solved = int(plan.out[2])
+        if solved < plan.out[0]:
+            plan.working_key = -1  # packed again on the next tick
+        return z, solved
 
     def _packed_working(self, plan: _Plan) -> np.ndarray:
         """The last working sets of the levels below the first, for the plan.
@@ -1848,7 +1856,7 @@ class HierarchicalQPController(QPController):
                 return z_free, []
             steps = problem.steps
             if steps is not None and C.shape[0]:
-                z, solved = steps(C, lower, upper)
+                z, solved = self._steps(steps, C, lower, upper)
                 if solved == len(levels):
                     return z, []
                 return self._solve_levels(problem, C, lower, upper, z, solved)
