@@ -96,7 +96,8 @@ def ab(
     Both see the same states (the loop follows the present controller); the
     order alternates each tick, so the machine's load hits both alike.
     ``against``: another checkout's hierarchy instead of the reference
-    (:func:`checkout_controller`).
+    (:func:`checkout_controller`), or ``"weighted"``: the weighted QP on the
+    same tasks (the ratio the issue asks for, measured tick by tick).
     """
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from hierarchy_reference_impl import ReferenceHierarchicalQPController
@@ -106,6 +107,8 @@ def ab(
         bench_tick.make_controller(kind, level),
         ReferenceHierarchicalQPController(level=level)
         if against is None
+        else bench_tick.make_controller("weighted_qp", level)
+        if against == "weighted"
         else checkout_controller(against, level),
     ]
     q0, center, frame, tasks, constraints = bench_tick.controller_problem(
@@ -137,7 +140,17 @@ def ab(
     return [
         {
             "what": f"{kind} {level}"
-            + ((" (reference)" if against is None else " (checkout)") if i else ""),
+            + (
+                (
+                    " (reference)"
+                    if against is None
+                    else " (weighted QP, same tasks)"
+                    if against == "weighted"
+                    else " (checkout)"
+                )
+                if i
+                else ""
+            ),
             "p10_us": float(np.percentile(samples[i], 10)),
             "median_us": float(np.median(samples[i])),
             "p95_us": float(np.percentile(samples[i], 95)),
@@ -158,7 +171,8 @@ def main() -> None:
     )
     parser.add_argument(
         "--against",
-        help="with --ab: the hierarchy of this checkout instead of the reference",
+        help="with --ab: the hierarchy of this checkout instead of the reference, "
+        "or 'weighted': the weighted QP on the same tasks",
     )
     args = parser.parse_args()
     bench_tick.CLOCK = args.clock
