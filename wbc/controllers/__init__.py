@@ -9,6 +9,7 @@ never raise in the loop.
 # compiled, or loaded from numba's cache, here with the controllers' own, so
 # that no tick compiles (on a fresh install the first import takes ~35 s)
 from wbc.constraints import _bounds_kernel, _motor_velocity_kernel  # noqa: F401
+from wbc.controllers import _actuation_kernel  # noqa: F401 (steered bases)
 from wbc.controllers.closed_form import ClosedFormController, redundancy_scaling
 from wbc.controllers.command import LEVELS, Command, Level, Status
 from wbc.controllers.controller import Controller

@@ -153,6 +153,7 @@ from wbc.controllers.command import (
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import (
     _robot_terms,
+    blocked_actuation,
     fast_reduced_dynamics,
     gathered_wrenches,
     same_objects,
@@ -406,7 +407,12 @@ def _actuation_inverse(
     if M_bar.shape[0] == M_bar.shape[1]:
         M_star = np.linalg.inv(M_bar)
     else:
-        M_star = weighted_inverse(M_bar, weight)
+        found = (
+            None
+            if constant
+            else blocked_actuation(_robot_terms(robot), robot, M_bar, weight, False)
+        )
+        M_star = weighted_inverse(M_bar, weight) if found is None else found[0]
     if constant:
         cache = _CACHE.setdefault(robot, _RobotCache())
         cache.M_star, cache.key = M_star, key

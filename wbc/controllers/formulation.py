@@ -250,6 +250,121 @@ def null_space(M: np.ndarray, tolerance: float = 1e-10) -> np.ndarray:
     return Vt[rank:].T
 
 
+class ActuationBlocks(NamedTuple):
+    r"""The independent blocks of :math:`\bar M` (nu, n_m), from its structure.
+
+    :math:`\bar M` maps motor torques to the reduced forces (eq. 25). Its
+    entries that may be non-zero (S's structure, the steering-dependent
+    entries included, at the motors' rows) split the u coordinates and the
+    motors into connected blocks: one coordinate and one motor each for the
+    arm and steering joints, the platform's coordinates and drive motors
+    together. The arrays are those
+    :func:`wbc.controllers._actuation_kernel.blocked_actuation` reads.
+
+    Attributes:
+        unit_rows: u coordinate of each single-entry block, shape (n1,).
+        unit_columns: Its motor, shape (n1,).
+        block_rows: The larger blocks' u coordinates, block after block.
+        row_starts: Where each block's start in block_rows, (n_blocks + 1,).
+        block_columns: Their motors, likewise.
+        column_starts: (n_blocks + 1,).
+    """
+
+    unit_rows: np.ndarray
+    unit_columns: np.ndarray
+    block_rows: np.ndarray
+    row_starts: np.ndarray
+    block_columns: np.ndarray
+    column_starts: np.ndarray
+
+
+def actuation_blocks(robot: MobileManipulator) -> ActuationBlocks | None:
+    r""":class:`ActuationBlocks` of ``robot``'s :math:`\bar M` (its structure only).
+
+    None if a motor moves no coordinate or a coordinate has no motor (then
+    the dense :func:`weighted_inverse` and :func:`null_space` say what they
+    say).
+    """
+    steered = np.zeros(robot.nv * robot.nu, dtype=bool)
+    steered[np.asarray(robot._flat_maps, dtype=np.intp)] = True
+    mask = (robot._S_template != 0.0) | steered.reshape(robot.nv, robot.nu)
+    pattern = mask[robot.motor_v_index].T  # M_bar = (M^T S)^T: (nu, n_m)
+    nu, n_m = pattern.shape
+    row_block, column_block = np.full(nu, -1), np.full(n_m, -1)
+    count = 0
+    for start in range(nu):  # connected components: coordinates and motors
+        if row_block[start] >= 0:
+            continue
+        row_block[start] = count
+        stack = [start]
+        while stack:
+            r = stack.pop()
+            for c in np.flatnonzero(pattern[r] & (column_block < 0)):
+                column_block[c] = count
+                for r2 in np.flatnonzero(pattern[:, c] & (row_block < 0)):
+                    row_block[r2] = count
+                    stack.append(int(r2))
+        count += 1
+    if np.any(column_block < 0) or not pattern.any(axis=1).all():
+        return None
+    units: tuple[list[int], list[int]] = ([], [])
+    blocks: tuple[list[int], list[int], list[int], list[int]] = ([], [0], [], [0])
+    for b in range(count):
+        rows = np.flatnonzero(row_block == b).tolist()
+        columns = np.flatnonzero(column_block == b).tolist()
+        if len(rows) == len(columns) == 1:
+            units[0].extend(rows)
+            units[1].extend(columns)
+        else:
+            blocks[0].extend(rows)
+            blocks[1].append(len(blocks[0]))
+            blocks[2].extend(columns)
+            blocks[3].append(len(blocks[2]))
+    arrays = [np.array(a, dtype=np.int64) for a in (*units, *blocks)]
+    for a in arrays:
+        a.setflags(write=False)
+    return ActuationBlocks(*arrays)
+
+
+def blocked_actuation(
+    terms: _RobotTerms,
+    robot: MobileManipulator,
+    M_bar: np.ndarray,
+    weight: np.ndarray,
+    with_null: bool = True,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    r""":func:`weighted_inverse`, :func:`null_space` of a steered :math:`\bar M`.
+
+    The same matrices (a block-diagonal :math:`\bar M`'s weighted inverse
+    is block-diagonal, its kernel the sum of the blocks'), on the blocks
+    (:func:`wbc.controllers._actuation_kernel.blocked_actuation`; pr2: 3 × 8
+    instead of 20 × 25). N is an orthonormal basis of the kernel, maybe
+    another one than the whole matrix's SVD gives. None when the blocks do
+    not apply (see :func:`actuation_blocks`) or a block is (near) singular,
+    or the rank is not full: the dense functions then decide. ``with_null``
+    False: M* only (N then is not filled).
+    """
+    blocks = terms.actuation_blocks
+    if blocks is False:
+        blocks = terms.actuation_blocks = actuation_blocks(robot)
+    if blocks is None or not isinstance(blocks, ActuationBlocks):
+        return None
+    from wbc.controllers import _actuation_kernel as kernel  # numba
+
+    nu, n_m = M_bar.shape
+    M_star = np.empty((n_m, nu))
+    N = np.empty((n_m, n_m - nu) if with_null else (0, 0))
+    found = kernel.blocked_actuation(
+        np.ascontiguousarray(M_bar, dtype=float),
+        np.ascontiguousarray(weight, dtype=float),
+        *blocks,
+        with_null,
+        M_star,
+        N,
+    )
+    return (M_star, N) if found == n_m - nu else None
+
+
 # ---------------------------------------------------------------- per-robot caches
 # (ids of the task weight arrays, the arrays, stacked, square roots, as a column)
 _WeightCache = tuple[
@@ -295,6 +410,8 @@ class _RobotTerms:
         self.columns: np.ndarray | None = None
         # _dynamics_kernel.reduce_terms (S constant), on first use
         self.reduce_terms: Any = None
+        # M_bar's independent blocks (steered bases; actuation_blocks), on first use
+        self.actuation_blocks: ActuationBlocks | None | bool = False
         # dt C of read-only rows on u (the same each tick): id -> (C, dt, dt C)
         self.scaled_rows: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
 
@@ -334,8 +451,12 @@ def actuation(
         M_star = np.linalg.inv(M_bar)
         N = np.zeros((M_bar.shape[1], 0))
     else:
-        M_star = weighted_inverse(M_bar, weight)
-        N = null_space(M_bar)
+        found = None if constant else blocked_actuation(terms, robot, M_bar, weight)
+        if found is None:
+            M_star = weighted_inverse(M_bar, weight)
+            N = null_space(M_bar)
+        else:
+            M_star, N = found
     if constant:
         terms.actuation = (key, M_star, N, None if weight.flags.writeable else weight)
     return M_star, N
