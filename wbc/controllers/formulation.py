@@ -46,6 +46,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from wbc._compiled import entry_point
 from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.controllers.command import Level
 from wbc.model.dynamics import (
@@ -529,14 +530,7 @@ def _reduce_terms(terms: _RobotTerms, robot: MobileManipulator) -> Any:
     """
     kernel = _dynamics_kernel()
     terms.columns = kernel.pattern(robot._S_template, robot._flat_maps)
-    dispatcher = kernel.reduce_terms
-    function = dispatcher
-    try:
-        (signature,) = dispatcher.signatures
-        function = dispatcher.overloads[signature].entry_point
-    except (AttributeError, KeyError, ValueError):  # another numba: dispatched
-        pass
-    terms.reduce_terms = function
+    function = terms.reduce_terms = entry_point(kernel.reduce_terms)
     return function
 
 
