@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, types
 
+from wbc.controllers._kernel_linalg import backward, cholesky, forward
+
 _R2 = types.Array(types.float64, 2, "C", readonly=True)
 _R1 = types.Array(types.float64, 1, "C", readonly=True)
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
@@ -96,31 +98,15 @@ def blocked_actuation(
                 for k in range(c):
                     s += B[i, k] * B[j, k] / weight[columns[k]]
                 G[i, j] = s
-        for j in range(r):
-            d = G[j, j]
-            for k in range(j):
-                d -= G[j, k] * G[j, k]
-            if not d > 0.0:
-                return -1
-            d = np.sqrt(d)
-            G[j, j] = d
-            for i in range(j + 1, r):
-                s = G[i, j]
-                for k in range(j):
-                    s -= G[i, k] * G[j, k]
-                G[i, j] = s / d
+        if not cholesky(G):  # in place: G's lower triangle becomes L
+            return -1
         x = np.empty(r)
+        column = np.empty(r)
         for k in range(c):  # column k of G^-1 B: L L^T x = B[:, k]
             for i in range(r):
-                s = B[i, k]
-                for m in range(i):
-                    s -= G[i, m] * x[m]
-                x[i] = s / G[i, i]
-            for i in range(r - 1, -1, -1):
-                s = x[i]
-                for m in range(i + 1, r):
-                    s -= G[m, i] * x[m]
-                x[i] = s / G[i, i]
+                column[i] = B[i, k]
+            forward(G, column, x)
+            backward(G, x, x)
             w = weight[columns[k]]
             for i in range(r):
                 M_star[columns[k], rows[i]] = x[i] / w
