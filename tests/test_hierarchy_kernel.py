@@ -38,6 +38,7 @@ DECLARED = {
     "first_level_step": _hierarchy_kernel.FIRST_LEVEL_STEP_SIGNATURE,
     "level_factors": _hierarchy_kernel.LEVEL_FACTORS_SIGNATURE,
     "hierarchy_tick": _hierarchy_kernel.HIERARCHY_SIGNATURE,
+    "_clearly_missed": _hierarchy_kernel.CLEARLY_MISSED_SIGNATURE,
 }
 
 
@@ -233,3 +234,46 @@ def test_the_fused_call_gives_the_levels_calls_solution_bit_for_bit(rng, damping
             np.testing.assert_array_equal(problem.z_free, reference.z_free)
             assert problem.damped_above_last == reference.damped_above_last
         assert solved
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_steps_when_the_free_z_clearly_misses_a_row_give_the_same_ticks(level):
+    """No level above the last damped (two levels): the fused call solves the
+    levels itself when the unconstrained hierarchy's z misses a row by far
+    (``out[1]`` 2); commands and status must be those of the controller that
+    computes the free z in numpy, checks it and then calls the steps (the
+    path the fused call skips: ``_missed_steps`` 3), bit for bit."""
+    robot = wbc.robots.load("tiago")
+    q0, center, frame, tasks, constraints = tiago_problem(robot, 2, level)
+    fused, plain = (
+        HierarchicalQPController(level=level),
+        HierarchicalQPController(level=level),
+    )
+    plain._missed_steps = 3
+    q, u = q0.copy(), np.zeros(robot.nu)
+    dt = 1e-3
+    missed = 0
+    for k in range(300):
+        w = 2.0 * np.pi * k * dt
+        frame.set_target(center + 0.1 * np.array([0.0, np.cos(w) - 1.0, np.sin(w)]))
+        state = RobotState(robot, q, u)
+        command, status = fused.compute_command(state, tasks, constraints, dt)
+        expected, expected_status = plain.compute_command(
+            RobotState(robot, q, u), tasks, constraints, dt
+        )
+        np.testing.assert_array_equal(command.u, expected.u)
+        if level == "torque":
+            np.testing.assert_array_equal(command.torque, expected.torque)
+        assert status.active_constraints == expected_status.active_constraints
+        assert status.alpha_s == expected_status.alpha_s
+        assert status.message == expected_status.message
+        plan, plain_plan = fused._plan, plain._plan
+        assert plan is not None and plain_plan is not None
+        missed += int(plan.out[1]) == 2
+        assert int(plain_plan.out[1]) != 2
+        if level == "velocity":
+            u = np.asarray(command.u)
+        else:
+            u = u + dt * forward_dynamics(state, command.torque)
+        q = pin.integrate(robot.model, q, robot.S(q) @ u * dt)
+    assert missed > 100  # the limits bind: the free z misses them

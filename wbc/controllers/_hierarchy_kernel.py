@@ -1195,8 +1195,38 @@ HIERARCHY_SIGNATURE = _N(
 # level: m, width, offset in rows, offset in store]
 LAYOUT_HEAD = 4
 LAYOUT_LEVEL = 4
-# out: [levels built, damped, levels solved, then per level n_k, rank]
+# out: [levels built, damped (1; 2: not damped, the steps run as the free z
+# clearly misses a row), levels solved, then per level n_k, rank]
 OUT_HEAD = 3
+# [relative to 1 + |bound| + sum_j |C_ij| max|z|] a row the free z misses by
+# more than this: holds() (FEASIBILITY_TOLERANCE 1e-10 of 1 + |bound|) fails
+# on every z within rounding of it, the numpy _free_z's too (they differ by
+# ~1e-15 max|z|)
+CLEARLY_MISSED = 1e-6
+CLEARLY_MISSED_SIGNATURE = _BOOL(_R2, _R1, _R1, _W1)
+
+
+@njit(CLEARLY_MISSED_SIGNATURE, cache=True)
+def _clearly_missed(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, z: np.ndarray
+) -> bool:  # pragma: no cover - compiled
+    """A row of C z beyond its bound by more than :data:`CLEARLY_MISSED`."""
+    n = z.shape[0]
+    size = 0.0
+    for j in range(n):
+        size = max(size, abs(z[j]))
+    for i in range(C.shape[0]):
+        value = 0.0
+        scale = 0.0
+        for j in range(n):
+            value += C[i, j] * z[j]
+            scale += abs(C[i, j])
+        scale = 1.0 + scale * size
+        if value - upper[i] > CLEARLY_MISSED * (scale + abs(upper[i])):
+            return True
+        if lower[i] - value > CLEARLY_MISSED * (scale + abs(lower[i])):
+            return True
+    return False
 
 
 @njit(HIERARCHY_SIGNATURE, cache=True)
@@ -1230,9 +1260,12 @@ def hierarchy_tick(
     and the rank of each level].
 
     If ``layout`` asks for the steps (``layout[2]`` 1) and a level above the
-    last is damped, or for the steps only (2: the levels are those of the
-    last call, ``store`` and ``out`` as it left them; rows and params are
-    not read), the levels are then solved from z = 0 as ``_solve_z`` does where it
+    last is damped or the unconstrained hierarchy's z clearly misses a row
+    (:func:`_clearly_missed`; ``out[1]`` 2; ``layout[2]`` 3: only if
+    damped), or for the steps only (2: the
+    levels are those of the last call, ``store`` and ``out`` as it left
+    them; rows and params are not read), the levels are then solved from
+    z = 0 as ``_solve_z`` does where it
     calls the compiled steps: the first by :func:`first_level_step` on the
     rows ``active0`` (if ``layout`` says there are such rows and C has rows),
     the others by :func:`level_step` on their last working set, packed in
@@ -1317,8 +1350,18 @@ def hierarchy_tick(
     out[2] = 0
     for j in range(nz0):
         z[j] = 0.0
-    if layout[2] == 0 or not (damped or steps_only):
+    if layout[2] == 0:
         return built
+    if not (damped or steps_only):
+        # the unconstrained hierarchy may be the answer (the caller checks
+        # it), unless its z clearly misses a row: then the steps now
+        if (
+            layout[2] == 3  # (the steps if damped only)
+            or C.shape[0] == 0
+            or not _clearly_missed(C, lower, upper, z_free)
+        ):
+            return built
+        out[1] = 2
     p = C.shape[0]
     position = 0  # in working
     no_rows = np.zeros(0, np.int64)

@@ -275,6 +275,9 @@ class _Plan:
         "level",
         "names",
         "flags",
+        "torque_level",
+        "torque_wanted",
+        "packed",
     )
 
     def __init__(
@@ -323,6 +326,12 @@ class _Plan:
         self.working = _NO_ROWS
         self.working_key = -1  # the controller's _working_version it was packed at
         self.flags = (0, 0)  # layout[2:4] as last written
+        # torque level: the torque distribution's index (its rows are copied
+        # only when a tick builds it: :meth:`pack_torque`), whether the last
+        # tick built it, and the levels packed this tick (layout[0])
+        self.torque_level = len(self.priorities) if f.level == "torque" else -1
+        self.torque_wanted = True
+        self.packed = len(rows)
 
     def pack(self, rows: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]) -> bool:
         """Copy the tick's rows in; False if their structure is not the plan's."""
@@ -356,7 +365,7 @@ class _Plan:
         priorities = self.priorities
         if len(tasks) != len(priorities) or f.level != self.level:
             return False
-        views, sources, shapes = self.views, self.sources, self.shapes
+        sources = self.sources
         try:
             k = 0
             for t in tasks:
@@ -365,19 +374,18 @@ class _Plan:
                 ):
                     return False
                 k += 1
-            if self.level == "torque":  # (torque_map, -torque_offset, torque_weight)
-                view, source, shape = views[k], sources[k], shapes[k]
-                k += 1
-                J, offset, weight = f.torque_map, f.torque_offset, f.torque_weight
-                if J.shape != shape[0] or offset.shape != shape[1]:
-                    return False
-                view[0][...] = J
-                np.negative(offset, out=view[1])
-                if weight is not source[2]:
-                    if weight.shape != shape[2]:
+            if self.level == "torque":
+                # the torque distribution: copied now if the last tick built
+                # it, else only if this tick does (``_prepare``)
+                packed = len(self.shapes)
+                if self.torque_wanted:
+                    if not self.pack_torque(f):
                         return False
-                    view[2][...] = weight
-                    source[2] = None if weight.flags.writeable else weight
+                else:
+                    packed = k
+                if packed != self.packed:
+                    self.layout[0] = self.packed = packed
+                k += 1
             # the minimum-norm level: its constant rows (of this nu), copied
             # when made
             identity = sources[k][0]
@@ -388,6 +396,38 @@ class _Plan:
                 source[:] = [None] * 3
             return False
         return True
+
+    def pack_torque(self, f: Formulation) -> bool:
+        """The torque distribution's rows into the plan; False if a shape differs.
+
+        (torque_map, -torque_offset, torque_weight), as ``_level_rows``.
+        """
+        k = self.torque_level
+        view, source, shape = self.views[k], self.sources[k], self.shapes[k]
+        J, offset, weight = f.torque_map, f.torque_offset, f.torque_weight
+        if J.shape != shape[0] or offset.shape != shape[1]:
+            return False
+        view[0][...] = J
+        np.negative(offset, out=view[1])
+        if weight is not source[2]:
+            if weight.shape != shape[2]:
+                return False
+            view[2][...] = weight
+            source[2] = None if weight.flags.writeable else weight
+        return True
+
+    def needs_torque(self) -> bool:
+        """The torque distribution, not packed, is needed.
+
+        (The last call stopped at the levels packed with freedom left.)
+        """
+        out, built = self.out, int(self.out[0])
+        if built != self.packed or self.packed == len(self.shapes):
+            return False
+        if not built:  # (no task level: all the freedom left)
+            return True
+        head = _hierarchy_kernel.OUT_HEAD + 2 * (built - 1)
+        return bool(out[head] != out[head + 1])  # (n_k > rank)
 
     def pack_values(
         self,
@@ -1166,6 +1206,10 @@ class HierarchicalQPController(QPController):
     """
 
     fast_path: bool = True
+    # hierarchy_tick's steps when no level above the last is damped: 1 if its
+    # free z clearly misses a row (the same z as _free_z, holds, _steps: the
+    # test's 3, never)
+    _missed_steps: int = 1
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -1479,8 +1523,23 @@ class HierarchicalQPController(QPController):
             self._plan = plan
         found = getattr(f, "rows", None)  # (a test's stand-in may have none)
         if found is None:
-            return self._fused(plan, None, None, None)
-        return self._fused(plan, found.C, found.lower, found.upper)
+            C = lower = upper = None
+        else:
+            C, lower, upper = found.C, found.lower, found.upper
+        problem = self._fused(plan, C, lower, upper)
+        if plan.torque_level >= 0:
+            if plan.needs_torque():  # its rows copied, the levels made again
+                try:
+                    packed = plan.pack_torque(f)
+                except (AttributeError, TypeError, ValueError):  # the level code says
+                    packed = False
+                if not packed:  # (as pack_formulation's False: a new plan)
+                    self._plan = None
+                    return self._prepare(f)
+                plan.layout[0] = plan.packed = len(plan.shapes)
+                problem = self._fused(plan, C, lower, upper)
+            plan.torque_wanted = int(plan.out[0]) > plan.torque_level
+        return problem
 
     def _fused(
         self,
@@ -1509,7 +1568,7 @@ class HierarchicalQPController(QPController):
         if has_rows:
             assert C is not None and lower is not None and upper is not None
             active = self._active0.get((nz0, C.shape[0]))
-            flags = (1, 0) if active is None else (1, 1)
+            flags = (self._missed_steps, 0 if active is None else 1)
             if active is None:
                 active = _NO_ACTIVE
             working = self._packed_working(plan)
