@@ -381,6 +381,18 @@ class QPBackend:
             else []
         )
 
+    def __getstate__(self) -> dict[str, Any]:
+        """A copy or a pickle without proxsuite's solver objects.
+
+        ``copy.deepcopy`` of a proxsuite QP gives an object that shares the
+        original's memory (using both crashed the process); the copy makes its
+        own on its first solve of each problem (cold, then warm-started as
+        usual). The warm-start points and active sets are kept.
+        """
+        state = self.__dict__.copy()
+        state["_proxqp"] = {}
+        return state
+
     def _options(self, solver: str) -> dict[str, Any]:
         return (
             self.options if solver == self.solver else DEFAULT_OPTIONS.get(solver, {})
