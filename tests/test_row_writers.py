@@ -275,3 +275,48 @@ def test_world_frame_rows_at_torque_level(preset, rng, axes):
         e_dot = J_still @ state.u
         expected = -task.kp * e - task.kd * e_dot - second
         np.testing.assert_allclose(b_still, expected, rtol=1e-5, atol=1e-5 * size)
+
+
+def test_support_columns_and_joints_with_a_bias():
+    """The compiled drift needs joints whose bias c_J is zero; others: None."""
+    from wbc.tasks.frame_task import _support_columns
+
+    model = pin.Model()
+    planar = model.addJoint(0, pin.JointModelPlanar(), pin.SE3.Identity(), "base")
+    arm = model.addJoint(planar, pin.JointModelRZ(), pin.SE3.Random(), "arm")
+    odd = model.addJoint(arm, pin.JointModelSphericalZYX(), pin.SE3.Random(), "odd")
+    tool = model.addFrame(
+        pin.Frame("tool", arm, 0, pin.SE3.Random(), pin.FrameType.OP_FRAME)
+    )
+    wrist = model.addFrame(
+        pin.Frame("wrist", odd, 0, pin.SE3.Random(), pin.FrameType.OP_FRAME)
+    )
+    support, ends = _support_columns(model, tool)
+    np.testing.assert_array_equal(support, [0, 1, 2, 3])  # planar (3), then RZ
+    np.testing.assert_array_equal(ends, [3, 3, 3, 4])
+    assert _support_columns(model, wrist) is None  # SphericalZYX: c_J != 0
+
+
+def test_world_rows_equal_pinocchios_jacobian_bit_for_bit(preset, rng):
+    """J from data.J and the frame's position is pinocchio's LOCAL_WORLD_ALIGNED J."""
+    frame = wbc.robots.PRESETS[preset.name].end_effector
+    task = FrameTask(preset, frame, axes="position", gain=3.0)
+    writer = task._velocity_row_writer()
+    for state in states(preset, rng, n=5):
+        task.set_target(state.frame_placement(frame).translation)
+        J_out, _ = written(writer, state, 3, preset.nu)
+        J = pin.getFrameJacobian(
+            preset.model, state.data, preset.frame_id(frame), pin.LOCAL_WORLD_ALIGNED
+        )
+        # J S in plain order (as the kernel sums), from pinocchio's J: the same bits
+        S = state.S
+        plain = np.array(
+            [
+                [
+                    sum((J[i, c] * S[c, j] for c in range(S.shape[0])), 0.0)
+                    for j in range(S.shape[1])
+                ]
+                for i in range(3)
+            ]
+        )
+        np.testing.assert_array_equal(J_out, plain)

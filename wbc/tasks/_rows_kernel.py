@@ -19,6 +19,109 @@ _R2 = types.Array(types.float64, 2, "C", readonly=True)  # writeable ones conver
 _R1 = types.Array(types.float64, 1, "C", readonly=True)
 _W2 = types.Array(types.float64, 2, "C")
 _W1 = types.Array(types.float64, 1, "C")
+# pinocchio's data.J (world-frame joint Jacobian columns): a live column-major view
+_JW = types.Array(types.float64, 2, "F", readonly=True)
+_S1 = types.Array(types.int64, 1, "C", readonly=True)
+
+
+@njit(cache=True)
+def _frame_jacobian(
+    J_world: np.ndarray, support: np.ndarray, p: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    r"""The frame Jacobian on v in LOCAL_WORLD_ALIGNED at point p, (6, nv).
+
+    From the world-frame joint Jacobian columns (``computeJointJacobians``'s
+    ``data.J``: spatial axes at the world origin) of the frame's support:
+    linear :math:`v_o + \omega \times p`, angular :math:`\omega`; zero
+    elsewhere. The same operations as ``pin.getFrameJacobian``'s (its floats).
+    """
+    for i in range(6):
+        for c in range(out.shape[1]):
+            out[i, c] = 0.0
+    for k in range(support.shape[0]):
+        c = support[k]
+        wx, wy, wz = J_world[3, c], J_world[4, c], J_world[5, c]
+        out[0, c] = J_world[0, c] + (wy * p[2] - wz * p[1])
+        out[1, c] = J_world[1, c] + (wz * p[0] - wx * p[2])
+        out[2, c] = J_world[2, c] + (wx * p[1] - wy * p[0])
+        out[3, c] = wx
+        out[4, c] = wy
+        out[5, c] = wz
+
+
+@njit(cache=True)
+def _classical_drift(
+    J_world: np.ndarray,
+    support: np.ndarray,
+    ends: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r"""The frame's classical acceleration at :math:`\dot u = 0`, [a_p; α], (6,).
+
+    :math:`\ddot q = a = \dot S u`: the spatial acceleration (world axes, at
+    the origin) :math:`A = \sum_i (V_i \times S_i) v_i + S_i a_i`, with
+    :math:`S_i` a support column of ``data.J`` and :math:`V_i` the spatial
+    velocity of the body its joint moves (the joints' motion subspaces are
+    constant in their child frames, and their bias :math:`c_J` is zero:
+    revolute, prismatic, planar, free-flyer, spherical joints); then
+    :math:`a_p = a_o + \alpha \times p + \omega \times v_p`,
+    :math:`v_p = v_o + \omega \times p`. As
+    ``pin.getFrameClassicalAcceleration`` (LOCAL_WORLD_ALIGNED) after a
+    second-order ``forwardKinematics``, to rounding (~1e-15 relative).
+
+    Args:
+        J_world: ``data.J``, (6, nv).
+        support: The frame's support columns, in tree order, (n,).
+        ends: Per support column, one past the last column of its joint
+            (within ``support``), (n,).
+        p: The frame's position [m], (3,).
+        v: Joint velocity, (nv,).
+        a: Joint acceleration at :math:`\dot u = 0`, :math:`\dot S u`, (nv,).
+        out: Receives [a_p (m/s²); α (rad/s²)], world axes.
+    """
+    # V = [v_o; w]: the spatial velocity of the bodies so far; A the acceleration
+    vx = vy = vz = wx = wy = wz = 0.0
+    ax = ay = az = bx = by = bz = 0.0  # A = [a_o; alpha]
+    n = support.shape[0]
+    k = 0
+    while k < n:
+        e = ends[k]
+        for i in range(k, e):  # V: the body this joint moves
+            c = support[i]
+            q = v[c]
+            vx += J_world[0, c] * q
+            vy += J_world[1, c] * q
+            vz += J_world[2, c] * q
+            wx += J_world[3, c] * q
+            wy += J_world[4, c] * q
+            wz += J_world[5, c] * q
+        for i in range(k, e):  # A += (V x S_i) v_i + S_i a_i (motion cross)
+            c = support[i]
+            sx, sy, sz = J_world[0, c], J_world[1, c], J_world[2, c]
+            tx, ty, tz = J_world[3, c], J_world[4, c], J_world[5, c]
+            q, r = v[c], a[c]
+            # linear: w x s_v + v x s_w; angular: w x s_w
+            ax += ((wy * sz - wz * sy) + (vy * tz - vz * ty)) * q + sx * r
+            ay += ((wz * sx - wx * sz) + (vz * tx - vx * tz)) * q + sy * r
+            az += ((wx * sy - wy * sx) + (vx * ty - vy * tx)) * q + sz * r
+            bx += (wy * tz - wz * ty) * q + tx * r
+            by += (wz * tx - wx * tz) * q + ty * r
+            bz += (wx * ty - wy * tx) * q + tz * r
+        k = e
+    px, py, pz = p[0], p[1], p[2]
+    # v_p = v_o + w x p; a_p = a_o + alpha x p + w x v_p
+    ux = vx + (wy * pz - wz * py)
+    uy = vy + (wz * px - wx * pz)
+    uz = vz + (wx * py - wy * px)
+    out[0] = ax + (by * pz - bz * py) + (wy * uz - wz * uy)
+    out[1] = ay + (bz * px - bx * pz) + (wz * ux - wx * uz)
+    out[2] = az + (bx * py - by * px) + (wx * uy - wy * ux)
+    out[3] = bx
+    out[4] = by
+    out[5] = bz
 
 
 @njit(cache=True)
@@ -76,9 +179,10 @@ def _mapped(
         out[3 + a] = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
 
 
-@njit((_R2, _R2, _R1, _R1, _R1, types.float64, _W2, _W1), cache=True)
+@njit((_JW, _S1, _R2, _R1, _R1, _R1, types.float64, _W2, _W1), cache=True)
 def position_rows(
-    J: np.ndarray,
+    J_world: np.ndarray,
+    support: np.ndarray,
     S: np.ndarray,
     p: np.ndarray,
     p_d: np.ndarray,
@@ -90,7 +194,8 @@ def position_rows(
     r"""World position rows of a frame task, in place.
 
     Args:
-        J: Frame Jacobian on v, LOCAL_WORLD_ALIGNED, shape (6, nv).
+        J_world: ``data.J`` after ``computeJointJacobians``, (6, nv).
+        support: The frame's support columns (see :func:`_frame_jacobian`).
         S: S(q), shape (nv, nu).
         p: Frame position in the world [m], (3,).
         p_d: Target position [m], (3,).
@@ -99,24 +204,32 @@ def position_rows(
         J_out: Receives :math:`J_{1:3} S`, shape (3, nu).
         b_out: Receives :math:`v_{d} - K (p - p_d)` [m/s], (3,).
     """
+    J = np.empty((6, S.shape[0]))
+    _frame_jacobian(J_world, support, p, J)
     _reduced_rows(J, S, 3, J_out)
     for i in range(3):
         b_out[i] = v_d[i] - gain * (p[i] - p_d[i])
 
 
 @njit(
-    (_R2, _R2, _R1, _R1, _R1, _R1, _R1, _R1, types.float64, types.float64, _W2, _W1),
+    (
+        _JW, _S1, _S1, _R2, _R1, _R1, _R1, _R1, _R1, _R1, _R1, types.float64,
+        types.float64, _W2, _W1,
+    ),
     cache=True,
-)
+)  # fmt: skip
 def position_torque_rows(
-    J: np.ndarray,
+    J_world: np.ndarray,
+    support: np.ndarray,
+    ends: np.ndarray,
     S: np.ndarray,
     p: np.ndarray,
     p_d: np.ndarray,
     v_d: np.ndarray,
     a_d: np.ndarray,
     u: np.ndarray,
-    drift: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
     kp: float,
     kd: float,
     J_out: np.ndarray,
@@ -125,21 +238,28 @@ def position_torque_rows(
     r"""World position rows of a frame task at torque level (eq. 25–26), in place.
 
     Args:
-        J: Frame Jacobian on v, LOCAL_WORLD_ALIGNED, shape (6, nv).
+        J_world: ``data.J`` after ``computeJointJacobians``, (6, nv).
+        support: The frame's support columns (see :func:`_classical_drift`).
+        ends: Their joints' ends (see :func:`_classical_drift`).
         S: S(q), shape (nv, nu).
         p: Frame position in the world [m], (3,).
         p_d: Target position [m], (3,).
         v_d: Target twist [m/s; rad/s], (6,) (its linear part is read).
         a_d: Target acceleration [m/s²; rad/s²], (6,) (its linear part is read).
         u: Reduced velocity, (nu,).
-        drift: The frame's classical acceleration at :math:`\dot u = 0`, (6,).
+        v: Joint velocity S u, (nv,).
+        a: :math:`\dot S u`, (nv,) (zero when S is constant).
         kp: :math:`K_p` [1/s²].
         kd: :math:`K_d` [1/s].
         J_out: Receives :math:`\bar J = J_{1:3} S`, shape (3, nu).
         b_out: Receives :math:`\ddot p_d - K_p e - K_d \dot e - \dot{\bar J} u`
             [m/s²], :math:`\dot e = \bar J u - \dot p_d`, (3,).
     """
-    nu = S.shape[1]
+    nv, nu = S.shape
+    J = np.empty((6, nv))
+    _frame_jacobian(J_world, support, p, J)
+    drift = np.empty(6)
+    _classical_drift(J_world, support, ends, p, v, a, drift)
     _reduced_rows(J, S, 3, J_out)
     for i in range(3):
         rate = 0.0
@@ -206,11 +326,12 @@ _R2A = types.Array(types.float64, 2, "A", readonly=True)  # a transposed J^-1
 
 
 @njit(
-    (_R2, _R2, _R1, _R1, _R2, _R1, _R2A, _R1, _I1, types.float64, _W2, _W1),
+    (_JW, _S1, _R2, _R1, _R1, _R2, _R1, _R2A, _R1, _I1, types.float64, _W2, _W1),
     cache=True,
 )
 def frame_rows(
-    J: np.ndarray,
+    J_world: np.ndarray,
+    support: np.ndarray,
     S: np.ndarray,
     p: np.ndarray,
     p_d: np.ndarray,
@@ -231,7 +352,8 @@ def frame_rows(
     when the target twist is).
 
     Args:
-        J: Frame Jacobian on v, LOCAL_WORLD_ALIGNED, shape (6, nv).
+        J_world: ``data.J`` after ``computeJointJacobians``, (6, nv).
+        support: The frame's support columns (see :func:`_frame_jacobian`).
         S: S(q), shape (nv, nu).
         p: Frame position in the world [m], (3,).
         p_d: Target position [m], (3,).
@@ -245,6 +367,8 @@ def frame_rows(
         J_out: Receives the rows, shape (k, nu).
         b_out: Receives the targets [m/s, rad/s], (k,).
     """
+    J = np.empty((6, S.shape[0]))
+    _frame_jacobian(J_world, support, p, J)
     J_bar = np.empty((6, S.shape[1]))
     _reduced_rows(J, S, 6, J_bar)
     _selected_rows(coordinates, J_bar, J_inv, J_out)
@@ -294,15 +418,18 @@ def _left_inverse_rate(phi: np.ndarray, phi_dot: np.ndarray, out: np.ndarray) ->
 
 @njit(
     (
-        _R2, _R2, _R1, _R1, _R1, _R1, _R2, _R1, _R2A, _R1, _R1, _R1, _I1,
-        types.float64, types.float64, _W2, _W1,
+        _JW, _S1, _S1, _R2, _R1, _R1, _R1, _R1, _R1, _R2, _R1, _R2A, _R1, _R1,
+        _I1, types.float64, types.float64, _W2, _W1,
     ),
     cache=True,
 )  # fmt: skip
 def frame_torque_rows(
-    J: np.ndarray,
+    J_world: np.ndarray,
+    support: np.ndarray,
+    ends: np.ndarray,
     S: np.ndarray,
     v: np.ndarray,
+    a: np.ndarray,
     u: np.ndarray,
     p: np.ndarray,
     p_d: np.ndarray,
@@ -311,7 +438,6 @@ def frame_torque_rows(
     J_inv: np.ndarray,
     v_d: np.ndarray,
     a_d: np.ndarray,
-    drift: np.ndarray,
     coordinates: np.ndarray,
     kp: float,
     kd: float,
@@ -328,9 +454,12 @@ def frame_torque_rows(
     :math:`\dot J_l^{-1}` along :math:`\dot\varphi = J_l^{-1}\omega`.
 
     Args:
-        J: Frame Jacobian on v, LOCAL_WORLD_ALIGNED, shape (6, nv).
+        J_world: ``data.J`` after ``computeJointJacobians``, (6, nv).
+        support: The frame's support columns (see :func:`_classical_drift`).
+        ends: Their joints' ends (see :func:`_classical_drift`).
         S: S(q), shape (nv, nu).
         v: Joint velocity S u, (nv,).
+        a: :math:`\dot S u`, (nv,) (zero when S is constant).
         u: Reduced velocity, (nu,).
         p: Frame position in the world [m], (3,).
         p_d: Target position [m], (3,).
@@ -339,8 +468,6 @@ def frame_torque_rows(
         J_inv: :math:`J_l^{-1}(\varphi)`, (3, 3).
         v_d: Target twist [m/s; rad/s], world axes, (6,).
         a_d: Target acceleration [m/s²; rad/s²], world axes, (6,).
-        drift: The frame's classical acceleration at :math:`\dot u = 0`
-            [a; α], world axes, (6,).
         coordinates: The selected coordinates (0–5), in order, (k,).
         kp: :math:`K_p` [1/s²].
         kd: :math:`K_d` [1/s].
@@ -348,6 +475,10 @@ def frame_torque_rows(
         b_out: Receives the targets [m/s², rad/s²], (k,).
     """
     nv, nu = S.shape
+    J = np.empty((6, nv))
+    _frame_jacobian(J_world, support, p, J)
+    drift = np.empty(6)  # the frame's classical acceleration at u_dot = 0
+    _classical_drift(J_world, support, ends, p, v, a, drift)
     J_bar = np.empty((6, nu))
     _reduced_rows(J, S, 6, J_bar)
     _selected_rows(coordinates, J_bar, J_inv, J_out)
@@ -358,17 +489,17 @@ def frame_torque_rows(
             total += J[3 + i, c] * v[c]
         w[i] = total
     phi_dot = np.empty(3)
-    for a in range(3):
-        phi_dot[a] = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
+    for m in range(3):
+        phi_dot[m] = J_inv[m, 0] * w[0] + J_inv[m, 1] * w[1] + J_inv[m, 2] * w[2]
     rate = np.empty((3, 3))
     _left_inverse_rate(phi, phi_dot, rate)
     rows_drift = np.empty(6)
     for i in range(3):
         rows_drift[i] = drift[i]
-    for a in range(3):
-        rows_drift[3 + a] = (
-            J_inv[a, 0] * drift[3] + J_inv[a, 1] * drift[4] + J_inv[a, 2] * drift[5]
-        ) + (rate[a, 0] * w[0] + rate[a, 1] * w[1] + rate[a, 2] * w[2])
+    for m in range(3):
+        rows_drift[3 + m] = (
+            J_inv[m, 0] * drift[3] + J_inv[m, 1] * drift[4] + J_inv[m, 2] * drift[5]
+        ) + (rate[m, 0] * w[0] + rate[m, 1] * w[1] + rate[m, 2] * w[2])
     reference_v = np.empty(6)
     reference_a = np.empty(6)
     _mapped(J_inv, E, v_d, reference_v)

@@ -177,6 +177,43 @@ class _FrameTerms:
         self.jacobian: np.ndarray | None = None  # the task's rows (read-only)
 
 
+# joints whose motion subspace is constant in their child frame (bias c_J = 0):
+# the compiled drift holds for them (wbc.tasks._rows_kernel._classical_drift)
+_PLAIN_JOINTS = frozenset(
+    f"JointModel{name}"
+    for name in (
+        "RX", "RY", "RZ", "RevoluteUnaligned", "RUBX", "RUBY", "RUBZ",
+        "RevoluteUnboundedUnaligned", "PX", "PY", "PZ", "PrismaticUnaligned",
+        "Planar", "FreeFlyer", "Spherical", "Translation",
+    )
+)  # fmt: skip
+
+
+def _support_columns(
+    model: pin.Model, frame: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The v columns of a frame's supporting joints, in tree order, and their ends.
+
+    ``ends[k]``: one past the last column (within the first array) of the
+    joint that column k belongs to (see
+    :func:`wbc.tasks._rows_kernel._classical_drift`); read-only int64 arrays.
+    None if a supporting joint is not of :data:`_PLAIN_JOINTS`.
+    """
+    columns: list[int] = []
+    ends: list[int] = []
+    for joint_id in model.supports[model.frames[frame].parentJoint][1:]:
+        joint = model.joints[joint_id]
+        if joint.shortname() not in _PLAIN_JOINTS:
+            return None
+        columns.extend(range(joint.idx_v, joint.idx_v + joint.nv))
+        ends.extend([len(columns)] * joint.nv)
+    support = np.array(columns, dtype=np.int64)
+    joint_ends = np.array(ends, dtype=np.int64)
+    for array in (support, joint_ends):
+        array.setflags(write=False)
+    return support, joint_ends
+
+
 class FrameTask(Task):
     r"""Drive a robot frame to a target pose, on the selected axes.
 
@@ -354,6 +391,11 @@ class FrameTask(Task):
         from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
 
         self._rows_kernel = _rows_kernel
+        found = _support_columns(self.robot.model, self.frame_index)
+        if found is None:  # a joint whose bias c_J is not zero: the methods
+            return None
+        self._support, self._support_ends = found
+        self._data_J: tuple[object, np.ndarray] | None = None  # (data, data.J)
         if self._all_position:
             if torque:
                 return self._write_position_torque_rows
@@ -374,14 +416,12 @@ class FrameTask(Task):
             self._write_generic_velocity(state, J_out, b_out)
             return
         parts = self._current_target()
-        fid = self.frame_index
-        model = self.robot.model
         data = state._kinematics()
-        J = pin.getFrameJacobian(model, data, fid, _LWA)
-        placement = pin.updateFramePlacement(model, data, fid)
+        placement = pin.updateFramePlacement(self.robot.model, data, self.frame_index)
         E = placement.rotation.dot(parts[1].T)
         self._rows_kernel.frame_rows(
-            J,
+            self._joint_jacobians(data),
+            self._support,
             state.S,
             placement.translation,
             parts[2],
@@ -408,13 +448,14 @@ class FrameTask(Task):
             self._write_generic_velocity(state, J_out, b_out)
             return
         parts = self._current_target()
-        fid = self.frame_index
-        model = self.robot.model
         data = state._kinematics()
         self._rows_kernel.position_rows(
-            pin.getFrameJacobian(model, data, fid, _LWA),
+            self._joint_jacobians(data),
+            self._support,
             state.S,
-            pin.updateFramePlacement(model, data, fid).translation,
+            pin.updateFramePlacement(
+                self.robot.model, data, self.frame_index
+            ).translation,
             parts[2],
             self.target_velocity,
             self.gain,
@@ -435,17 +476,17 @@ class FrameTask(Task):
             self._write_generic_torque(state, J_out, b_out)
             return
         parts = self._current_target()
-        fid = self.frame_index
-        model = self.robot.model
-        drift = state.frame_drift_acceleration(fid)  # second-order kinematics
         data = state._kinematics()
-        placement = pin.updateFramePlacement(model, data, fid)
+        placement = pin.updateFramePlacement(self.robot.model, data, self.frame_index)
         E = placement.rotation.dot(parts[1].T)
         kp, kd = self._torque_gains()
-        self._rows_kernel.frame_torque_rows(
-            pin.getFrameJacobian(model, data, fid, _LWA),
+        self._rows_kernel.frame_torque_rows(  # the drift from data.J and v
+            self._joint_jacobians(data),
+            self._support,
+            self._support_ends,
             state.S,
             state.v,
+            state.drift_joint_acceleration,
             state.u,
             placement.translation,
             parts[2],
@@ -454,7 +495,6 @@ class FrameTask(Task):
             pin.Jlog3(E).T,
             self.target_velocity,
             self.target_acceleration,
-            drift,
             self._coordinates,
             kp,
             kd,
@@ -475,25 +515,34 @@ class FrameTask(Task):
             self._write_generic_torque(state, J_out, b_out)
             return
         parts = self._current_target()
-        fid = self.frame_index
-        model = self.robot.model
-        drift = state.frame_drift_acceleration(fid)  # second-order kinematics
         data = state._kinematics()
         kp, kd = self._torque_gains()
-        self._rows_kernel.position_torque_rows(
-            pin.getFrameJacobian(model, data, fid, _LWA),
+        self._rows_kernel.position_torque_rows(  # the drift from data.J and v
+            self._joint_jacobians(data),
+            self._support,
+            self._support_ends,
             state.S,
-            pin.updateFramePlacement(model, data, fid).translation,
+            pin.updateFramePlacement(
+                self.robot.model, data, self.frame_index
+            ).translation,
             parts[2],
             self.target_velocity,
             self.target_acceleration,
             state.u,
-            drift,
+            state.v,
+            state.drift_joint_acceleration,
             kp,
             kd,
             J_out,
             b_out,
         )
+
+    def _joint_jacobians(self, data: pin.Data) -> np.ndarray:
+        """``data.J`` (world-frame joint Jacobians), a live view kept per Data."""
+        kept = self._data_J
+        if kept is None or kept[0] is not data:
+            kept = self._data_J = (data, data.J)
+        return kept[1]
 
     def _write_generic_velocity(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
