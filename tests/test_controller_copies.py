@@ -1,10 +1,10 @@
 """A controller copied mid-run (copy.deepcopy, pickle) and both used on.
 
-The QP backend keeps proxsuite's solver objects for warm starts; a deep copy
-of one shares the original's memory, and using both crashed the process
-(found by the soak, seen on pr2's hierarchy at torque level). The copies
-now make their own solvers: both controllers run on and give the same
-commands, to the solver's tolerance.
+The QP backend keeps proxsuite's solver objects for warm starts; a copied
+one crashed the process on its first solve (found comparing controllers
+mid-soak on pr2's hierarchy at torque level; the backend test below crashes
+without the fix). The copies now make their own solvers: a copy and its
+original run on and give the same commands, to the solver's tolerance.
 """
 
 import copy
@@ -68,7 +68,7 @@ def test_a_copy_and_its_original_run_on(make):
             else pickle.loads(pickle.dumps(original))
         )
         theirs, _, _ = run(twin, robot, tasks, limits, q, u, 5)
-        del twin  # its solvers freed (with the original's memory, before)
+        del twin  # freed: the original's solvers must not depend on it
         gc.collect()
         ours, q_next, u_next = run(original, robot, tasks, limits, q, u, 5)
         for a, b in zip(ours, theirs, strict=True):

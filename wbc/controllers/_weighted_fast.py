@@ -53,7 +53,7 @@ from wbc.controllers.formulation import (
     fast_reduced_dynamics,
     gathered_wrenches,
     residual_mapping,
-    same_objects,
+    same_problem,
     wrench_tasks,
 )
 from wbc.controllers.qp_controller import ACTIVE_TOLERANCE as _ACTIVE_TOLERANCE
@@ -292,11 +292,7 @@ class FastTick:
         constraints: Sequence[Constraint],
     ) -> bool:
         """The same robot, task and constraint objects as the workspace's."""
-        return (
-            state.robot is self.robot
-            and same_objects(tasks, self.tasks)
-            and same_objects(constraints, self.constraints)
-        )
+        return same_problem(self, state, tasks, constraints)
 
     def steady_tick(
         self,

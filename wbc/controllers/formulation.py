@@ -184,6 +184,23 @@ def same_objects(given: Sequence[object], kept: Sequence[object]) -> bool:
     return len(given) == len(kept) and all(map(operator.is_, given, kept))
 
 
+def same_problem(
+    kept: Any,
+    state: RobotState,
+    tasks: Sequence[Task],
+    constraints: Sequence[Constraint],
+) -> bool:
+    """The tick's robot, tasks and constraints are a workspace's (same objects).
+
+    ``kept`` has ``robot``, ``tasks`` and ``constraints``; order matters.
+    """
+    return (
+        state.robot is kept.robot
+        and same_objects(tasks, kept.tasks)
+        and same_objects(constraints, kept.constraints)
+    )
+
+
 def wrench_tasks(tasks: Sequence[Task]) -> tuple[Task, ...]:
     """The tasks that may model contact wrenches (Task's own method gives none)."""
     return tuple(
@@ -345,10 +362,11 @@ def blocked_actuation(
     or the rank is not full: the dense functions then decide. ``with_null``
     False: M* only (N then is not filled).
     """
+    if not terms.actuation_blocks_found:
+        terms.actuation_blocks = actuation_blocks(robot)
+        terms.actuation_blocks_found = True
     blocks = terms.actuation_blocks
-    if blocks is False:
-        blocks = terms.actuation_blocks = actuation_blocks(robot)
-    if blocks is None or not isinstance(blocks, ActuationBlocks):
+    if blocks is None:
         return None
     from wbc.controllers import _actuation_kernel as kernel  # numba
 
@@ -412,7 +430,8 @@ class _RobotTerms:
         # _dynamics_kernel.reduce_terms (S constant), on first use
         self.reduce_terms: Any = None
         # M_bar's independent blocks (steered bases; actuation_blocks), on first use
-        self.actuation_blocks: ActuationBlocks | None | bool = False
+        self.actuation_blocks: ActuationBlocks | None = None
+        self.actuation_blocks_found = False  # (None found: the dense functions)
         # dt C of read-only rows on u (the same each tick): id -> (C, dt, dt C)
         self.scaled_rows: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
 

@@ -96,6 +96,7 @@ from wbc.controllers.formulation import (
     fast_reduced_dynamics,
     gathered_wrenches,
     same_objects,
+    same_problem,
     wrench_tasks,
 )
 from wbc.controllers.least_squares import (
@@ -1118,11 +1119,7 @@ class _Steady:
         constraints: Sequence[Constraint],
     ) -> bool:
         """The same robot, task and constraint objects as the workspace's."""
-        return (
-            state.robot is self.robot
-            and same_objects(tasks, self.tasks)
-            and same_objects(constraints, self.constraints)
-        )
+        return same_problem(self, state, tasks, constraints)
 
     def rows(
         self, bounds: list[Bounds | None], u: np.ndarray, dt: float
