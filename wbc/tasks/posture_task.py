@@ -198,7 +198,11 @@ class PostureTask(Task):
         same operations, the same bits;
         :func:`wbc.tasks._rows_kernel.posture_torque_rows`).
         """
-        kp, kd = self._torque_gains()
+        gains = self._gains_memo  # self._torque_gains(), inlined
+        if gains[0] is self.gain and gains[1] is self._kp and gains[2] is self._kd:
+            kp, kd = gains[3]
+        else:
+            kp, kd = self._torque_gains()
         self._posture_torque_rows(
             state.q, self._q_index, self.target, state.u, self._u_index, kp, kd, b_out
         )

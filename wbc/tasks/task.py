@@ -40,6 +40,9 @@ if TYPE_CHECKING:
     RowWriter = Callable[[RobotState, np.ndarray, np.ndarray], None]
 
 
+_UNSET = object()  # no gains kept yet (see Task._torque_gains)
+
+
 def _check_gain(value: float | None, name: str, unit: str) -> float | None:
     if value is None:
         return None
@@ -154,10 +157,30 @@ class Task(abc.ABC):
         r"""Torque-level damping :math:`K_d` [1/s] (default :math:`2\sqrt{K_p}`)."""
         return 2.0 * math.sqrt(self.kp) if self._kd is None else self._kd
 
+    # (gain, _kp, _kd, (kp, kd)): the last gains, kept while the three are the
+    # same objects (a float gain: immutable); see _torque_gains
+    _gains_memo: tuple[object, object, object, tuple[float, float]] = (
+        _UNSET,
+        _UNSET,
+        _UNSET,
+        (0.0, 0.0),
+    )
+
     def _torque_gains(self) -> tuple[float, float]:
-        """(:attr:`kp`, :attr:`kd`) in one call (the same values)."""
-        kp = float(self.gain) ** 2 if self._kp is None else self._kp
-        return kp, (2.0 * math.sqrt(kp) if self._kd is None else self._kd)
+        """(:attr:`kp`, :attr:`kd`) in one call (the same values).
+
+        Kept while ``gain``, ``_kp`` and ``_kd`` are the same objects and the
+        gain a float (the writers read ``_gains_memo`` themselves).
+        """
+        gain = self.gain
+        memo = self._gains_memo
+        if memo[0] is gain and memo[1] is self._kp and memo[2] is self._kd:
+            return memo[3]
+        kp = float(gain) ** 2 if self._kp is None else self._kp
+        gains = kp, (2.0 * math.sqrt(kp) if self._kd is None else self._kd)
+        if type(gain) is float:  # (an array could change in place)
+            self._gains_memo = (gain, self._kp, self._kd, gains)
+        return gains
 
     def _default_name(self) -> str:
         return type(self).__name__
