@@ -25,6 +25,39 @@ _S1 = types.Array(types.int64, 1, "C", readonly=True)
 
 
 @njit(cache=True)
+def _frame_position(
+    R_i: np.ndarray, t_i: np.ndarray, t_p: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    r"""A frame's position in the world [m]: :math:`t_i + R_i t_p`, (3,).
+
+    :math:`{}^oM_f = {}^oM_i\,{}^iM_f` (the parent joint's placement
+    ``data.oMi``, the frame's constant placement): the translation as
+    ``pin.updateFramePlacement`` computes it, in Eigen's order (rows 0 and 1
+    as one two-double packet, row 2 as its scalar tail), so the same floats.
+    """
+    for i in range(2):
+        out[i] = t_i[i] + (
+            (R_i[i, 0] * t_p[0] + R_i[i, 1] * t_p[1]) + R_i[i, 2] * t_p[2]
+        )
+    out[2] = t_i[2] + (R_i[2, 0] * t_p[0] + (R_i[2, 1] * t_p[1] + R_i[2, 2] * t_p[2]))
+
+
+@njit(cache=True)
+def _frame_rotation(
+    R_i: np.ndarray, R_p: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    r"""A frame's orientation in the world, :math:`R_i R_p`, in Eigen's order."""
+    for j in range(3):
+        for i in range(2):
+            out[i, j] = (R_i[i, 0] * R_p[0, j] + R_i[i, 1] * R_p[1, j]) + R_i[
+                i, 2
+            ] * R_p[2, j]
+        out[2, j] = R_i[2, 0] * R_p[0, j] + (
+            R_i[2, 1] * R_p[1, j] + R_i[2, 2] * R_p[2, j]
+        )
+
+
+@njit(cache=True)
 def _frame_jacobian(
     J_world: np.ndarray, support: np.ndarray, p: np.ndarray, out: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -179,12 +212,14 @@ def _mapped(
         out[3 + a] = J_inv[a, 0] * w[0] + J_inv[a, 1] * w[1] + J_inv[a, 2] * w[2]
 
 
-@njit((_JW, _S1, _R2, _R1, _R1, _R1, types.float64, _W2, _W1), cache=True)
+@njit((_JW, _S1, _R2, _JW, _R1, _R1, _R1, _R1, types.float64, _W2, _W1), cache=True)
 def position_rows(
     J_world: np.ndarray,
     support: np.ndarray,
     S: np.ndarray,
-    p: np.ndarray,
+    R_i: np.ndarray,
+    t_i: np.ndarray,
+    t_p: np.ndarray,
     p_d: np.ndarray,
     v_d: np.ndarray,
     gain: float,
@@ -197,13 +232,19 @@ def position_rows(
         J_world: ``data.J`` after ``computeJointJacobians``, (6, nv).
         support: The frame's support columns (see :func:`_frame_jacobian`).
         S: S(q), shape (nv, nu).
-        p: Frame position in the world [m], (3,).
+        R_i: The frame's parent joint's orientation in the world, (3, 3)
+            (``data.oMi[parent].rotation``).
+        t_i: Its position in the world [m], (3,).
+        t_p: The frame's position in its parent joint's frame [m], (3,).
         p_d: Target position [m], (3,).
         v_d: Target twist [m/s; rad/s], (6,) (its linear part is read).
         gain: K [1/s].
         J_out: Receives :math:`J_{1:3} S`, shape (3, nu).
-        b_out: Receives :math:`v_{d} - K (p - p_d)` [m/s], (3,).
+        b_out: Receives :math:`v_{d} - K (p - p_d)` [m/s], (3,),
+            :math:`p = t_i + R_i t_p` (see :func:`_frame_position`).
     """
+    p = np.empty(3)
+    _frame_position(R_i, t_i, t_p, p)
     J = np.empty((6, S.shape[0]))
     _frame_jacobian(J_world, support, p, J)
     _reduced_rows(J, S, 3, J_out)
@@ -213,8 +254,8 @@ def position_rows(
 
 @njit(
     (
-        _JW, _S1, _S1, _R2, _R1, _R1, _R1, _R1, _R1, _R1, _R1, types.float64,
-        types.float64, _W2, _W1,
+        _JW, _S1, _S1, _R2, _JW, _R1, _R1, _R1, _R1, _R1, _R1, _R1, _R1,
+        types.float64, types.float64, _W2, _W1,
     ),
     cache=True,
 )  # fmt: skip
@@ -223,7 +264,9 @@ def position_torque_rows(
     support: np.ndarray,
     ends: np.ndarray,
     S: np.ndarray,
-    p: np.ndarray,
+    R_i: np.ndarray,
+    t_i: np.ndarray,
+    t_p: np.ndarray,
     p_d: np.ndarray,
     v_d: np.ndarray,
     a_d: np.ndarray,
@@ -242,7 +285,11 @@ def position_torque_rows(
         support: The frame's support columns (see :func:`_classical_drift`).
         ends: Their joints' ends (see :func:`_classical_drift`).
         S: S(q), shape (nv, nu).
-        p: Frame position in the world [m], (3,).
+        R_i: The frame's parent joint's orientation in the world, (3, 3)
+            (``data.oMi[parent].rotation``).
+        t_i: Its position in the world [m], (3,).
+        t_p: The frame's position in its parent joint's frame [m], (3,); the
+            frame's position :math:`p = t_i + R_i t_p` (:func:`_frame_position`).
         p_d: Target position [m], (3,).
         v_d: Target twist [m/s; rad/s], (6,) (its linear part is read).
         a_d: Target acceleration [m/s²; rad/s²], (6,) (its linear part is read).
@@ -256,6 +303,8 @@ def position_torque_rows(
             [m/s²], :math:`\dot e = \bar J u - \dot p_d`, (3,).
     """
     nv, nu = S.shape
+    p = np.empty(3)
+    _frame_position(R_i, t_i, t_p, p)
     J = np.empty((6, nv))
     _frame_jacobian(J_world, support, p, J)
     drift = np.empty(6)
@@ -270,6 +319,32 @@ def position_torque_rows(
 
 
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
+
+
+@njit((_JW, _R1, _R2, _R1, _W2, _W1), cache=True)
+def frame_placement(
+    R_i: np.ndarray,
+    t_i: np.ndarray,
+    R_p: np.ndarray,
+    t_p: np.ndarray,
+    R_out: np.ndarray,
+    t_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":math:`{}^oM_f = {}^oM_i\,{}^iM_f`: a frame's placement in the world.
+
+    The floats of ``pin.updateFramePlacement`` (:func:`_frame_position`,
+    :func:`_frame_rotation`).
+
+    Args:
+        R_i: The parent joint's orientation in the world (``data.oMi``), (3, 3).
+        t_i: Its position in the world [m], (3,).
+        R_p: The frame's orientation in its parent joint's frame, (3, 3).
+        t_p: Its position there [m], (3,).
+        R_out: Receives the frame's orientation in the world, (3, 3).
+        t_out: Receives its position in the world [m], (3,).
+    """
+    _frame_rotation(R_i, R_p, R_out)
+    _frame_position(R_i, t_i, t_p, t_out)
 
 
 @njit((_R1, _I1, _R1, types.float64, _W1), cache=True)

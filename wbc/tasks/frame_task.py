@@ -96,7 +96,14 @@ _EYE3 = np.eye(3)
 _EYE3.setflags(write=False)
 
 
-def _as_target(target: pin.SE3 | npt.ArrayLike, mask: np.ndarray, name: str) -> pin.SE3:
+def _as_target(
+    target: pin.SE3 | npt.ArrayLike, mask: np.ndarray, name: str
+) -> tuple[pin.SE3, np.ndarray, np.ndarray]:
+    """(a copy of the target as an SE3, its rotation R_d, its position p_d [m]).
+
+    R_d and p_d hold the SE3's floats: views of it, or for a position target
+    the shared identity and the (read-only) position the SE3 was made from.
+    """
     if isinstance(target, pin.SE3):
         out = pin.SE3(target)
     else:
@@ -117,13 +124,15 @@ def _as_target(target: pin.SE3 | npt.ArrayLike, mask: np.ndarray, name: str) -> 
                 f"{name}: a position-only target cannot drive orientation axes; give a "
                 "pin.SE3 or use axes='position'"
             )
-        out = pin.SE3(_EYE3, p)  # SE3 copies the rotation
+        out = pin.SE3(_EYE3, p)  # SE3 copies the rotation and p
         if not np.isfinite(p).all():
             raise TaskDefinitionError(f"{name}: target must be finite, got {out}")
-        return out
-    if not (np.isfinite(out.translation).all() and np.isfinite(out.rotation).all()):
+        p.setflags(write=False)  # p_d, our own copy: the SE3's floats
+        return out, _EYE3, p
+    R_d, p_d = out.rotation, out.translation  # views of out
+    if not (np.isfinite(p_d).all() and np.isfinite(R_d).all()):
         raise TaskDefinitionError(f"{name}: target must be finite, got {out}")
-    return out
+    return out, R_d, p_d
 
 
 def _as_twist(value: npt.ArrayLike | None, what: str, name: str) -> np.ndarray:
@@ -292,7 +301,9 @@ class FrameTask(Task):
         Raises:
             TaskDefinitionError: for a non-finite or ill-shaped target.
         """
-        self.target = _as_target(target, self.mask, self.name)
+        parts = _as_target(target, self.mask, self.name)
+        self.target = parts[0]
+        self._target_arrays = parts  # (see _target_parts)
         self.target_velocity = _as_twist(velocity, "velocity", self.name)
         self.target_acceleration = _as_twist(acceleration, "acceleration", self.name)
 
@@ -395,7 +406,15 @@ class FrameTask(Task):
         if found is None:  # a joint whose bias c_J is not zero: the methods
             return None
         self._support, self._support_ends = found
-        self._data_J: tuple[object, np.ndarray] | None = None  # (data, data.J)
+        # (data, data.J, oMi[parent].rotation, .translation): live views, per Data
+        self._data_J: tuple[object, np.ndarray, np.ndarray, np.ndarray] | None = None
+        frame = self.robot.model.frames[self.frame_index]
+        self._parent = frame.parentJoint
+        # the frame's constant placement in its parent joint's frame
+        self._t_p = np.array(frame.placement.translation)  # [m], (3,)
+        self._R_p = np.ascontiguousarray(frame.placement.rotation)  # (3, 3)
+        for array in (self._t_p, self._R_p):
+            array.setflags(write=False)
         if self._all_position:
             if torque:
                 return self._write_position_torque_rows
@@ -447,15 +466,24 @@ class FrameTask(Task):
         if self.local:  # set after the writer was made: the methods
             self._write_generic_velocity(state, J_out, b_out)
             return
-        parts = self._current_target()
-        data = state._kinematics()
+        parts = self._target_arrays
+        if parts is None or parts[0] is not self.target:
+            parts = self._current_target()
+        robot = self.robot
+        if robot._owner is not state:  # state._kinematics(), inlined
+            state._compute_kinematics()
+        kept = self._data_J
+        if kept is None or kept[0] is not robot.data:
+            kept = self._keep_data(robot.data)
+        # the frame's position from data.oMi in the kernel (the floats of
+        # pin.updateFramePlacement; data.oMf is not written)
         self._rows_kernel.position_rows(
-            self._joint_jacobians(data),
+            kept[1],
             self._support,
             state.S,
-            pin.updateFramePlacement(
-                self.robot.model, data, self.frame_index
-            ).translation,
+            kept[2],
+            kept[3],
+            self._t_p,
             parts[2],
             self.target_velocity,
             self.gain,
@@ -514,23 +542,37 @@ class FrameTask(Task):
         if self.local:  # set after the writer was made: the methods
             self._write_generic_torque(state, J_out, b_out)
             return
-        parts = self._current_target()
-        data = state._kinematics()
-        kp, kd = self._torque_gains()
+        parts = self._target_arrays
+        if parts is None or parts[0] is not self.target:
+            parts = self._current_target()
+        robot = self.robot
+        if robot._owner is not state:  # state._kinematics(), inlined
+            state._compute_kinematics()
+        kept = self._data_J
+        if kept is None or kept[0] is not robot.data:
+            kept = self._keep_data(robot.data)
+        gains = self._gains_memo  # self._torque_gains(), inlined
+        if gains[0] is self.gain and gains[1] is self._kp and gains[2] is self._kd:
+            kp, kd = gains[3]
+        else:
+            kp, kd = self._torque_gains()
         self._rows_kernel.position_torque_rows(  # the drift from data.J and v
-            self._joint_jacobians(data),
+            kept[1],
             self._support,
             self._support_ends,
             state.S,
-            pin.updateFramePlacement(
-                self.robot.model, data, self.frame_index
-            ).translation,
+            kept[2],  # the frame's position from data.oMi (see _write_position_rows)
+            kept[3],
+            self._t_p,
             parts[2],
             self.target_velocity,
             self.target_acceleration,
             state.u,
             state.v,
-            state.drift_joint_acceleration,
+            # state.drift_joint_acceleration (S constant: robot._zero_velocity)
+            robot._zero_velocity
+            if robot._S_constant is not None
+            else state.drift_joint_acceleration,
             kp,
             kd,
             J_out,
@@ -541,8 +583,21 @@ class FrameTask(Task):
         """``data.J`` (world-frame joint Jacobians), a live view kept per Data."""
         kept = self._data_J
         if kept is None or kept[0] is not data:
-            kept = self._data_J = (data, data.J)
+            kept = self._keep_data(data)
         return kept[1]
+
+    def _keep_data(
+        self, data: pin.Data
+    ) -> tuple[object, np.ndarray, np.ndarray, np.ndarray]:
+        """(data, data.J, R_i, t_i): live views into ``data``, kept with it.
+
+        ``data.J`` and the parent joint's placement ``data.oMi[parent]``
+        (orientation R_i (3, 3), position t_i [m] (3,)) as views of pinocchio's
+        buffers: they follow each ``computeJointJacobians`` on this Data.
+        """
+        placement = data.oMi[self._parent]
+        kept = self._data_J = (data, data.J, placement.rotation, placement.translation)
+        return kept
 
     def _write_generic_velocity(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
