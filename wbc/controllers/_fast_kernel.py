@@ -52,6 +52,7 @@ from wbc.controllers.qp_backend import (
     MULTIPLIER_TOLERANCE,
     ROUNDING,
 )
+from wbc.model._dynamics_kernel import reduce_terms as _reduce
 
 CONDITION_LIMIT = 1e9  # = weighted_qp.CONDITION_LIMIT (checked by a test)
 PROBE_THRESHOLD = 0.02  # = weighted_qp._PROBE_THRESHOLD
@@ -65,6 +66,7 @@ NEEDS_QP = -1  # the QP must be solved (reference path)
 NEEDS_SVD = -2  # P too ill-conditioned for the normal equations
 NOT_FINITE = -3
 BROKEN = -4  # a row exceeded by more than the solution tolerance
+NOT_FINITE_STATE = -5  # q or u (weighted_reduced_tick): the controller's checks say
 
 # kinds of constraint blocks (rows l <= C z <= u from bounds on one variable)
 AS_IS = 0  # rows on z already
@@ -687,8 +689,8 @@ _W1 = types.Array(types.float64, 1, "C")
 SIGNATURE = (_F2, _F2, _F1, _I1, _F1, _F2, _F2, _F1, _F1, _F2, _W1, _W1, _W1, _W1)
 
 
-@njit(SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
-def weighted_tick(
+@njit(cache=True)
+def _packed_tick(
     J: np.ndarray,
     C_raw: np.ndarray,
     floats: np.ndarray,
@@ -809,6 +811,102 @@ def weighted_tick(
         else:
             key = -1
     return code, alpha, key
+
+
+@njit(SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
+def weighted_tick(
+    J: np.ndarray,
+    C_raw: np.ndarray,
+    floats: np.ndarray,
+    ints: np.ndarray,
+    u: np.ndarray,
+    M_star: np.ndarray,
+    A_bar: np.ndarray,
+    n_bar: np.ndarray,
+    torque_weight: np.ndarray,
+    N: np.ndarray,
+    z_out: np.ndarray,
+    torque_out: np.ndarray,
+    u_next_out: np.ndarray,
+    out: np.ndarray,
+) -> tuple[int, float, int]:  # pragma: no cover
+    """:func:`_weighted_tick` on packed arguments (see :func:`_packed_tick`)."""
+    return _packed_tick(
+        J, C_raw, floats, ints, u, M_star, A_bar, n_bar, torque_weight, N, z_out,
+        torque_out, u_next_out, out,
+    )  # fmt: skip
+
+
+_W2 = types.Array(types.float64, 2, "C")
+_R1 = types.Array(types.float64, 1, "C", readonly=True)
+REDUCED_SIGNATURE = (
+    _F2, _F2, _F1, _I1, _F1, _F1, _F2, _W2, _R1, _F2, _I1, _W2, _F1, _F2, _W1, _W1,
+    _W1, _W1,
+)  # fmt: skip
+
+
+@njit(REDUCED_SIGNATURE, cache=True)  # compiled (or loaded from the cache) on import
+def weighted_reduced_tick(
+    J: np.ndarray,
+    C_raw: np.ndarray,
+    floats: np.ndarray,
+    ints: np.ndarray,
+    q: np.ndarray,
+    u: np.ndarray,
+    M_star: np.ndarray,
+    A: np.ndarray,
+    bias: np.ndarray,
+    S: np.ndarray,
+    columns: np.ndarray,
+    reduced: np.ndarray,
+    torque_weight: np.ndarray,
+    N: np.ndarray,
+    z_out: np.ndarray,
+    torque_out: np.ndarray,
+    u_next_out: np.ndarray,
+    out: np.ndarray,
+) -> tuple[int, float, int]:  # pragma: no cover
+    r""":func:`weighted_tick` at torque level from CRBA and RNEA (S constant).
+
+    First checks that q and u are finite (:math:`q^Tq + u^Tu`, as the
+    controller's steady tick does: ``NOT_FINITE_STATE`` and nothing written
+    if not), then reduces the dynamics into ``reduced``
+    (:func:`wbc.model._dynamics_kernel.reduce_terms`: A made symmetric,
+    :math:`[\bar A; \bar n]`, eq. 25), then the tick on them.
+
+    Args:
+        J: See :func:`weighted_tick`.
+        C_raw: See :func:`weighted_tick`.
+        floats: See :func:`weighted_tick`.
+        ints: See :func:`weighted_tick`.
+        q: Configuration, shape (nq,).
+        u: Reduced velocity, shape (nu,).
+        M_star: :math:`\bar M^{-1}`, shape (n_m, nu).
+        A: CRBA's inertia matrix, shape (nv, nv) (made symmetric).
+        bias: RNEA's :math:`C v + g` (:math:`\dot S u = 0`), shape (nv,).
+        S: S, constant, shape (nv, nu).
+        columns: S's pattern (:func:`wbc.model._dynamics_kernel.pattern`).
+        reduced: Receives :math:`[\bar A; \bar n]`, shape (nu + 1, nu).
+        torque_weight: W, shape (n_m,).
+        N: A basis of ker M_bar, or (0, 0).
+        z_out: See :func:`weighted_tick`.
+        torque_out: See :func:`weighted_tick`.
+        u_next_out: See :func:`weighted_tick`.
+        out: See :func:`weighted_tick`.
+    """
+    total = 0.0
+    for i in range(q.shape[0]):
+        total += q[i] * q[i]
+    for i in range(u.shape[0]):
+        total += u[i] * u[i]
+    if not math.isfinite(total):
+        return NOT_FINITE_STATE, 1.0, 0
+    _reduce(A, bias, S, columns, reduced)
+    nu = S.shape[1]
+    return _packed_tick(
+        J, C_raw, floats, ints, u, M_star, reduced[:nu], reduced[nu], torque_weight,
+        N, z_out, torque_out, u_next_out, out,
+    )  # fmt: skip
 
 
 @njit((_F2, _F2, _F1, _I1, _F1, _W1, _W1), cache=True)

@@ -35,10 +35,12 @@ reference path): writeable task weights.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+import pinocchio as pin
 
 from wbc._compiled import entry_point
 from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
@@ -48,6 +50,7 @@ from wbc.controllers.command import Command, Status, steady_command, steady_stat
 from wbc.controllers.formulation import (
     Evaluated,
     Formulation,
+    _new_tuple,
     _robot_terms,
     actuation,
     fast_reduced_dynamics,
@@ -58,7 +61,11 @@ from wbc.controllers.formulation import (
 )
 from wbc.controllers.qp_controller import ACTIVE_TOLERANCE as _ACTIVE_TOLERANCE
 from wbc.controllers.qp_controller import SOLUTION_TOLERANCE as _SOLUTION_TOLERANCE
-from wbc.model.dynamics import ExternalWrench, generalized_wrench_force
+from wbc.model.dynamics import (
+    ExternalWrench,
+    ReducedDynamics,
+    generalized_wrench_force,
+)
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
@@ -73,6 +80,10 @@ _NO_GUESS_INTS = np.array([1, -1, -1], dtype=np.int64)  # a = 1, active = side =
 _SKIP = -1  # a constraint block that does not apply (torque rows at velocity level)
 _ABSENT = -2  # a constraint that gave no rows when the workspace was made
 _WRITTEN = object()  # a task's rows or constraint's bounds written in place
+_NEVER = object()  # no Bounds is this: the lean tick's checks then go to _pack
+# a task's weight as kept (a task that writes in place is of a type of ours: its
+# _weight is what its weight property gives)
+_weight_of = operator.attrgetter("_weight")
 
 
 def _residuals(tasks: tuple[Task, ...], norms: list[float]) -> Any:
@@ -199,6 +210,18 @@ class FastTick:
         self.guess: object = None
         self.active_names: dict[int, tuple[str, ...]] = {}  # see _active_from
         self._make_writers(f)
+        # the steady tick compute_command calls: the lean torque tick if it applies
+        self.steady = self.steady_tick
+        self.expected_bounds: list[object] | None = None  # (the lean tick's)
+        if self._lean_applies():
+            self.steady = self.lean_torque_tick
+            self.run_reduced: Any = entry_point(kernel.weighted_reduced_tick)
+            self.task_rows_out = tuple(self.task_writers)
+            self.n_tasks = len(self.tasks)
+            self.n_constraints = len(self.constraints)
+            self.model = self.robot.model
+            self.written: list[Any] = [_WRITTEN] * self.n_tasks
+            self.expected_bounds = [_NEVER] * self.n_constraints
 
     def _make_writers(self, f: Formulation) -> None:
         """The tasks and constraints that write their rows in place (velocity level).
@@ -249,6 +272,17 @@ class FastTick:
             bound_writers.append((bound_writer, lower, upper, bounds.C))
         if any(bound_writers):
             self.bound_writers = tuple(bound_writers)
+
+    def _lean_applies(self) -> bool:
+        """The lean torque tick covers this problem (see :meth:`lean_torque_tick`)."""
+        return (
+            self.torque
+            and self.constant_actuation
+            and self.terms.constant_M_bar is not None
+            and not self.wrench_tasks
+            and bool(self.task_writers)
+            and all(writer is not None for writer in self.task_writers)
+        )
 
     def _evaluated(
         self,
@@ -317,6 +351,110 @@ class FastTick:
             return None
         return self.tick(controller, state, tasks, constraints, dt)
 
+    def lean_torque_tick(
+        self,
+        controller: WeightedQPController,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+    ) -> tuple[Command, Status] | Evaluated | None:
+        """:meth:`steady_tick` at torque level with less Python in between.
+
+        For an S-constant robot (no steered wheel: M* and N kept), no task
+        modelling wrenches and every task writing its rows in place, on a
+        :class:`RobotState`, with the torque weight M* was kept for, and
+        constraints that give back the Bounds last checked. The same floats
+        as :meth:`tick`: the writers, the constraints, then CRBA and RNEA and
+        one compiled call that checks q and u, reduces the dynamics as
+        :func:`fast_reduced_dynamics` does (stored on the state) and solves
+        (:func:`~wbc.controllers._fast_kernel.weighted_reduced_tick`).
+        Anything else goes to :meth:`tick`, which covers it, before anything
+        is evaluated or after (handed over with what was evaluated).
+        """
+        if (
+            type(dt) is not float
+            or not 0.0 < dt < math.inf
+            or state.robot is not self.robot
+            or len(tasks) != self.n_tasks
+            or len(constraints) != self.n_constraints
+            or not all(map(operator.is_, tasks, self.tasks))
+            or not all(map(operator.is_, constraints, self.constraints))
+        ):
+            return self.steady_tick(controller, state, tasks, constraints, dt)
+        given = controller.torque_weight
+        terms = self.terms
+        weight = terms.default_weight if given is None else given
+        acting = self.acting
+        if (
+            acting is None
+            or acting[0] is not weight
+            or not all(map(operator.is_, map(_weight_of, tasks), self.weights))
+            or type(state) is not RobotState
+            or state._dynamics is not None
+            or terms.reduce_terms is None  # (fast_reduced_dynamics found S's pattern)
+        ):
+            return self.steady_tick(controller, state, tasks, constraints, dt)
+        for writer, J_rows, b_rows in self.task_rows_out:
+            writer(state, J_rows, b_rows)
+        bounds = [constraint.compute_bounds(state, dt) for constraint in constraints]
+        expected = cast("list[object]", self.expected_bounds)  # (set: lean applies)
+        if not all(map(operator.is_, bounds, expected)):
+            values = self.written.copy()
+            if not self._pack(tasks, values, bounds):
+                self.stale = True
+                return self._evaluated((), values, bounds)
+        settings = (
+            controller.damping,
+            controller.singular_threshold,
+            controller.regularization,
+            dt,
+            controller.torque_regularization,
+        )
+        if settings != self.settings:
+            self._set_params(settings)
+        backend = controller.backend
+        guess = backend._active_sets.get(self.key)
+        if guess is not self.guess:
+            self._set_guess(guess)
+        nu = self.nu
+        z = np.empty(self.nz)
+        torques = np.empty(self.n_motors)
+        u_next = np.empty(nu)
+        out = self.out
+        q, u = state.q, state.u
+        if state._dynamics is None:  # (no constraint read them)
+            model, data = self.model, terms.data
+            A = pin.crba(model, data, q)  # a copy; its upper triangle is valid
+            bias = pin.rnea(model, data, q, state.v, terms.zero_drift)
+            reduced = np.empty((nu + 1, nu))  # [A_bar; n_bar], made read-only
+            code, alpha, key = self.run_reduced(
+                self.J, self.C_raw, self.floats, self.ints, q, u, acting[1], A, bias,
+                state.S, terms.columns, reduced, weight, acting[2], z, torques, u_next,
+                out,
+            )  # fmt: skip
+            if code == kernel.NOT_FINITE_STATE:
+                return None  # (the controller's checks say which)
+            A.setflags(write=False)
+            reduced.setflags(write=False)
+            state._dynamics = _new_tuple(  # as fast_reduced_dynamics stores them
+                ReducedDynamics, (A, reduced[:nu], reduced[nu], terms.constant_M_bar)
+            )
+        else:
+            if not math.isfinite(q.dot(q) + u.dot(u)):
+                return None
+            dyn = state._dynamics
+            code, alpha, key = self.run(
+                self.J, self.C_raw, self.floats, self.ints, u, acting[1], dyn.A_bar,
+                dyn.n_bar, weight, acting[2], z, torques, u_next, out,
+            )  # fmt: skip
+        if code < 0:  # (the kernel checked z, so u, and the torques)
+            self.handed_over += 1
+            return self._evaluated((), self.written.copy(), bounds)
+        return self._finish(
+            controller, backend, state, code, alpha, key, z, u_next, torques
+        )
+
     def tick(
         self,
         controller: WeightedQPController,
@@ -354,7 +492,6 @@ class FastTick:
             self.stale = True
             return self._evaluated(wrenches, values, bounds)
         u = state.u
-        params = self.params
         settings = (
             controller.damping,
             controller.singular_threshold,
@@ -363,14 +500,7 @@ class FastTick:
             controller.torque_regularization,
         )
         if settings != self.settings:
-            self.settings = settings
-            params[kernel.P_DAMPING] = controller.damping
-            params[kernel.P_THRESHOLD] = controller.singular_threshold
-            params[kernel.P_REGULARIZATION] = controller.regularization
-            params[kernel.P_DT] = dt
-            params[kernel.P_EPS_TORQUE] = controller.torque_regularization
-            params[kernel.P_SOLUTION_TOL] = _SOLUTION_TOLERANCE
-            params[kernel.P_ACTIVE_TOL] = _ACTIVE_TOLERANCE
+            self._set_params(settings)
         if torque:
             acting = self.acting
             if acting is None or acting[0] is not weight:
@@ -389,12 +519,7 @@ class FastTick:
         backend = controller.backend
         guess = backend._active_sets.get(self.key)
         if guess is not self.guess:
-            self.guess = guess
-            self.ints = np.concatenate(
-                [self.ints_static, _NO_GUESS_INTS]
-                if guess is None
-                else [self.ints_static, [len(guess[0])], guess[0], guess[1]]
-            ).astype(np.int64)
+            self._set_guess(guess)
         z = np.empty(self.nz)
         out = self.out
         # the compiled entry point when every array's type is certain: the
@@ -418,6 +543,52 @@ class FastTick:
         if code < 0:  # (the kernel checked z, so u, and the torques)
             self.handed_over += 1
             return self._evaluated(wrenches, values, bounds)
+        if torque:
+            return self._finish(
+                controller, backend, state, code, alpha, key, z, u_next, torques
+            )
+        return self._finish(controller, backend, state, code, alpha, key, z)
+
+    def _set_params(self, settings: tuple[float, float, float, float, float]) -> None:
+        """The kernel's parameters from the controller's settings and dt."""
+        self.settings = settings
+        params = self.params
+        (
+            params[kernel.P_DAMPING],
+            params[kernel.P_THRESHOLD],
+            params[kernel.P_REGULARIZATION],
+            params[kernel.P_DT],
+            params[kernel.P_EPS_TORQUE],
+        ) = settings
+        params[kernel.P_SOLUTION_TOL] = _SOLUTION_TOLERANCE
+        params[kernel.P_ACTIVE_TOL] = _ACTIVE_TOLERANCE
+
+    def _set_guess(self, guess: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """The kernel's ints with the backend's last active set (or none)."""
+        self.guess = guess
+        self.ints = np.concatenate(
+            [self.ints_static, _NO_GUESS_INTS]
+            if guess is None
+            else [self.ints_static, [len(guess[0])], guess[0], guess[1]]
+        ).astype(np.int64)
+
+    def _finish(
+        self,
+        controller: WeightedQPController,
+        backend: Any,
+        state: RobotState,
+        code: int,
+        alpha: float,
+        key: int,
+        z: np.ndarray,
+        u_next: np.ndarray | None = None,
+        torques: np.ndarray | None = None,
+    ) -> tuple[Command, Status]:
+        """The backend's bookkeeping, the Command and Status of a solved tick.
+
+        ``u_next`` and ``torques`` at torque level (None at velocity level).
+        """
+        out = self.out
         self.solved[code] += 1
         nb = self.nb
         if code == kernel.HOT:
@@ -444,7 +615,7 @@ class FastTick:
                 past = owner.past_limits(state)
                 if past:
                     messages.append(past)
-        if torque:
+        if u_next is not None:
             u_dot = z if self.nz == self.nu else z[: self.nu].copy()
             command = steady_command(u_next, "torque", u_dot, torques)
         else:
@@ -581,8 +752,26 @@ class FastTick:
         """Copy the rows into the workspace; False if the structure changed.
 
         A task's J, a constraint's C, lower or upper is not copied when it is
-        the same read-only array as last tick.
+        the same read-only array as last tick. With the lean torque tick, also
+        what it expects next tick: per constraint the Bounds whose rows the
+        workspace holds, or ``_NEVER`` (:meth:`lean_torque_tick`).
         """
+        packed = self._pack_rows(tasks, values, bounds)
+        expected = self.expected_bounds
+        if expected is not None:
+            steady = self.steady_bounds
+            for i, block in enumerate(self.block_of):
+                held = steady[block] if packed and block >= 0 else None
+                expected[i] = _NEVER if held is None else held  # (None: checked)
+        return packed
+
+    def _pack_rows(
+        self,
+        tasks: Sequence[Task],
+        values: list[tuple[np.ndarray, np.ndarray]],
+        bounds: list[Bounds | None],
+    ) -> bool:
+        """:meth:`_pack` without the lean tick's expectations."""
         if self._all_in_place(tasks, values, bounds):
             return True
         J_all, J_sources = self.J, self.J_sources

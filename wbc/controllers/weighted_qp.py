@@ -140,7 +140,7 @@ class WeightedQPController(QPController):
         if fast is not None and self.fast_path and fast.supported and self._plain:
             start = _clock()
             try:
-                result = fast.steady_tick(self, state, tasks, constraints, dt)
+                result = fast.steady(self, state, tasks, constraints, dt)
             except Exception:  # the base class's path says what went wrong
                 result = None
             if type(result) is tuple:  # (command, status), checked finite
