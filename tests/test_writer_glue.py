@@ -263,3 +263,61 @@ def test_kept_gains_are_the_properties():
     assert task._torque_gains() == (1.0, 2.0)
     gain[...] = 2.0
     assert task._torque_gains() == (4.0, 4.0)
+
+
+def test_unchecked_entry_points_only_for_certain_types(rng):
+    """The kernels' entry points read arrays unchecked: other types go to numba.
+
+    A strided b_out or twist, a Fortran-ordered J_out are refused by numba's
+    dispatch (TypeError, as before), never read as C arrays; a twist assigned
+    directly, or two callers' output arrays in turn, give the same rows.
+    """
+    robot = wbc.robots.load("tiago")
+    frame = wbc.robots.PRESETS["tiago"].end_effector
+    task = FrameTask(robot, frame, np.ones(3), axes="position", gain=3.0)
+    posture = PostureTask(robot, gain=2.0)
+    writers = (
+        (task, task._velocity_row_writer(), task._torque_row_writer()),
+        (posture, posture._velocity_row_writer(), posture._torque_row_writer()),
+    )
+    state = next(states(robot, rng, n=1))
+    for owner, velocity_writer, torque_writer in writers:
+        k = owner.dimension
+        J_a, b_a = np.zeros((k, robot.nu)), np.zeros(k)
+        J_b, b_b = np.zeros((k, robot.nu)), np.zeros(k)
+        for writer in (velocity_writer, torque_writer):
+            writer(state, J_a, b_a)
+            writer(state, J_b, b_b)  # another caller's arrays
+            assert np.array_equal(J_a, J_b) and np.array_equal(b_a, b_b)
+            writer(state, J_a, b_a)
+            assert np.array_equal(b_a, b_b)
+            with pytest.raises(TypeError):  # strided
+                writer(state, J_a, np.zeros(2 * k)[::2])
+            if owner is task:
+                with pytest.raises(TypeError):  # column-major
+                    writer(
+                        state,
+                        np.asfortranarray(np.zeros((k, 3 * robot.nu)))[:, ::3],
+                        b_a,
+                    )
+    for writer, expected in (
+        (writers[0][1], lambda: task.compute_desired_velocity(state)),
+        (writers[0][2], None),
+    ):
+        J_out, b_out = np.zeros((3, robot.nu)), np.zeros(3)
+        task.target_velocity = rng.normal(size=6)  # assigned: checked, then used
+        writer(state, J_out, b_out)
+        if expected is not None:
+            assert np.array_equal(b_out, expected())
+        task.target_velocity = np.arange(12.0)[::2]  # strided: numba refuses it
+        with pytest.raises(TypeError):
+            writer(state, J_out, b_out)
+    posture.target = np.arange(2.0 * posture.dimension)[::2]  # assigned, strided
+    with pytest.raises(TypeError):
+        writers[1][2](
+            state, np.zeros((posture.dimension, robot.nu)), np.zeros(posture.dimension)
+        )
+    posture.target = rng.normal(size=posture.dimension) * 0.1  # assigned, C
+    b_out = np.zeros(posture.dimension)
+    writers[1][2](state, np.zeros((posture.dimension, robot.nu)), b_out)
+    assert np.array_equal(b_out, posture.compute_desired_acceleration(state))

@@ -32,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from wbc._compiled import entry_point
 from wbc.exceptions import TaskDefinitionError
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
@@ -149,6 +150,25 @@ def _as_twist(value: npt.ArrayLike | None, what: str, name: str) -> np.ndarray:
             f"linear, got {value!r}"
         )
     return v
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _is_array(
+    a: object, shape: tuple[int, ...], fortran: bool = False, write: bool = False
+) -> bool:
+    """a is a float64 ndarray of this shape, C (or column-major) contiguous.
+
+    And writeable if ``write``: the types the compiled kernels' entry points
+    read unchecked (see :mod:`wbc._compiled`).
+    """
+    if type(a) is not np.ndarray or a.dtype != _F64 or a.shape != shape:
+        return False
+    flags = a.flags
+    return (flags.f_contiguous if fortran else flags.c_contiguous) and (
+        flags.writeable or not write
+    )
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -279,6 +299,9 @@ class FrameTask(Task):
         self.target: pin.SE3 | None = None
         self.target_velocity = np.zeros(6)
         self.target_acceleration = np.zeros(6)
+        # the twists made here or by set_target: float64 (6,) C arrays (the
+        # writers' compiled entry points take them unchecked while they are set)
+        self._twists = (self.target_velocity, self.target_acceleration)
         if target is not None:
             self.set_target(target)
 
@@ -306,6 +329,7 @@ class FrameTask(Task):
         self._target_arrays = parts  # (see _target_parts)
         self.target_velocity = _as_twist(velocity, "velocity", self.name)
         self.target_acceleration = _as_twist(acceleration, "acceleration", self.name)
+        self._twists = (self.target_velocity, self.target_acceleration)
 
     def _require_target(self) -> pin.SE3:
         if self.target is None:
@@ -316,7 +340,10 @@ class FrameTask(Task):
         """(target, R_d, p_d), read from the SE3 once per target."""
         parts = self._target_arrays
         if parts is None or parts[0] is not target:
-            parts = self._target_arrays = (target, target.rotation, target.translation)
+            p_d = target.translation  # pin.SE3: a float64 (3,) view
+            if not _is_array(p_d, (3,)):  # (not an SE3: the writers' kernels' type)
+                p_d = np.array(p_d, dtype=float)
+            parts = self._target_arrays = (target, target.rotation, p_d)
         return parts
 
     def _current_target(self) -> tuple[pin.SE3, np.ndarray, np.ndarray]:
@@ -406,8 +433,17 @@ class FrameTask(Task):
         if found is None:  # a joint whose bias c_J is not zero: the methods
             return None
         self._support, self._support_ends = found
-        # (data, data.J, oMi[parent].rotation, .translation): live views, per Data
-        self._data_J: tuple[object, np.ndarray, np.ndarray, np.ndarray] | None = None
+        # the position kernels' compiled entry points (wbc._compiled), called
+        # when every argument's type is certain (see _certain), else numba's
+        # dispatch
+        self._position_rows = entry_point(_rows_kernel.position_rows)
+        self._position_torque_rows = entry_point(_rows_kernel.position_torque_rows)
+        self._outs: tuple[object, object] = (None, None)  # J_out, b_out checked
+        # (data, data.J, oMi[parent].rotation, .translation, their types
+        # certain): live views, kept per Data (see _keep_data)
+        self._data_J: tuple[object, np.ndarray, np.ndarray, np.ndarray, bool] | None = (
+            None
+        )
         frame = self.robot.model.frames[self.frame_index]
         self._parent = frame.parentJoint
         # the frame's constant placement in its parent joint's frame
@@ -475,9 +511,19 @@ class FrameTask(Task):
         kept = self._data_J
         if kept is None or kept[0] is not robot.data:
             kept = self._keep_data(robot.data)
+        run = self._position_rows  # the entry point if the arguments are certain
+        outs, twists = self._outs, self._twists
+        if not (
+            J_out is outs[0]
+            and b_out is outs[1]
+            and twists[0] is self.target_velocity
+            and type(state) is RobotState
+            and kept[4]
+        ) and not self._certain(state, J_out, b_out):
+            run = self._rows_kernel.position_rows
         # the frame's position from data.oMi in the kernel (the floats of
         # pin.updateFramePlacement; data.oMf is not written)
-        self._rows_kernel.position_rows(
+        run(
             kept[1],
             self._support,
             state.S,
@@ -556,7 +602,18 @@ class FrameTask(Task):
             kp, kd = gains[3]
         else:
             kp, kd = self._torque_gains()
-        self._rows_kernel.position_torque_rows(  # the drift from data.J and v
+        run = self._position_torque_rows  # (see _write_position_rows)
+        outs, twists = self._outs, self._twists
+        if not (
+            J_out is outs[0]
+            and b_out is outs[1]
+            and twists[0] is self.target_velocity
+            and twists[1] is self.target_acceleration
+            and type(state) is RobotState
+            and kept[4]
+        ) and not self._certain(state, J_out, b_out):
+            run = self._rows_kernel.position_torque_rows
+        run(  # the drift from data.J and v
             kept[1],
             self._support,
             self._support_ends,
@@ -588,16 +645,46 @@ class FrameTask(Task):
 
     def _keep_data(
         self, data: pin.Data
-    ) -> tuple[object, np.ndarray, np.ndarray, np.ndarray]:
-        """(data, data.J, R_i, t_i): live views into ``data``, kept with it.
+    ) -> tuple[object, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """(data, data.J, R_i, t_i, certain): live views into ``data``, kept with it.
 
         ``data.J`` and the parent joint's placement ``data.oMi[parent]``
         (orientation R_i (3, 3), position t_i [m] (3,)) as views of pinocchio's
         buffers: they follow each ``computeJointJacobians`` on this Data.
+        ``certain``: they have the kernels' types (float64, column-major).
         """
         placement = data.oMi[self._parent]
-        kept = self._data_J = (data, data.J, placement.rotation, placement.translation)
+        J, R_i, t_i = data.J, placement.rotation, placement.translation
+        certain = (  # pinocchio's column-major buffers: the kernels' types
+            _is_array(R_i, (3, 3), fortran=True)
+            and _is_array(t_i, (3,))
+            and _is_array(J, J.shape, fortran=True)
+        )
+        kept = self._data_J = (data, J, R_i, t_i, certain)
         return kept
+
+    def _certain(self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray) -> bool:
+        """True if the position writers' arguments have their kernel's types.
+
+        Checked when the caller's (J_out, b_out) or the twists are not those
+        checked last: a RobotState's S, u, v and S_dot u are float64 C
+        arrays by construction, the target's p_d by :meth:`set_target` or
+        :meth:`_target_parts`, pinocchio's views by :meth:`_keep_data`.
+        """
+        kept = self._data_J
+        if type(state) is not RobotState or kept is None or not kept[4]:
+            return False
+        v_d, a_d = self.target_velocity, self.target_acceleration
+        if not (_is_array(v_d, (6,)) and _is_array(a_d, (6,))):
+            return False
+        self._twists = (v_d, a_d)
+        nu = self.robot.nu
+        if not (
+            _is_array(J_out, (3, nu), write=True) and _is_array(b_out, (3,), write=True)
+        ):
+            return False
+        self._outs = (J_out, b_out)
+        return True
 
     def _write_generic_velocity(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray

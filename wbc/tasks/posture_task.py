@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from wbc._compiled import entry_point
 from wbc.exceptions import JointNotFound, TaskDefinitionError
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
@@ -130,6 +131,7 @@ class PostureTask(Task):
                 f"[rad or m], got {target!r}"
             )
         self.target = t
+        self._target_made = t  # a float64 (k,) C array (see _certain)
 
     def compute_error(self, state: RobotState) -> np.ndarray:
         """:math:`q_m - q_{m,d}` [rad or m] (wrapped for continuous joints), (k,)."""
@@ -160,7 +162,8 @@ class PostureTask(Task):
         from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
 
         self._q_index = np.array([joint.idx_q for joint in joints], dtype=np.int64)
-        self._u_index = np.asarray(self._u_columns, dtype=np.int64)
+        self._u_index = np.array(self._u_columns, dtype=np.int64)
+        self._b_checked: object = None  # the b_out last checked (see _certain)
         return _rows_kernel
 
     def _velocity_row_writer(self) -> RowWriter | None:
@@ -168,7 +171,8 @@ class PostureTask(Task):
         rows = self._compiled_rows()
         if rows is None:
             return None
-        self._posture_rows = rows.posture_rows
+        self._posture_rows_checked = rows.posture_rows
+        self._posture_rows = entry_point(rows.posture_rows)  # (see _certain)
         return self._write_rows
 
     def _write_rows(
@@ -179,15 +183,53 @@ class PostureTask(Task):
         The same operations as :meth:`compute_desired_velocity`
         (:func:`wbc.tasks._rows_kernel.posture_rows`).
         """
-        self._posture_rows(state.q, self._q_index, self.target, self.gain, b_out)
+        run = self._posture_rows
+        if not (
+            b_out is self._b_checked
+            and self.target is self._target_made
+            and type(state) is RobotState
+        ) and not self._certain(state, b_out):
+            run = self._posture_rows_checked
+        run(state.q, self._q_index, self.target, self.gain, b_out)
 
     def _torque_row_writer(self) -> RowWriter | None:
         """:meth:`_write_torque_rows` (see Task): J is constant, no drift."""
         rows = self._compiled_rows()
         if rows is None:
             return None
-        self._posture_torque_rows = rows.posture_torque_rows
+        self._posture_torque_rows_checked = rows.posture_torque_rows
+        self._posture_torque_rows = entry_point(rows.posture_torque_rows)
         return self._write_torque_rows
+
+    def _certain(self, state: RobotState, b_out: np.ndarray) -> bool:
+        """True if the writers' arguments have their kernels' types.
+
+        Then the kernels' compiled entry points (:mod:`wbc._compiled`) are
+        called, else numba's dispatch: a RobotState's q and u are float64 C
+        arrays by construction, the target by :meth:`set_target`; checked
+        when the target or b_out is not the one checked last.
+        """
+        if type(state) is not RobotState:
+            return False
+        target = self.target
+        if not (
+            type(target) is np.ndarray
+            and target.dtype == np.float64
+            and target.shape == (self.dimension,)
+            and target.flags.c_contiguous
+        ):
+            return False
+        self._target_made = target
+        if not (
+            type(b_out) is np.ndarray
+            and b_out.dtype == np.float64
+            and b_out.shape == (self.dimension,)
+            and b_out.flags.c_contiguous
+            and b_out.flags.writeable
+        ):
+            return False
+        self._b_checked = b_out
+        return True
 
     def _write_torque_rows(
         self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
@@ -203,9 +245,14 @@ class PostureTask(Task):
             kp, kd = gains[3]
         else:
             kp, kd = self._torque_gains()
-        self._posture_torque_rows(
-            state.q, self._q_index, self.target, state.u, self._u_index, kp, kd, b_out
-        )
+        run = self._posture_torque_rows
+        if not (
+            b_out is self._b_checked
+            and self.target is self._target_made
+            and type(state) is RobotState
+        ) and not self._certain(state, b_out):
+            run = self._posture_torque_rows_checked
+        run(state.q, self._q_index, self.target, state.u, self._u_index, kp, kd, b_out)
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`-K_p e - K_d \dot q_m` [rad/s² or m/s²], shape (k,).
