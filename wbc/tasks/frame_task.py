@@ -675,12 +675,27 @@ class FrameTask(Task):
         if type(state) is not RobotState or kept is None or not kept[4]:
             return False
         v_d, a_d = self.target_velocity, self.target_acceleration
-        if not (_is_array(v_d, (6,)) and _is_array(a_d, (6,))):
-            return False
-        self._twists = (v_d, a_d)
-        nu = self.robot.nu
+        twists = self._twists
+        if twists[0] is not v_d or twists[1] is not a_d:
+            if not (_is_array(v_d, (6,)) and _is_array(a_d, (6,))):
+                return False
+            self._twists = (v_d, a_d)
+        # _is_array(J_out, (3, nu), write=True) and (b_out, (3,)), inlined
         if not (
-            _is_array(J_out, (3, nu), write=True) and _is_array(b_out, (3,), write=True)
+            type(J_out) is np.ndarray
+            and type(b_out) is np.ndarray
+            and J_out.dtype is _F64
+            and b_out.dtype is _F64
+            and J_out.shape == (3, self.robot.nu)
+            and b_out.shape == (3,)
+        ):
+            return False
+        J_flags, b_flags = J_out.flags, b_out.flags
+        if not (
+            J_flags.c_contiguous
+            and J_flags.writeable
+            and b_flags.c_contiguous
+            and b_flags.writeable
         ):
             return False
         self._outs = (J_out, b_out)
