@@ -7,7 +7,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from wbc.controllers.command import Command, Status, steady_command, steady_status
+from wbc.controllers.command import (
+    Command,
+    Status,
+    _set_time,
+    steady_command,
+    steady_result,
+    steady_status,
+)
 
 
 def test_steady_command_is_the_dataclass():
@@ -37,6 +44,25 @@ def test_steady_status_is_the_class():
         assert fast.solve_time == 1e-5
         with pytest.raises(AttributeError):
             fast.ok = True  # type: ignore[misc]
+
+
+def test_steady_result_is_both():
+    def residuals():
+        return {"frame": 0.5}
+
+    u, u_dot, torque = np.arange(3.0), np.ones(3), np.full(2, 4.0)
+    for level, rates, torques in (("velocity", None, None), ("torque", u_dot, torque)):
+        command, status = steady_result(
+            u, level, rates, torques, True, "", 0.5, ("limit",), residuals
+        )
+        plain = Command(u, level, rates, torques)
+        assert type(command) is Command
+        for field in dataclasses.fields(Command):
+            assert getattr(command, field.name) is getattr(plain, field.name)
+        assert status == Status(True, "", 0.5, ("limit",), residuals)
+        assert status.solve_time == 0.0 and status.relaxed == ()
+        _set_time(status, 2e-5)  # (what the controllers' steady ticks call)
+        assert status.solve_time == 2e-5
 
 
 @pytest.mark.parametrize(

@@ -46,7 +46,7 @@ from wbc._compiled import entry_point
 from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.controllers import _fast_kernel as kernel
-from wbc.controllers.command import Command, Status, steady_command, steady_status
+from wbc.controllers.command import Command, Status, steady_result
 from wbc.controllers.formulation import (
     Evaluated,
     Formulation,
@@ -80,10 +80,16 @@ _NO_GUESS_INTS = np.array([1, -1, -1], dtype=np.int64)  # a = 1, active = side =
 _SKIP = -1  # a constraint block that does not apply (torque rows at velocity level)
 _ABSENT = -2  # a constraint that gave no rows when the workspace was made
 _WRITTEN = object()  # a task's rows or constraint's bounds written in place
+_HOT, _SEARCHED = kernel.HOT, kernel.SEARCHED
+_INF = math.inf
 _NEVER = object()  # no Bounds is this: the lean tick's checks then go to _pack
 # a task's weight as kept (a task that writes in place is of a type of ours: its
 # _weight is what its weight property gives)
 _weight_of = operator.attrgetter("_weight")
+# the controller's settings the kernel reads (with dt: see FastTick._set_params)
+_settings_of = operator.attrgetter(
+    "damping", "singular_threshold", "regularization", "torque_regularization"
+)
 
 
 def _residuals(tasks: tuple[Task, ...], norms: list[float]) -> Any:
@@ -194,6 +200,7 @@ class FastTick:
         self.ints = np.concatenate([self.ints_static, _NO_GUESS_INTS])
         # excess, flags (nb each), residual norms, a, rows found, their sides
         self.norms_end = 2 * nb + len(self.task_rows)
+        self.norms_span = slice(2 * nb, self.norms_end)
         self.out = np.zeros(self.norms_end + 1 + 2 * m)
         self.nb = nb
         self.block_slices = tuple(
@@ -206,7 +213,8 @@ class FastTick:
         self.steady_bounds: list[object] = [None] * len(kinds)
         names = [owner.name for owner in self.owners]
         self.unique_names = len(set(names)) == len(names)
-        self.settings: tuple[float, ...] = ()
+        self.settings: tuple[float, ...] = ()  # (_settings_of the controller)
+        self.dt = math.nan
         self.guess: object = None
         self.active_names: dict[int, tuple[str, ...]] = {}  # see _active_from
         self._make_writers(f)
@@ -220,6 +228,7 @@ class FastTick:
             self.n_tasks = len(self.tasks)
             self.n_constraints = len(self.constraints)
             self.model = self.robot.model
+            self.default_weight = self.terms.default_weight
             self.written: list[Any] = [_WRITTEN] * self.n_tasks
             self.expected_bounds = [_NEVER] * self.n_constraints
 
@@ -282,6 +291,7 @@ class FastTick:
             and not self.wrench_tasks
             and bool(self.task_writers)
             and all(writer is not None for writer in self.task_writers)
+            and self.terms.reduce_terms is not None  # (S's pattern found)
         )
 
     def _evaluated(
@@ -374,7 +384,7 @@ class FastTick:
         """
         if (
             type(dt) is not float
-            or not 0.0 < dt < math.inf
+            or not 0.0 < dt < _INF
             or state.robot is not self.robot
             or len(tasks) != self.n_tasks
             or len(constraints) != self.n_constraints
@@ -383,8 +393,7 @@ class FastTick:
         ):
             return self.steady_tick(controller, state, tasks, constraints, dt)
         given = controller.torque_weight
-        terms = self.terms
-        weight = terms.default_weight if given is None else given
+        weight = self.default_weight if given is None else given
         acting = self.acting
         if (
             acting is None
@@ -392,7 +401,6 @@ class FastTick:
             or not all(map(operator.is_, map(_weight_of, tasks), self.weights))
             or type(state) is not RobotState
             or state._dynamics is not None
-            or terms.reduce_terms is None  # (fast_reduced_dynamics found S's pattern)
         ):
             return self.steady_tick(controller, state, tasks, constraints, dt)
         for writer, J_rows, b_rows in self.task_rows_out:
@@ -404,15 +412,9 @@ class FastTick:
             if not self._pack(tasks, values, bounds):
                 self.stale = True
                 return self._evaluated((), values, bounds)
-        settings = (
-            controller.damping,
-            controller.singular_threshold,
-            controller.regularization,
-            dt,
-            controller.torque_regularization,
-        )
-        if settings != self.settings:
-            self._set_params(settings)
+        settings = _settings_of(controller)
+        if settings != self.settings or dt != self.dt:
+            self._set_params(settings, dt)
         backend = controller.backend
         guess = backend._active_sets.get(self.key)
         if guess is not self.guess:
@@ -424,6 +426,7 @@ class FastTick:
         out = self.out
         q, u = state.q, state.u
         if state._dynamics is None:  # (no constraint read them)
+            terms = self.terms
             model, data = self.model, terms.data
             A = pin.crba(model, data, q)  # a copy; its upper triangle is valid
             bias = pin.rnea(model, data, q, state.v, terms.zero_drift)
@@ -492,15 +495,9 @@ class FastTick:
             self.stale = True
             return self._evaluated(wrenches, values, bounds)
         u = state.u
-        settings = (
-            controller.damping,
-            controller.singular_threshold,
-            controller.regularization,
-            dt,
-            controller.torque_regularization,
-        )
-        if settings != self.settings:
-            self._set_params(settings)
+        settings = _settings_of(controller)
+        if settings != self.settings or dt != self.dt:
+            self._set_params(settings, dt)
         if torque:
             acting = self.acting
             if acting is None or acting[0] is not weight:
@@ -549,17 +546,19 @@ class FastTick:
             )
         return self._finish(controller, backend, state, code, alpha, key, z)
 
-    def _set_params(self, settings: tuple[float, float, float, float, float]) -> None:
-        """The kernel's parameters from the controller's settings and dt."""
-        self.settings = settings
+    def _set_params(
+        self, settings: tuple[float, float, float, float], dt: float
+    ) -> None:
+        """The kernel's parameters from the controller's settings and dt [s]."""
+        self.settings, self.dt = settings, dt
         params = self.params
         (
             params[kernel.P_DAMPING],
             params[kernel.P_THRESHOLD],
             params[kernel.P_REGULARIZATION],
-            params[kernel.P_DT],
             params[kernel.P_EPS_TORQUE],
         ) = settings
+        params[kernel.P_DT] = dt
         params[kernel.P_SOLUTION_TOL] = _SOLUTION_TOLERANCE
         params[kernel.P_ACTIVE_TOL] = _ACTIVE_TOLERANCE
 
@@ -590,12 +589,11 @@ class FastTick:
         """
         out = self.out
         self.solved[code] += 1
-        nb = self.nb
-        if code == kernel.HOT:
+        if code == _HOT:
             backend.calls += 1
             backend.hot_starts += 1
             backend._warm[KEY] = z
-        elif code == kernel.SEARCHED:  # a QP solved here: keep its active set
+        elif code == _SEARCHED:  # a QP solved here: keep its active set
             backend.calls += 1
             backend._warm[KEY] = z
             self._keep_active_set(backend, out[self.norms_end :])
@@ -605,29 +603,45 @@ class FastTick:
         if key:
             known = self.active_names.get(key)
             if known is None:
-                known = self._active_from(key) if key > 0 else self._active(out[:nb])
+                known = (
+                    self._active_from(key) if key > 0 else self._active(out[: self.nb])
+                )
             active = known
-        messages = []
-        for block in self.jpl_blocks:
-            if out[nb + block]:
-                owner = self.owners[block]
-                assert isinstance(owner, JointPositionLimit)
-                past = owner.past_limits(state)
-                if past:
-                    messages.append(past)
+        message = ""
+        if self.jpl_blocks:
+            messages = []
+            for block in self.jpl_blocks:
+                if out[self.nb + block]:
+                    owner = self.owners[block]
+                    assert isinstance(owner, JointPositionLimit)
+                    past = owner.past_limits(state)
+                    if past:
+                        messages.append(past)
+            message = "; ".join(messages)
+        residuals = _residuals(self.tasks, out[self.norms_span].tolist())
         if u_next is not None:
-            u_dot = z if self.nz == self.nu else z[: self.nu].copy()
-            command = steady_command(u_next, "torque", u_dot, torques)
-        else:
-            command = steady_command(z, "velocity")
-        status = steady_status(  # ok, message, alpha_s, active, residuals
-            not messages,
-            "; ".join(messages) if messages else "",
+            return steady_result(  # u, level, u_dot, torque; ok, message, alpha_s, ...
+                u_next,
+                "torque",
+                z if self.nz == self.nu else z[: self.nu].copy(),
+                torques,
+                not message,
+                message,
+                alpha if active else 1.0,
+                active,
+                residuals,
+            )
+        return steady_result(
+            z,
+            "velocity",
+            None,
+            None,
+            not message,
+            message,
             alpha if active else 1.0,
             active,
-            _residuals(self.tasks, out[2 * nb : self.norms_end].tolist()),
+            residuals,
         )
-        return command, status
 
     def task_values(self, state: RobotState, tasks: Sequence[Task]) -> list[Any]:
         """The tasks' (J, b), or ``_WRITTEN`` for a task that wrote them in place.

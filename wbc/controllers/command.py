@@ -203,6 +203,33 @@ def steady_command(
     return command
 
 
+def steady_result(
+    u: np.ndarray,
+    level: Level,
+    u_dot: np.ndarray | None,
+    torque: np.ndarray | None,
+    ok: bool,
+    message: str,
+    alpha_s: float | Callable[[], float],
+    active_constraints: tuple[str, ...],
+    task_residuals: Callable[[], Mapping[str, float]],
+) -> tuple[Command, Status]:
+    """:func:`steady_command` and :func:`steady_status` (inlined: one call a tick)."""
+    command = _new(Command)
+    _set_dict(
+        command, "__dict__", {"u": u, "level": level, "u_dot": u_dot, "torque": torque}
+    )
+    status = _new(Status)
+    _set_ok(status, ok)
+    _set_message(status, message)
+    _set_alpha(status, alpha_s)
+    _set_active(status, active_constraints)
+    _set_residuals(status, task_residuals)
+    _set_time(status, 0.0)
+    _set_relaxed(status, ())
+    return command, status
+
+
 def steady_status(
     ok: bool,
     message: str,

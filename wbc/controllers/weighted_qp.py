@@ -37,7 +37,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from wbc.constraints.constraint import Constraint
-from wbc.controllers.command import Command, Status
+from wbc.controllers.command import Command, Status, _set_time
 from wbc.controllers.formulation import Formulation, scaled_identity
 from wbc.controllers.least_squares import (
     QP_REGULARIZATION,
@@ -144,7 +144,7 @@ class WeightedQPController(QPController):
             except Exception:  # the base class's path says what went wrong
                 result = None
             if type(result) is tuple:  # (command, status), checked finite
-                result[1]._with_solve_time(_clock() - start)
+                _set_time(result[1], _clock() - start)
                 return result
             self._handed_over = result  # what _compute needs not evaluate again
             try:
