@@ -57,7 +57,7 @@ def test_frame_placement_is_pinocchios(preset, rng):
     """oMf = oMi[parent] * placement in the kernel: pinocchio's floats, every frame."""
     model = preset.model
     data = model.createData()
-    R_out, t_out = np.empty((3, 3)), np.empty(3)
+    R_out, t_out = np.empty((3, 3), order="F"), np.empty(3)
     for _ in range(40):
         q = preset.random_configuration(rng)
         pin.computeJointJacobians(model, data, q)

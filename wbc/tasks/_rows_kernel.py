@@ -321,7 +321,10 @@ def position_torque_rows(
 _I1 = types.Array(types.int64, 1, "C", readonly=True)
 
 
-@njit((_JW, _R1, _R2, _R1, _W2, _W1), cache=True)
+_WF2 = types.Array(types.float64, 2, "F")  # column-major, as pinocchio's matrices
+
+
+@njit((_JW, _R1, _R2, _R1, _WF2, _W1), cache=True)
 def frame_placement(
     R_i: np.ndarray,
     t_i: np.ndarray,
@@ -340,7 +343,9 @@ def frame_placement(
         t_i: Its position in the world [m], (3,).
         R_p: The frame's orientation in its parent joint's frame, (3, 3).
         t_p: Its position there [m], (3,).
-        R_out: Receives the frame's orientation in the world, (3, 3).
+        R_out: Receives the frame's orientation in the world, (3, 3),
+            column-major (the layout of ``pin.SE3.rotation``: numpy's
+            products of it take the same path).
         t_out: Receives its position in the world [m], (3,).
     """
     _frame_rotation(R_i, R_p, R_out)

@@ -438,6 +438,12 @@ class FrameTask(Task):
         # dispatch
         self._position_rows = entry_point(_rows_kernel.position_rows)
         self._position_torque_rows = entry_point(_rows_kernel.position_torque_rows)
+        # the frame's placement, written by frame_placement (all its arguments'
+        # types certain: ours, and pinocchio's views when kept[4])
+        self._frame_placement = entry_point(_rows_kernel.frame_placement)
+        self._frame_placement_checked = _rows_kernel.frame_placement
+        self._R = np.empty((3, 3), order="F")  # orientation, as pin.SE3.rotation
+        self._p = np.empty(3)  # position [m]
         self._outs: tuple[object, object] = (None, None)  # J_out, b_out checked
         # (data, data.J, oMi[parent].rotation, .translation, their types
         # certain): live views, kept per Data (see _keep_data)
@@ -470,15 +476,14 @@ class FrameTask(Task):
         if self.local:  # set after the writer was made: the methods
             self._write_generic_velocity(state, J_out, b_out)
             return
-        parts = self._current_target()
-        data = state._kinematics()
-        placement = pin.updateFramePlacement(self.robot.model, data, self.frame_index)
-        E = placement.rotation.dot(parts[1].T)
+        kept, parts = self._placement(state)
+        R, p = self._R, self._p
+        E = R.dot(parts[1].T)
         self._rows_kernel.frame_rows(
-            self._joint_jacobians(data),
+            kept[1],
             self._support,
             state.S,
-            placement.translation,
+            p,
             parts[2],
             E,
             pin.log3(E),
@@ -549,20 +554,27 @@ class FrameTask(Task):
         if self.local:  # set after the writer was made: the methods
             self._write_generic_torque(state, J_out, b_out)
             return
-        parts = self._current_target()
-        data = state._kinematics()
-        placement = pin.updateFramePlacement(self.robot.model, data, self.frame_index)
-        E = placement.rotation.dot(parts[1].T)
-        kp, kd = self._torque_gains()
+        kept, parts = self._placement(state)
+        R, p = self._R, self._p
+        E = R.dot(parts[1].T)
+        gains = self._gains_memo  # self._torque_gains(), inlined
+        if gains[0] is self.gain and gains[1] is self._kp and gains[2] is self._kd:
+            kp, kd = gains[3]
+        else:
+            kp, kd = self._torque_gains()
+        robot = self.robot
         self._rows_kernel.frame_torque_rows(  # the drift from data.J and v
-            self._joint_jacobians(data),
+            kept[1],
             self._support,
             self._support_ends,
             state.S,
             state.v,
-            state.drift_joint_acceleration,
+            # state.drift_joint_acceleration (S constant: robot._zero_velocity)
+            robot._zero_velocity
+            if robot._S_constant is not None
+            else state.drift_joint_acceleration,
             state.u,
-            placement.translation,
+            p,
             parts[2],
             E,
             pin.log3(E),
@@ -636,12 +648,31 @@ class FrameTask(Task):
             b_out,
         )
 
-    def _joint_jacobians(self, data: pin.Data) -> np.ndarray:
-        """``data.J`` (world-frame joint Jacobians), a live view kept per Data."""
+    def _placement(
+        self, state: RobotState
+    ) -> tuple[
+        tuple[object, np.ndarray, np.ndarray, np.ndarray, bool],
+        tuple[pin.SE3, np.ndarray, np.ndarray],
+    ]:
+        """The frame's placement at ``state`` into ``_R``, ``_p``; (kept, target).
+
+        From the parent joint's live ``data.oMi`` views and the frame's
+        constant placement (:func:`wbc.tasks._rows_kernel.frame_placement`:
+        the floats of ``pin.updateFramePlacement``; ``data.oMf`` is not
+        written), and the target's arrays (see :meth:`_current_target`).
+        """
+        parts = self._target_arrays
+        if parts is None or parts[0] is not self.target:
+            parts = self._current_target()
+        robot = self.robot
+        if robot._owner is not state:  # state._kinematics(), inlined
+            state._compute_kinematics()
         kept = self._data_J
-        if kept is None or kept[0] is not data:
-            kept = self._keep_data(data)
-        return kept[1]
+        if kept is None or kept[0] is not robot.data:
+            kept = self._keep_data(robot.data)
+        place = self._frame_placement if kept[4] else self._frame_placement_checked
+        place(kept[2], kept[3], self._R_p, self._t_p, self._R, self._p)
+        return kept, parts
 
     def _keep_data(
         self, data: pin.Data
