@@ -276,9 +276,11 @@ def test_unchecked_entry_points_only_for_certain_types(rng):
     frame = wbc.robots.PRESETS["tiago"].end_effector
     task = FrameTask(robot, frame, np.ones(3), axes="position", gain=3.0)
     posture = PostureTask(robot, gain=2.0)
+    pose = FrameTask(robot, frame, pin.SE3.Random(), gain=3.0)
     writers = (
         (task, task._velocity_row_writer(), task._torque_row_writer()),
         (posture, posture._velocity_row_writer(), posture._torque_row_writer()),
+        (pose, pose._velocity_row_writer(), pose._torque_row_writer()),
     )
     state = next(states(robot, rng, n=1))
     for owner, velocity_writer, torque_writer in writers:
@@ -293,7 +295,7 @@ def test_unchecked_entry_points_only_for_certain_types(rng):
             assert np.array_equal(b_a, b_b)
             with pytest.raises(TypeError):  # strided
                 writer(state, J_a, np.zeros(2 * k)[::2])
-            if owner is task:
+            if owner is not posture:
                 with pytest.raises(TypeError):  # column-major
                     writer(
                         state,

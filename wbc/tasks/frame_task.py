@@ -442,6 +442,8 @@ class FrameTask(Task):
         # types certain: ours, and pinocchio's views when kept[4])
         self._frame_placement = entry_point(_rows_kernel.frame_placement)
         self._frame_placement_checked = _rows_kernel.frame_placement
+        self._frame_rows = entry_point(_rows_kernel.frame_rows)
+        self._frame_torque_rows = entry_point(_rows_kernel.frame_torque_rows)
         self._R = np.empty((3, 3), order="F")  # orientation, as pin.SE3.rotation
         self._p = np.empty(3)  # position [m]
         self._outs: tuple[object, object] = (None, None)  # J_out, b_out checked
@@ -478,8 +480,18 @@ class FrameTask(Task):
             return
         kept, parts = self._placement(state)
         R, p = self._R, self._p
-        E = R.dot(parts[1].T)
-        self._rows_kernel.frame_rows(
+        E = R.dot(parts[1].T)  # (numpy's new float64 C arrays, as log3's)
+        run = self._frame_rows  # (see _write_position_rows)
+        outs, twists = self._outs, self._twists
+        if not (
+            J_out is outs[0]
+            and b_out is outs[1]
+            and twists[0] is self.target_velocity
+            and type(state) is RobotState
+            and kept[4]
+        ) and not self._certain(state, J_out, b_out):
+            run = self._rows_kernel.frame_rows
+        run(
             kept[1],
             self._support,
             state.S,
@@ -563,7 +575,18 @@ class FrameTask(Task):
         else:
             kp, kd = self._torque_gains()
         robot = self.robot
-        self._rows_kernel.frame_torque_rows(  # the drift from data.J and v
+        run = self._frame_torque_rows  # (see _write_position_rows)
+        outs, twists = self._outs, self._twists
+        if not (
+            J_out is outs[0]
+            and b_out is outs[1]
+            and twists[0] is self.target_velocity
+            and twists[1] is self.target_acceleration
+            and type(state) is RobotState
+            and kept[4]
+        ) and not self._certain(state, J_out, b_out):
+            run = self._rows_kernel.frame_torque_rows
+        run(  # the drift from data.J and v
             kept[1],
             self._support,
             self._support_ends,
@@ -695,7 +718,7 @@ class FrameTask(Task):
         return kept
 
     def _certain(self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray) -> bool:
-        """True if the position writers' arguments have their kernel's types.
+        """True if the writers' arguments have their kernel's types.
 
         Checked when the caller's (J_out, b_out) or the twists are not those
         checked last: a RobotState's S, u, v and S_dot u are float64 C
@@ -711,14 +734,14 @@ class FrameTask(Task):
             if not (_is_array(v_d, (6,)) and _is_array(a_d, (6,))):
                 return False
             self._twists = (v_d, a_d)
-        # _is_array(J_out, (3, nu), write=True) and (b_out, (3,)), inlined
+        # _is_array(J_out, (k, nu), write=True) and (b_out, (k,)), inlined
         if not (
             type(J_out) is np.ndarray
             and type(b_out) is np.ndarray
             and J_out.dtype is _F64
             and b_out.dtype is _F64
-            and J_out.shape == (3, self.robot.nu)
-            and b_out.shape == (3,)
+            and J_out.shape == (self.dimension, self.robot.nu)
+            and b_out.shape == (self.dimension,)
         ):
             return False
         J_flags, b_flags = J_out.flags, b_out.flags
