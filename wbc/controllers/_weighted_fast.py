@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import operator
 from collections.abc import Sequence
+from functools import partial
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -90,10 +91,6 @@ _weight_of = operator.attrgetter("_weight")
 _settings_of = operator.attrgetter(
     "damping", "singular_threshold", "regularization", "torque_regularization"
 )
-
-
-def _residuals(tasks: tuple[Task, ...], norms: list[float]) -> Any:
-    return lambda: residual_mapping(tasks, norms)
 
 
 class FastTick:
@@ -405,7 +402,9 @@ class FastTick:
             return self.steady_tick(controller, state, tasks, constraints, dt)
         for writer, J_rows, b_rows in self.task_rows_out:
             writer(state, J_rows, b_rows)
-        bounds = [constraint.compute_bounds(state, dt) for constraint in constraints]
+        bounds = []  # (a loop: a comprehension's frame costs ~0.1 us more)
+        for constraint in constraints:
+            bounds.append(constraint.compute_bounds(state, dt))
         expected = cast("list[object]", self.expected_bounds)  # (set: lean applies)
         if not all(map(operator.is_, bounds, expected)):
             values = self.written.copy()
@@ -618,7 +617,7 @@ class FastTick:
                     if past:
                         messages.append(past)
             message = "; ".join(messages)
-        residuals = _residuals(self.tasks, out[self.norms_span].tolist())
+        residuals = partial(residual_mapping, self.tasks, out[self.norms_span].tolist())
         if u_next is not None:
             return steady_result(  # u, level, u_dot, torque; ok, message, alpha_s, ...
                 u_next,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -57,6 +57,31 @@ class _JointVelocity:
         return v
 
 
+_K = TypeVar("_K")
+
+
+class _Memo(Generic[_K]):
+    """An instance's dict of arrays, made on first read (a non-data descriptor)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    @overload
+    def __get__(self, instance: None, owner: type | None = None) -> _Memo[_K]: ...
+    @overload
+    def __get__(
+        self, instance: object, owner: type | None = None
+    ) -> dict[_K, np.ndarray]: ...
+    def __get__(
+        self, instance: object | None, owner: type | None = None
+    ) -> _Memo[_K] | dict[_K, np.ndarray]:
+        if instance is None:
+            return self
+        memo: dict[_K, np.ndarray] = {}
+        instance.__dict__[self.name] = memo
+        return memo
+
+
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _LOCAL = pin.ReferenceFrame.LOCAL
 
@@ -104,17 +129,20 @@ class RobotState:
             self.__dict__["steering_angles"] = steering  # the cached property's
             S = robot.shared_S(q_arr, steering)
         self.S = S
-        self._frame_jacobians: dict[tuple[str | int, bool], np.ndarray] = {}
-        self._frame_jacobians_u: dict[tuple[str | int, bool], np.ndarray] = {}
-        self._frame_poses: dict[str | int, np.ndarray] = {}
-        self._second_order = False
-        self._complete = False
-        self._dynamics: ReducedDynamics | None = None
+        # (_second_order, _complete, _dynamics and the memos: the class's
+        # defaults until set; a control tick reads them, most never set them)
         # _compute_kinematics, inlined: joint placements and Jacobians, one pass
         pin.computeJointJacobians(robot.model, robot.data, q_arr)
         robot._owner = self
 
     v = _JointVelocity()  # v = S u, (nv,), read-only, on first read
+    _second_order = False  # data holds this state's second-order kinematics
+    _complete = False  # data holds every frame placement and joint velocity
+    _dynamics: ReducedDynamics | None = None  # (fast_reduced_dynamics')
+    # memos per frame (made on first use): J on v, J S, pose
+    _frame_jacobians: _Memo[tuple[str | int, bool]] = _Memo()
+    _frame_jacobians_u: _Memo[tuple[str | int, bool]] = _Memo()
+    _frame_poses: _Memo[str | int] = _Memo()
 
     # ------------------------------------------------------------ pinocchio data
     def _compute_kinematics(self) -> None:
