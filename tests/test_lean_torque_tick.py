@@ -219,6 +219,34 @@ def test_bounds_that_change_and_changes_between_ticks(rng, monkeypatch):
     assert spy.lean > 150
 
 
+def test_posture_targets_edited_replaced_or_of_another_type(rng, monkeypatch):
+    """A posture target edited in place, replaced, of another dtype; a new gain:
+    each tick the same floats as the steady tick's."""
+    spy = Spy(monkeypatch)
+    robot = wbc.robots.load("tiago")
+    frame, tasks, constraints = tiago_problem(robot)
+    posture = tasks[1]
+    home = posture.target.copy()
+
+    def edit(*_):  # type: ignore[no-untyped-def]
+        posture.target[0] += 0.3
+
+    def replace(*_):  # type: ignore[no-untyped-def]
+        posture.set_target(home - 0.2)
+
+    def integers(*_):  # type: ignore[no-untyped-def]
+        posture.target = np.round(home).astype(np.int64)
+
+    def gains(*_):  # type: ignore[no-untyped-def]
+        posture.gain = 3.0
+
+    run_lockstep(
+        robot, rng, 160, frame, tasks, constraints, spy,
+        t30=edit, t60=replace, t90=gains, t120=integers,
+    )  # fmt: skip
+    assert spy.reduced > 100
+
+
 def test_a_non_finite_state_is_refused_before_anything_is_kept(rng, monkeypatch):
     spy = Spy(monkeypatch)
     robot = wbc.robots.load("tiago")
