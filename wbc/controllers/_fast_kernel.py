@@ -27,7 +27,10 @@ It returns a code: >= 0 when the tick is solved, < 0 when the reference path
 must take it (a QP to solve, an SVD to take, a row broken, NaN).
 
 Everything is written with loops on small dense arrays (n ~ 10–30): a numpy
-call costs 0.5–1 µs here, the whole kernel a few µs. Compiled once per
+call costs 0.5–1 µs here, the whole kernel a few µs. :func:`_weighted_tick` and
+:func:`_packed_tick` are inlined into each entry point (:func:`weighted_tick`,
+:func:`weighted_reduced_tick`): the calls' reference counting of every array
+argument cost ~0.4 µs of ~5. Compiled once per
 machine (``cache=True``); the signature is fixed (C-contiguous float64 and
 int64 arrays), so no call compiles again.
 """
@@ -342,7 +345,9 @@ def _failed(
     return code, empty, empty, empty, empty, 1.0, empty, 0, no_rows, no_rows, 0
 
 
-@njit(cache=True)
+# inlined into the entry points (numba IR): a call passes each array with an
+# incref and a decref (~5 ns each, not pruned in a function this size)
+@njit(cache=True, inline="always")
 def _weighted_tick(
     J: np.ndarray,
     b: np.ndarray,
@@ -689,7 +694,7 @@ _W1 = types.Array(types.float64, 1, "C")
 SIGNATURE = (_F2, _F2, _F1, _I1, _F1, _F2, _F2, _F1, _F1, _F2, _W1, _W1, _W1, _W1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # (see _weighted_tick)
 def _packed_tick(
     J: np.ndarray,
     C_raw: np.ndarray,
