@@ -15,7 +15,9 @@ controller has run 600 ticks of the benchmark's loop:
 4. + every constraint's bounds (``FastTick.bounds``);
 5. + the copy of the others into the workspace and the checks
    (``FastTick._pack``);
-6. the whole fast tick (the above, the compiled kernel, Command, Status);
+6. the whole fast tick (the above, the compiled kernel, Command, Status):
+   ``FastTick.steady``, which at torque level is the lean tick (it reduces
+   the dynamics in its kernel: rows 2–5 there are the steady tick's steps);
 7. ``compute_command`` (the checks of dt, q and u, the solve time).
 
 Figures: the smallest of 8 medians of 600 calls each (thread CPU time), so
@@ -118,7 +120,7 @@ def breakdown(level: str) -> list[tuple[str, float]]:
         ("+ their copy into the workspace", with_pack),
         (
             "the fast tick (+ kernel, Command, Status)",
-            lambda: fast.tick(
+            lambda: fast.steady(  # what compute_command calls (torque: the lean tick)
                 controller, RobotState(robot, q, u), tasks, constraints, DT
             ),
         ),
