@@ -265,6 +265,11 @@ class FrameTask(Task):
     Raises:
         FrameNotFound: if the frame is not in the model.
         TaskDefinitionError: for bad axes, gains, weights or targets.
+
+    Change the target with :meth:`set_target` (or assign ``target`` a new
+    ``pin.SE3``), not by editing ``task.target`` in place: the task keeps
+    the arrays of the target it was given (a position target's are copies,
+    so such an edit is not followed).
     """
 
     error_unit = "m|rad"
