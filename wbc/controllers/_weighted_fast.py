@@ -376,8 +376,11 @@ class FastTick:
         one compiled call that checks q and u, reduces the dynamics as
         :func:`fast_reduced_dynamics` does (stored on the state) and solves
         (:func:`~wbc.controllers._fast_kernel.weighted_reduced_tick`).
-        Anything else goes to :meth:`tick`, which covers it, before anything
-        is evaluated or after (handed over with what was evaluated).
+        Anything else goes to :meth:`steady_tick` before anything is
+        evaluated, or to the reference path after (handed over with what was
+        evaluated). A state that is not finite is refused after the writers
+        and constraints ran (the kernel checks it): None, and the
+        controller's checks name it.
         """
         if (
             type(dt) is not float
