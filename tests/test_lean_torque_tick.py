@@ -145,20 +145,28 @@ def test_the_lean_tick_gives_the_steady_ticks_floats(name, rng, monkeypatch):
     assert spy.reduced > 250  # the dynamics reduced in the compiled tick
 
 
-def test_limits_that_read_the_dynamics_first(rng, monkeypatch):
-    """A joint damper and acceleration limit at torque level compute the dynamics
-    before the tick: it then uses theirs (the same floats)."""
+@pytest.mark.parametrize("torque_aware", [False, True])
+def test_limits_that_may_read_the_dynamics(torque_aware, rng, monkeypatch):
+    """A joint damper among the limits: the dynamics come before the constraints,
+    as in the steady tick (a torque-aware damper reads them: without them it
+    would brake otherwise); only limits that never read them let the kernel
+    reduce them after."""
     spy = Spy(monkeypatch)
     robot = wbc.robots.load("tiago")
-    constraints = [
+    limits = [
         MotorVelocityLimit(robot, scale=0.8),
-        JointPositionLimit(robot),
         MotorTorqueLimit(robot, scale=0.7),
         MotorAccelerationLimit(robot, 30.0),
     ]
-    frame, tasks, constraints = tiago_problem(robot, constraints)
+    damper = JointPositionLimit(robot, torque_aware=torque_aware)
+    frame, tasks, constraints = tiago_problem(robot, limits[:1] + [damper] + limits[1:])
     run_lockstep(robot, rng, 300, frame, tasks, constraints, spy)
     assert spy.lean > 250
+    assert spy.reduced == 0  # (the dynamics came first: the other kernel call)
+    spy.lean = 0
+    frame, tasks, constraints = tiago_problem(robot, limits)
+    run_lockstep(robot, rng, 100, frame, tasks, constraints, spy)
+    assert spy.lean > 80 and spy.reduced > 80
 
 
 class Swapping(Constraint):
@@ -263,7 +271,7 @@ def test_a_non_finite_state_is_refused_before_anything_is_kept(rng, monkeypatch)
         command, status = controller.compute_command(state, tasks, constraints, DT)
         assert not status.ok and where in status.message
         assert np.all(np.isfinite(command.torque))
-        assert state._dynamics is None or where == "q"  # (u: refused first)
+        assert state._dynamics is None  # (refused before they are kept)
     command, status = controller.compute_command(
         RobotState(robot, q0), tasks, constraints, DT
     )

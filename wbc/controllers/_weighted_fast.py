@@ -46,8 +46,13 @@ import pinocchio as pin
 from wbc._compiled import entry_point
 from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.constraints.joint_position_limit import JointPositionLimit
+from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
+from wbc.constraints.motor_torque_limit import MotorTorqueLimit
+from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
+from wbc.constraints.obstacle_avoidance import ObstacleAvoidance
+from wbc.constraints.platform_velocity_limit import PlatformVelocityLimit
 from wbc.controllers import _fast_kernel as kernel
-from wbc.controllers.command import Command, Status, steady_result
+from wbc.controllers.command import Command, Level, Status, steady_result
 from wbc.controllers.formulation import (
     Evaluated,
     Formulation,
@@ -81,6 +86,18 @@ _NO_GUESS_INTS = np.array([1, -1, -1], dtype=np.int64)  # a = 1, active = side =
 _SKIP = -1  # a constraint block that does not apply (torque rows at velocity level)
 _ABSENT = -2  # a constraint that gave no rows when the workspace was made
 _WRITTEN = object()  # a task's rows or constraint's bounds written in place
+# constraints whose bounds never read the state's dynamics (a torque-aware
+# JointPositionLimit does; a type not listed may): the lean torque tick can then
+# compute them after the constraints, in its kernel
+_DYNAMICS_FREE = frozenset(
+    (
+        MotorAccelerationLimit,
+        MotorTorqueLimit,
+        MotorVelocityLimit,
+        ObstacleAvoidance,
+        PlatformVelocityLimit,
+    )
+)
 _HOT, _SEARCHED = kernel.HOT, kernel.SEARCHED
 _INF = math.inf
 _NEVER = object()  # no Bounds is this: the lean tick's checks then go to _pack
@@ -228,6 +245,11 @@ class FastTick:
             self.default_weight = self.terms.default_weight
             self.written: list[Any] = [_WRITTEN] * self.n_tasks
             self.expected_bounds = [_NEVER] * self.n_constraints
+            # the dynamics before the constraints (as the steady tick) unless
+            # every one is of a type that never reads them (computed_dynamics)
+            self.dynamics_first = not all(
+                type(constraint) in _DYNAMICS_FREE for constraint in self.constraints
+            )
 
     def _make_writers(self, f: Formulation) -> None:
         """The tasks and constraints that write their rows in place (velocity level).
@@ -375,14 +397,16 @@ class FastTick:
         as :meth:`tick`: the writers, the constraints, then CRBA and RNEA and
         one compiled call that checks q and u, reduces the dynamics as
         :func:`fast_reduced_dynamics` does (stored on the state) and solves
-        (:func:`~wbc.controllers._fast_kernel.weighted_reduced_tick`).
+        (:func:`~wbc.controllers._fast_kernel.weighted_reduced_tick`). When a
+        constraint may read the dynamics (``_DYNAMICS_FREE``), they come
+        first, from :func:`fast_reduced_dynamics`, as in :meth:`tick`.
         Anything else goes to :meth:`steady_tick` before anything is
         evaluated, or to the reference path after (handed over with what was
         evaluated). A state that is not finite is refused after the writers
         and constraints ran (the kernel checks it): None, and the
         controller's checks name it.
         """
-        if (
+        if (  # steady_tick's checks, same_problem's inlined (one call less)
             type(dt) is not float
             or not 0.0 < dt < _INF
             or state.robot is not self.robot
@@ -403,6 +427,8 @@ class FastTick:
             or state._dynamics is not None
         ):
             return self.steady_tick(controller, state, tasks, constraints, dt)
+        if self.dynamics_first:  # a constraint may read them (as the steady tick)
+            fast_reduced_dynamics(state)
         for writer, J_rows, b_rows in self.task_rows_out:
             writer(state, J_rows, b_rows)
         bounds = []  # (a loop: a comprehension's frame costs ~0.1 us more)
@@ -456,9 +482,7 @@ class FastTick:
         if code < 0:  # (the kernel checked z, so u, and the torques)
             self.handed_over += 1
             return self._evaluated((), self.written.copy(), bounds)
-        return self._finish(
-            controller, backend, state, code, alpha, key, z, u_next, torques
-        )
+        return self._finish(backend, state, code, alpha, key, z, u_next, torques)
 
     def tick(
         self,
@@ -543,10 +567,8 @@ class FastTick:
             self.handed_over += 1
             return self._evaluated(wrenches, values, bounds)
         if torque:
-            return self._finish(
-                controller, backend, state, code, alpha, key, z, u_next, torques
-            )
-        return self._finish(controller, backend, state, code, alpha, key, z)
+            return self._finish(backend, state, code, alpha, key, z, u_next, torques)
+        return self._finish(backend, state, code, alpha, key, z)
 
     def _set_params(
         self, settings: tuple[float, float, float, float], dt: float
@@ -575,7 +597,6 @@ class FastTick:
 
     def _finish(
         self,
-        controller: WeightedQPController,
         backend: Any,
         state: RobotState,
         code: int,
@@ -620,29 +641,22 @@ class FastTick:
                     if past:
                         messages.append(past)
             message = "; ".join(messages)
-        residuals = partial(residual_mapping, self.tasks, out[self.norms_span].tolist())
-        if u_next is not None:
-            return steady_result(  # u, level, u_dot, torque; ok, message, alpha_s, ...
-                u_next,
-                "torque",
-                z if self.nz == self.nu else z[: self.nu].copy(),
-                torques,
-                not message,
-                message,
-                alpha if active else 1.0,
-                active,
-                residuals,
-            )
-        return steady_result(
-            z,
-            "velocity",
-            None,
-            None,
+        level: Level
+        if u_next is None:
+            u, level, u_dot = z, "velocity", None
+        else:
+            u, level = u_next, "torque"
+            u_dot = z if self.nz == self.nu else z[: self.nu].copy()
+        return steady_result(  # u, level, u_dot, torque; ok, message, alpha_s, ...
+            u,
+            level,
+            u_dot,
+            torques,
             not message,
             message,
             alpha if active else 1.0,
             active,
-            residuals,
+            partial(residual_mapping, self.tasks, out[self.norms_span].tolist()),
         )
 
     def task_values(self, state: RobotState, tasks: Sequence[Task]) -> list[Any]:
