@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, Generic, TypeVar, overload
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -55,31 +55,6 @@ class _JointVelocity:
         v.setflags(write=False)
         instance.__dict__["v"] = v
         return v
-
-
-_K = TypeVar("_K")
-
-
-class _Memo(Generic[_K]):
-    """An instance's dict of arrays, made on first read (a non-data descriptor)."""
-
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.name = name
-
-    @overload
-    def __get__(self, instance: None, owner: type | None = None) -> _Memo[_K]: ...
-    @overload
-    def __get__(
-        self, instance: object, owner: type | None = None
-    ) -> dict[_K, np.ndarray]: ...
-    def __get__(
-        self, instance: object | None, owner: type | None = None
-    ) -> _Memo[_K] | dict[_K, np.ndarray]:
-        if instance is None:
-            return self
-        memo: dict[_K, np.ndarray] = {}
-        instance.__dict__[self.name] = memo
-        return memo
 
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -139,10 +114,22 @@ class RobotState:
     _second_order = False  # data holds this state's second-order kinematics
     _complete = False  # data holds every frame placement and joint velocity
     _dynamics: ReducedDynamics | None = None  # (fast_reduced_dynamics')
-    # memos per frame (made on first use): J on v, J S, pose
-    _frame_jacobians: _Memo[tuple[str | int, bool]] = _Memo()
-    _frame_jacobians_u: _Memo[tuple[str | int, bool]] = _Memo()
-    _frame_poses: _Memo[str | int] = _Memo()
+
+    # memos per frame, made on first use
+    @cached_property
+    def _frame_jacobians(self) -> dict[tuple[str | int, bool], np.ndarray]:
+        """(frame, local) -> J on v."""
+        return {}
+
+    @cached_property
+    def _frame_jacobians_u(self) -> dict[tuple[str | int, bool], np.ndarray]:
+        """(frame, local) -> J S."""
+        return {}
+
+    @cached_property
+    def _frame_poses(self) -> dict[str | int, np.ndarray]:
+        """frame -> its pose."""
+        return {}
 
     # ------------------------------------------------------------ pinocchio data
     def _compute_kinematics(self) -> None:
