@@ -126,7 +126,7 @@ def run_lockstep(robot, rng, ticks, frame, tasks, constraints, spy, **changes): 
         # a constraint that gives None (no rows) must not match a Bounds just
         # copied: what the lean tick expects is never None
         assert expected is None or not any(e is None for e in expected), k
-        stored = s1._dynamics
+        stored = s1.computed_dynamics
         if stored is not None:  # what the tick reduced: fast_reduced_dynamics'
             again = fast_reduced_dynamics(RobotState(robot, q, u))
             for a, b in zip(stored, again, strict=True):

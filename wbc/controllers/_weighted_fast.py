@@ -56,7 +56,6 @@ from wbc.controllers.command import Command, Level, Status, steady_result
 from wbc.controllers.formulation import (
     Evaluated,
     Formulation,
-    _new_tuple,
     _robot_terms,
     actuation,
     fast_reduced_dynamics,
@@ -67,11 +66,7 @@ from wbc.controllers.formulation import (
 )
 from wbc.controllers.qp_controller import ACTIVE_TOLERANCE as _ACTIVE_TOLERANCE
 from wbc.controllers.qp_controller import SOLUTION_TOLERANCE as _SOLUTION_TOLERANCE
-from wbc.model.dynamics import (
-    ExternalWrench,
-    ReducedDynamics,
-    generalized_wrench_force,
-)
+from wbc.model.dynamics import ExternalWrench, generalized_wrench_force
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
@@ -396,7 +391,8 @@ class FastTick:
         constraints that give back the Bounds last checked. The same floats
         as :meth:`tick`: the writers, the constraints, then CRBA and RNEA and
         one compiled call that checks q and u, reduces the dynamics as
-        :func:`fast_reduced_dynamics` does (stored on the state) and solves
+        :func:`fast_reduced_dynamics` does (kept on the state, wrapped when
+        first read: :attr:`RobotState.computed_dynamics`) and solves
         (:func:`~wbc.controllers._fast_kernel.weighted_reduced_tick`). When a
         constraint may read the dynamics (``_DYNAMICS_FREE``), they come
         first, from :func:`fast_reduced_dynamics`, as in :meth:`tick`.
@@ -425,6 +421,7 @@ class FastTick:
             or not all(map(operator.is_, map(_weight_of, tasks), self.weights))
             or type(state) is not RobotState
             or state._dynamics is not None
+            or state._raw_dynamics is not None
         ):
             return self.steady_tick(controller, state, tasks, constraints, dt)
         if self.dynamics_first:  # a constraint may read them (as the steady tick)
@@ -458,7 +455,7 @@ class FastTick:
             model, data = self.model, terms.data
             A = pin.crba(model, data, q)  # a copy; its upper triangle is valid
             bias = pin.rnea(model, data, q, state.v, terms.zero_drift)
-            reduced = np.empty((nu + 1, nu))  # [A_bar; n_bar], made read-only
+            reduced = np.empty((nu + 1, nu))  # [A_bar; n_bar]
             code, alpha, key = self.run_reduced(
                 self.J, self.C_raw, self.floats, self.ints, q, u, acting[1], A, bias,
                 state.S, terms.columns, reduced, weight, acting[2], z, torques, u_next,
@@ -466,11 +463,8 @@ class FastTick:
             )  # fmt: skip
             if code == kernel.NOT_FINITE_STATE:
                 return None  # (the controller's checks say which)
-            A.setflags(write=False)
-            reduced.setflags(write=False)
-            state._dynamics = _new_tuple(  # as fast_reduced_dynamics stores them
-                ReducedDynamics, (A, reduced[:nu], reduced[nu], terms.constant_M_bar)
-            )
+            # wrapped as fast_reduced_dynamics stores them when first read
+            state._raw_dynamics = (A, reduced, terms.constant_M_bar)  # type: ignore[assignment]  # (M_bar set: lean applies)
         else:
             if not math.isfinite(q.dot(q) + u.dot(u)):
                 return None

@@ -504,6 +504,8 @@ def fast_reduced_dynamics(state: RobotState) -> ReducedDynamics:
     cached = getattr(state, "_dynamics", None)
     if cached is not None:
         return cached
+    if getattr(state, "_raw_dynamics", None) is not None:  # the lean tick's
+        return state._wrap_raw_dynamics()
     robot = state.robot
     last = _last_terms  # _robot_terms(robot), its common case inlined
     terms = last[1] if last is not None and last[0]() is robot else _robot_terms(robot)

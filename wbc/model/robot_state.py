@@ -114,6 +114,9 @@ class RobotState:
     _second_order = False  # data holds this state's second-order kinematics
     _complete = False  # data holds every frame placement and joint velocity
     _dynamics: ReducedDynamics | None = None  # (fast_reduced_dynamics')
+    # the lean torque tick's (A, [A_bar; n_bar], M_bar), writeable, not yet
+    # made the read-only ReducedDynamics above (see computed_dynamics)
+    _raw_dynamics: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # memos per frame, made on first use
     @cached_property
@@ -179,8 +182,29 @@ class RobotState:
         them here (the torque-level controllers call it before they read
         the constraints), read-only; None until then (velocity level).
         Never computes them.
+
+        The weighted QP's lean torque tick keeps its terms unwrapped
+        (``_raw_dynamics``: about 0.7 µs a tick): they are wrapped, made
+        read-only and stored in ``_dynamics`` on the first read here.
         """
-        return self._dynamics
+        dynamics = self._dynamics
+        if dynamics is None and self._raw_dynamics is not None:
+            dynamics = self._wrap_raw_dynamics()
+        return dynamics
+
+    def _wrap_raw_dynamics(self) -> ReducedDynamics:
+        """``_raw_dynamics`` as :func:`fast_reduced_dynamics` stores them."""
+        from wbc.model.dynamics import ReducedDynamics
+
+        raw = self._raw_dynamics
+        assert raw is not None
+        A, reduced, M_bar = raw
+        A.setflags(write=False)
+        reduced.setflags(write=False)
+        nu = reduced.shape[1]
+        dynamics = self._dynamics = ReducedDynamics(A, reduced[:nu], reduced[nu], M_bar)
+        self._raw_dynamics = None
+        return dynamics
 
     @cached_property
     def D(self) -> np.ndarray:
