@@ -271,8 +271,47 @@ def test_a_non_finite_state_is_refused_before_anything_is_kept(rng, monkeypatch)
         command, status = controller.compute_command(state, tasks, constraints, DT)
         assert not status.ok and where in status.message
         assert np.all(np.isfinite(command.torque))
-        assert state._dynamics is None  # (refused before they are kept)
+        assert state.computed_dynamics is None  # (refused before they are kept)
     command, status = controller.compute_command(
         RobotState(robot, q0), tasks, constraints, DT
     )
     assert status.ok and np.all(np.isfinite(command.torque))
+
+
+def test_the_dynamics_kept_unwrapped_are_wrapped_once_when_read(rng, monkeypatch):
+    """The lean tick keeps A and [A_bar; n_bar] writeable on the state; the
+    first read (computed_dynamics, fast_reduced_dynamics) makes them the
+    read-only ReducedDynamics that fast_reduced_dynamics computes, and every
+    later read gives that object, without computing them again."""
+    spy = Spy(monkeypatch)
+    robot = wbc.robots.load("tiago")
+    frame, tasks, constraints = tiago_problem(robot)
+    controller = WeightedQPController(level="torque")
+    crba_calls: list[int] = []
+    real_crba = pin.crba
+
+    def counted_crba(*args):  # type: ignore[no-untyped-def]
+        crba_calls.append(1)
+        return real_crba(*args)
+
+    for k, q, u in walk(robot, rng, 40):
+        state = RobotState(robot, q, u)
+        controller.compute_command(state, tasks, constraints, DT)
+        if k < 5:
+            continue
+        assert state._raw_dynamics is not None  # (the lean tick took it)
+        crba_calls.clear()
+        monkeypatch.setattr(pin, "crba", counted_crba)
+        first = fast_reduced_dynamics(state) if k % 2 else state.computed_dynamics
+        assert first is not None and state._raw_dynamics is None
+        assert state.computed_dynamics is first
+        assert fast_reduced_dynamics(state) is first
+        assert not crba_calls  # read, not computed again
+        monkeypatch.setattr(pin, "crba", real_crba)
+        again = fast_reduced_dynamics(RobotState(robot, q, u))
+        for a, b in zip(first, again, strict=True):
+            assert np.array_equal(a, b), k
+            assert not a.flags.writeable
+            with pytest.raises(ValueError):
+                a.flat[0] = 1.0
+    assert spy.reduced > 30
