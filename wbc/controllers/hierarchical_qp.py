@@ -73,7 +73,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from scipy.linalg import lapack
 
-from wbc.constraints.constraint import Bounds, Constraint
+from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.constraints.joint_position_limit import JointPositionLimit
 from wbc.controllers import _hierarchy_kernel
 from wbc.controllers._hierarchy_kernel import (
@@ -93,6 +93,8 @@ from wbc.controllers.formulation import (
     ConstraintRows,
     Evaluated,
     Formulation,
+    _robot_terms,
+    actuation,
     fast_reduced_dynamics,
     gathered_wrenches,
     same_objects,
@@ -112,6 +114,7 @@ from wbc.controllers.qp_controller import (
     _joints_past_their_limits,
 )
 from wbc.exceptions import QPBackendError
+from wbc.model.dynamics import generalized_wrench_force
 from wbc.model.robot_state import RobotState
 from wbc.tasks.task import Task
 
@@ -403,9 +406,14 @@ class _Plan:
 
         (torque_map, -torque_offset, torque_weight), as ``_level_rows``.
         """
+        return self.pack_torque_rows(f.torque_map, f.torque_offset, f.torque_weight)
+
+    def pack_torque_rows(
+        self, J: np.ndarray, offset: np.ndarray, weight: np.ndarray
+    ) -> bool:
+        """:meth:`pack_torque` from (torque_map, torque_offset, torque_weight)."""
         k = self.torque_level
         view, source, shape = self.views[k], self.sources[k], self.shapes[k]
-        J, offset, weight = f.torque_map, f.torque_offset, f.torque_weight
         if J.shape != shape[0] or offset.shape != shape[1]:
             return False
         view[0][...] = J
@@ -453,6 +461,50 @@ class _Plan:
                 return False
         except (AttributeError, TypeError, ValueError):  # the level code says
             for source in self.sources:
+                source[:] = [None] * 3
+            return False
+        return True
+
+    def pack_torque_values(
+        self,
+        tasks: Sequence[Task],
+        values: list[tuple[np.ndarray, np.ndarray]],
+        torque_map: np.ndarray,
+        torque_offset: np.ndarray,
+        torque_weight: np.ndarray,
+        nu: int,
+    ) -> bool:
+        """:meth:`pack_formulation` at torque level from the tasks' (J, b).
+
+        With the tick's torque distribution (T, Γ_0, W), copied if the last
+        tick built it, as :meth:`pack_formulation` copies it.
+        """
+        priorities = self.priorities
+        if len(tasks) != len(priorities) or self.level != "torque":
+            return False
+        sources = self.sources
+        try:
+            k = 0
+            for task, (J, b) in zip(tasks, values, strict=True):
+                if task.priority != priorities[k] or not self._copy(
+                    k, J, b, task.weight
+                ):
+                    return False
+                k += 1
+            packed = len(self.shapes)
+            if self.torque_wanted:
+                if not self.pack_torque_rows(torque_map, torque_offset, torque_weight):
+                    return False
+            else:
+                packed = k
+            if packed != self.packed:
+                self.layout[0] = self.packed = packed
+            k += 1
+            identity = sources[k][0]  # the minimum-norm level's (of this nu)
+            if identity is None or identity.shape[1] != nu:
+                return False
+        except (AttributeError, TypeError, ValueError):  # the level code says
+            for source in sources:
                 source[:] = [None] * 3
             return False
         return True
@@ -1015,19 +1067,21 @@ class _RowWriters:
 
 
 class _Steady:
-    """What a steady velocity tick reuses (``_steady_tick``).
+    """What a steady tick reuses (``_steady_tick``, ``_steady_torque_tick``).
 
     Made from a reference tick's formulation and kept while the same robot,
-    task and constraint objects come back (:meth:`matches`). Per constraint
-    the variable of its rows (none, u, u_dot: scaled and shifted by
-    Formulation, torque: not at velocity level) and their count: the
-    structure. :meth:`rows` stacks a tick's rows as Formulation does,
-    keeping what a read-only C gives (C or C / dt, and the stacked C) while
-    the same C comes back.
+    task and constraint objects come back (:meth:`matches`) at its level.
+    Per constraint the variable of its rows (none, u, u_dot: scaled and
+    shifted by Formulation, torque: not at velocity level) and their count:
+    the structure. :meth:`rows` (velocity) and :meth:`torque_rows` stack a
+    tick's rows as Formulation does, keeping what a read-only C gives (C,
+    C / dt or dt C, and at velocity level the stacked C) while the same C
+    comes back.
     """
 
     __slots__ = (
         "robot",
+        "level",
         "tasks",
         "constraints",
         "writers",
@@ -1041,6 +1095,9 @@ class _Steady:
         "owners",
         "starts",
         "joint_limits",
+        "identities",
+        "n_null",
+        "nu",
     )
 
     _KINDS = {"u": 1, "u_dot": 2, "torque": 3}  # 0: no rows
@@ -1053,10 +1110,12 @@ class _Steady:
         writers: _RowWriters | None,
     ) -> None:
         self.robot = f.state.robot
+        self.level = f.level
         self.writers = writers  # the row writers of these tasks and constraints
         self.supported = False
         self.tasks = tuple(tasks)
         self.constraints = tuple(constraints)
+        torque = f.level == "torque"
         kinds, counts = [], []
         owners, starts = [], [0]
         for constraint, bounds in zip(self.constraints, f.all_bounds, strict=True):
@@ -1067,7 +1126,7 @@ class _Steady:
             kind = self._KINDS[bounds.variable]  # (KeyError: not covered)
             kinds.append(kind)
             counts.append(bounds.C.shape[0])
-            if kind != 3:
+            if kind != 3 or torque:
                 owners.append(constraint)
                 starts.append(starts[-1] + bounds.C.shape[0])
         if owners != f.rows.owners or starts != f.rows.starts:
@@ -1082,12 +1141,19 @@ class _Steady:
         self.dts: list[float] = [0.0] * n
         self.C: np.ndarray | None = None
         # (index among the constraints, the constraint) of the joint dampers
+        # (Formulation's blocks: at velocity level not those on torques)
         self.joint_limits = tuple(
             (i, c)
             for i, c in enumerate(self.constraints)
-            if isinstance(c, JointPositionLimit) and kinds[i] in (1, 2)
+            if isinstance(c, JointPositionLimit)
+            and (kinds[i] in (1, 2) or (torque and kinds[i] == 3))
         )
-        self.supported = f.level == "velocity"
+        # torque level: per constraint on torques, whether its C (the read-only
+        # one last seen, in sources) is the shared identity (is_identity_rows)
+        self.identities: list[bool] = [False] * n
+        self.nu = f.nu
+        self.n_null = f.n_null
+        self.supported = f.level in ("velocity", "torque")
 
     @classmethod
     def make(
@@ -1107,6 +1173,7 @@ class _Steady:
         except (AttributeError, KeyError, TypeError, ValueError):
             unsupported = cls.__new__(cls)
             unsupported.robot = f.state.robot
+            unsupported.level = f.level
             unsupported.tasks = tuple(tasks)
             unsupported.constraints = tuple(constraints)
             unsupported.supported = False
@@ -1175,6 +1242,71 @@ class _Steady:
             )
             self.C = C_all if cached else None  # (made of the pieces kept)
         return C_all, np.concatenate(lowers), np.concatenate(uppers)
+
+    def torque_rows(
+        self,
+        bounds: list[Bounds | None],
+        u: np.ndarray,
+        dt: float,
+        torque_map: np.ndarray,
+        torque_offset: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        r""":meth:`rows` at torque level, on :math:`z = (\dot u, \gamma)`.
+
+        As ``Formulation._constraint_rows`` stacks them: rows on u as
+        (dt C, lower - C u, upper - C u) (u = u_prev + dt u_dot), rows on
+        u_dot as they are, both with zero columns on :math:`\gamma`; rows on
+        torques (:math:`\Gamma = \Gamma_0 + T z`) as (C T, lower - C
+        :math:`\Gamma_0`, upper - C :math:`\Gamma_0`), T and
+        :math:`\Gamma_0` themselves for the shared identity. None if the
+        rows are not of the workspace's structure.
+        """
+        pieces: list[np.ndarray] = []
+        lowers, uppers = [], []
+        sources, stored, n_null = self.sources, self.pieces, self.n_null
+        for i, (found, kind) in enumerate(zip(bounds, self.kinds, strict=True)):
+            if found is None or found.C.shape[0] == 0:
+                if kind:
+                    return None
+                continue
+            C, lower, upper, var = found
+            if self._KINDS.get(var) != kind or C.shape[0] != self.counts[i]:
+                return None
+            if kind == 3:  # torque rows: of this tick's T and Γ_0
+                if is_identity_rows(C):
+                    shift, piece = torque_offset, torque_map
+                else:
+                    shift, piece = C.dot(torque_offset), C.dot(torque_map)
+                lower, upper = lower - shift, upper - shift
+            else:
+                if kind == 1:  # u = u_prev + dt u_dot
+                    shift = C.dot(u)
+                    lower, upper = lower - shift, upper - shift
+                found_piece = stored[i]
+                if (
+                    found_piece is None
+                    or C is not sources[i]
+                    or (kind == 1 and dt != self.dts[i])
+                ):
+                    found_piece = dt * C if kind == 1 else C
+                    if n_null:
+                        found_piece = np.hstack(
+                            [found_piece, np.zeros((C.shape[0], n_null))]
+                        )
+                    if type(C) is np.ndarray and not C.flags.writeable:
+                        sources[i], stored[i], self.dts[i] = C, found_piece, dt
+                    else:
+                        sources[i] = stored[i] = None
+                piece = found_piece
+            pieces.append(piece)
+            lowers.append(lower)
+            uppers.append(upper)
+        if not pieces:
+            empty = np.zeros(0)
+            return np.zeros((0, self.nu + n_null)), empty, empty
+        if len(pieces) == 1:
+            return pieces[0], lowers[0], uppers[0]
+        return np.concatenate(pieces), np.concatenate(lowers), np.concatenate(uppers)
 
 
 class _Blocks:
@@ -1254,9 +1386,10 @@ class HierarchicalQPController(QPController):
     ) -> tuple[Command, Status]:
         """See :meth:`Controller.compute_command`.
 
-        A steady velocity tick (a float dt in (0, inf), finite q and u, the
-        steady workspace matching the tasks and constraints) takes
-        :meth:`_steady_tick`; any other tick, and one it cannot finish
+        A steady tick (a float dt in (0, inf), finite q and u, the steady
+        workspace matching the level, tasks and constraints) takes
+        :meth:`_steady_tick` (velocity level) or :meth:`_steady_torque_tick`;
+        any other tick, and one it cannot finish
         (handed over with what it evaluated), the base class's path. A
         subclass that overrides ``_compute`` always takes the base path.
         """
@@ -1266,7 +1399,7 @@ class HierarchicalQPController(QPController):
             and steady.supported
             and self.fast_path
             and self._plain
-            and self.level == "velocity"
+            and steady.level == self.level
             and type(dt) is float
             and 0.0 < dt < math.inf
         ):
@@ -1276,7 +1409,10 @@ class HierarchicalQPController(QPController):
             ):
                 start = _clock()
                 try:
-                    result = self._steady_tick(steady, state, dt)
+                    if self.level == "velocity":
+                        result = self._steady_tick(steady, state, dt)
+                    else:
+                        result = self._steady_torque_tick(steady, state, dt)
                 except Exception:  # the base class's path says what went wrong
                     result = None
                 if type(result) is tuple:  # (command, status), checked finite
@@ -1376,6 +1512,134 @@ class HierarchicalQPController(QPController):
         )
         return command, status
 
+    def _steady_torque_tick(
+        self, steady: _Steady, state: RobotState, dt: float
+    ) -> tuple[Command, Status] | Evaluated | None:
+        r""":meth:`_steady_tick` at torque level: :math:`z = (\dot u, \gamma)`.
+
+        The same calls (the writers' evaluate: the reduced dynamics, the
+        wrenches, the tasks, the constraints), then what
+        ``Formulation._setup_torque`` computes from them (eq. 25:
+        :math:`\Gamma_0 = \bar M^\star(\bar n + \bar B^Tf_c)`,
+        :math:`T = [\bar M^\star\bar A, N]`), the rows stacked as
+        ``Formulation._constraint_rows`` stacks them (:meth:`_Steady.torque_rows`),
+        the plan packed as ``_prepare`` packs it (the torque distribution
+        (T, -Γ_0, W) when a tick builds it), the same ``_fused`` and
+        ``_solve_z``, then ``_compute_formulation``'s checks, command
+        (:math:`x = x_0 + Zz`: u_dot and :math:`\Gamma = \Gamma_0 + Tz`,
+        :math:`u = u_{prev} + dt\,\dot u`) and status. A tick it cannot
+        finish goes to the reference path as in :meth:`_steady_tick`.
+        """
+        writers = self._writers
+        plan = self._plan
+        if writers is None or writers is not steady.writers or plan is None:
+            return None
+        tasks, constraints = steady.tasks, steady.constraints
+        evaluated = writers.evaluate(state, tasks, constraints, dt)
+        values, bounds = evaluated.task_values, evaluated.bounds
+        # Formulation._setup_torque on what was evaluated
+        robot = state.robot
+        terms = _robot_terms(robot)
+        torque_weight = self.torque_weight
+        weight = terms.default_weight if torque_weight is None else torque_weight
+        dyn = fast_reduced_dynamics(state)  # (the terms evaluate stored)
+        n_bar = dyn.n_bar
+        wrenches = evaluated.wrenches
+        if wrenches:
+            n_bar = dyn.n_bar + (state.S.T @ generalized_wrench_force(state, wrenches))
+        M_star, N = actuation(terms, robot, dyn.M_bar, weight)
+        n_null = steady.n_null
+        if N.shape[1] != n_null:
+            self._steady = None  # made again after the reference tick
+            return evaluated
+        torque_offset = M_star.dot(n_bar)  # Γ at u_dot = 0, (n_m,)
+        torque_map = M_star.dot(dyn.A_bar)  # (n_m, nu)
+        if n_null:
+            torque_map = np.hstack([torque_map, N])  # (n_m, nz)
+        stacked = steady.torque_rows(bounds, state.u, dt, torque_map, torque_offset)
+        nu = steady.nu
+        if stacked is None or not plan.pack_torque_values(
+            tasks, values, torque_map, torque_offset, weight, nu
+        ):
+            self._steady = None  # made again after the reference tick
+            return evaluated
+        C, lower, upper = stacked
+        # _prepare's torque distribution: copied and the levels made again
+        # if this tick needs it after all
+        problem = self._fused(plan, C, lower, upper)
+        if plan.needs_torque():
+            try:
+                packed = plan.pack_torque_rows(torque_map, torque_offset, weight)
+            except (AttributeError, TypeError, ValueError):  # the level code says
+                packed = False
+            if not packed:  # (as _prepare: a new plan, on the reference path)
+                self._plan = self._steady = None
+                return evaluated
+            plan.layout[0] = plan.packed = len(plan.shapes)
+            problem = self._fused(plan, C, lower, upper)
+        plan.torque_wanted = int(plan.out[0]) > plan.torque_level
+        outcome: tuple[np.ndarray, list[str]] | BaseException
+        try:
+            outcome = self._solve_z(None, problem, C, lower, upper)  # type: ignore[arg-type]
+        except Exception as exc:  # the reference path raises it (replayed)
+            outcome = exc
+        if type(outcome) is not tuple or outcome[1]:  # raised, or a level failed
+            self._handed_problem = (problem, C, lower, upper, outcome)
+            return evaluated
+        z = outcome[0]
+        # _compute_formulation's checks and status (no failure, no relaxation)
+        x = np.concatenate([z[:nu], torque_offset + torque_map.dot(z)])  # x_of
+        if not math.isfinite(x.dot(x)) and not np.isfinite(x).all():
+            self._handed_problem = (problem, C, lower, upper, outcome)
+            return evaluated  # the reference path raises on it
+        rows = ConstraintRows(C, lower, upper, steady.owners, steady.starts)
+        active_names = []
+        for name, value in rows.violations(z).items():
+            if value > -ACTIVE_TOLERANCE:
+                active_names.append(name)
+                if value > SOLUTION_TOLERANCE:
+                    self._handed_problem = (problem, C, lower, upper, outcome)
+                    return evaluated  # the reference path raises on it
+        u_dot, torque = x[:nu], x[nu:]  # Formulation.split
+        u = state.u + dt * u_dot
+        if not math.isfinite(u.dot(u)) and not np.isfinite(u).all():
+            self._handed_problem = (problem, C, lower, upper, outcome)
+            return evaluated  # the base class brakes on it
+        active = tuple(active_names)
+        messages: list[str] = []
+        for i, _ in steady.joint_limits:
+            found = bounds[i]
+            assert found is not None
+            if not (
+                min(found.upper.tolist()) >= 0.0 and max(found.lower.tolist()) <= 0.0
+            ):
+                # a joint may start past a limit (see _steady_tick)
+                blocks = [(c, bounds[j]) for j, c in steady.joint_limits]
+                messages = _joints_past_their_limits(_Blocks(state, blocks))  # type: ignore[arg-type]
+                break
+        command = steady_command(u, "torque", u_dot, torque)
+        alpha: float | Callable[[], float] = 1.0
+        if active:
+            z_free = problem.z_free
+            assert z_free is not None  # (the fused call's)
+            alpha = lambda: largest_fraction_within(C, lower, upper, z_free)  # noqa: E731
+        status = steady_status(
+            not messages,
+            "; ".join(messages),
+            alpha,
+            active,
+            lambda: Formulation(
+                state,
+                tasks,
+                constraints,
+                dt,
+                "torque",
+                torque_weight,
+                evaluated=evaluated,
+            ).residuals(x),  # computed when read
+        )
+        return command, status
+
     def _compute(
         self,
         state: RobotState,
@@ -1387,9 +1651,9 @@ class HierarchicalQPController(QPController):
 
         The writers are found on the first tick of a problem (its rows by
         the tasks' methods) and used from the next one while the robot,
-        level, tasks and constraints are the same objects. A velocity tick
-        of a problem whose rows the steady tick covers makes its workspace
-        (:class:`_Steady`).
+        level, tasks and constraints are the same objects. A tick of a
+        problem whose rows the steady ticks cover (velocity or torque level)
+        makes their workspace (:class:`_Steady`).
         """
         if not self.fast_path:
             return super()._compute(state, tasks, constraints, dt)
@@ -1413,7 +1677,7 @@ class HierarchicalQPController(QPController):
         out = self._compute_formulation(f)
         if not known:
             self._writers = _RowWriters(f, tasks, constraints)
-        elif self.level == "velocity":
+        else:
             steady = self.__dict__.get("_steady")
             if steady is None or not steady.matches(state, tasks, constraints):
                 self._steady = _Steady.make(f, tasks, constraints, writers)
