@@ -89,30 +89,35 @@ def target(center, k, radius, period=40):
     return center + radius * np.array([0.0, np.cos(w) - 1.0, np.sin(w)])
 
 
-def step(robot, q, u, command):
+def step(robot, q, u, command, dt=DT):
     """The robot's state after the tick (forward dynamics, semi-implicit Euler)."""
     state = RobotState(robot, q, u)
-    u = u + DT * forward_dynamics(state, command.torque)
-    return pin.integrate(robot.model, q, robot.S(q) @ u * DT), u
+    u = u + dt * forward_dynamics(state, command.torque)
+    return pin.integrate(robot.model, q, robot.S(q) @ u * dt), u
 
 
-def lockstep(robot, q, u, steady, reference, tasks, constraints, ticks, before=None):
-    """Both controllers on the same states; the statuses kept, to read later."""
+def lockstep(
+    robot, q, u, steady, reference, tasks, constraints, ticks, before=None, dts=None
+):
+    """Both controllers on the same states; the statuses kept, to read later.
+
+    ``dts``: the tick lengths, in turn (DT if None)."""
     kept = []
     active = 0
     for k in range(ticks):
         if before is not None:
             before(k)
+        dt = DT if dts is None else dts[k % len(dts)]
         command, status = steady.compute_command(
-            RobotState(robot, q, u), tasks, constraints, DT
+            RobotState(robot, q, u), tasks, constraints, dt
         )
         expected, expected_status = reference.compute_command(
-            RobotState(robot, q, u), tasks, constraints, DT
+            RobotState(robot, q, u), tasks, constraints, dt
         )
         same_command(command, expected)
         kept.append((status, status_fields(expected_status)))
         active += bool(expected_status.active_constraints)
-        q, u = step(robot, q, u, command)
+        q, u = step(robot, q, u, command, dt)
     for status, fields in kept:  # read after later ticks: still its own tick's
         assert status_fields(status) == fields
     return q, u, active
@@ -121,15 +126,18 @@ def lockstep(robot, q, u, steady, reference, tasks, constraints, ticks, before=N
 class Toggled(Constraint):
     """Rows on ``variable`` that some ticks give and others not (``on``).
 
-    ``C`` read-only (a constant, kept between ticks) or a new array each
-    tick; bounds loose enough to hold at the robot's motions but finite.
+    ``constant``: the same Bounds of read-only arrays each tick (as
+    MotorTorqueLimit gives), else a new one (new C, lower and upper) each
+    tick; the test sets bounds that bind at times.
     """
 
     def __init__(self, C, variable, limit, constant=True):
         super().__init__(f"toggled {variable}")
-        self.C = C.copy()
-        self.C.setflags(write=not constant)
-        self.variable, self.limit, self.constant = variable, limit, constant
+        m = C.shape[0]
+        self.bounds = Bounds(C.copy(), np.full(m, -limit), np.full(m, limit), variable)
+        for array in self.bounds[:3]:
+            array.setflags(write=not constant)
+        self.constant = constant
         self.on = True
 
     def compute_inequalities(self, state, dt):
@@ -138,9 +146,10 @@ class Toggled(Constraint):
     def compute_bounds(self, state, dt):
         if not self.on:
             return None
-        C = self.C if self.constant else self.C.copy()
-        m = C.shape[0]
-        return Bounds(C, np.full(m, -self.limit), np.full(m, self.limit), self.variable)
+        if self.constant:
+            return self.bounds
+        C, lower, upper, variable = self.bounds
+        return Bounds(C.copy(), lower.copy(), upper.copy(), variable)
 
 
 class Spoiled(Task):
@@ -206,17 +215,26 @@ def test_steady_torque_ticks_give_the_reference_path_bit_for_bit(
     assert active > 50  # with rows active
 
 
-def test_changing_rows_weights_and_tasks_give_the_reference_path(robots):
+@pytest.mark.parametrize(
+    ("name", "limits"),
+    [
+        ("tiago", (5.0, 200.0, 400.0)),  # the limits' Bounds kept: stacked once
+        ("car_panda", (3.0, 100.0, 60.0)),  # steered: new motor velocity rows
+    ],
+)
+def test_changing_rows_weights_and_tasks_give_the_reference_path(robots, name, limits):
     """Mid-run: constraints whose rows appear and vanish (on u, u_dot and
     torques; constant and new C), task weights and the torque weight changed,
-    a task replaced by another object. Each change goes to the reference path
-    for a tick at most, then the steady tick takes over again."""
-    robot = load(robots, "car_panda")
+    a task replaced by another object, dt changing every few ticks. Each
+    change goes to the reference path for a tick at most, then the steady
+    tick takes over again."""
+    robot = load(robots, name)
     q0, center, frame, tasks, constraints = tiago_problem(robot, 3, "torque")
     rng = np.random.default_rng(3)
-    on_u = Toggled(rng.standard_normal((2, robot.nu)), "u", 50.0)
-    on_u_dot = Toggled(rng.standard_normal((3, robot.nu)), "u_dot", 500.0, False)
-    on_torque = Toggled(rng.standard_normal((2, robot.n_motors)), "torque", 200.0)
+    # (read-only arrays kept from tick to tick; the obstacle test: a new C)
+    on_u = Toggled(rng.standard_normal((2, robot.nu)), "u", limits[0])
+    on_u_dot = Toggled(rng.standard_normal((3, robot.nu)), "u_dot", limits[1])
+    on_torque = Toggled(rng.standard_normal((2, robot.n_motors)), "torque", limits[2])
     constraints = constraints + [on_u, on_u_dot, on_torque]
     steady, reference = HierarchicalQPController(level="torque"), reference_controller()
     counts = counted(steady)
@@ -257,6 +275,7 @@ def test_changing_rows_weights_and_tasks_give_the_reference_path(robots):
         constraints,
         240,
         before,
+        dts=[DT] * 7 + [0.5 * DT] * 5,
     )
     assert changes == 24
     # each change costs at most the reference tick that makes the workspace

@@ -890,6 +890,12 @@ def _minimum_norm_rows(nu: int) -> tuple[str, np.ndarray, np.ndarray, np.ndarray
     return rows
 
 
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """The array, made read-only."""
+    array.setflags(write=False)
+    return array
+
+
 def _c_arrays(*arrays: np.ndarray) -> list[np.ndarray]:
     """C-contiguous float64 copies where needed (the compiled signatures)."""
     return [np.ascontiguousarray(a, dtype=float) for a in arrays]
@@ -1095,9 +1101,10 @@ class _Steady:
         "owners",
         "starts",
         "joint_limits",
-        "identities",
         "n_null",
         "nu",
+        "kept",
+        "constant_actuation",
     )
 
     _KINDS = {"u": 1, "u_dot": 2, "torque": 3}  # 0: no rows
@@ -1148,10 +1155,21 @@ class _Steady:
             if isinstance(c, JointPositionLimit)
             and (kinds[i] in (1, 2) or (torque and kinds[i] == 3))
         )
-        # torque level: per constraint on torques, whether its C (the read-only
-        # one last seen, in sources) is the shared identity (is_identity_rows)
-        self.identities: list[bool] = [False] * n
         self.nu = f.nu
+        # M_bar constant (no steered wheel): M* and N kept (formulation.actuation)
+        self.constant_actuation = self.robot.platform.n_steered == 0
+        # torque level: the Bounds of the last tick, if each with rows is of
+        # read-only arrays, their (index, kind, C) and their lower and upper
+        # stacked (see torque_rows)
+        self.kept: (
+            tuple[
+                list[Bounds | None],
+                tuple[tuple[int, int, np.ndarray, np.ndarray], ...],
+                np.ndarray,
+                np.ndarray,
+            ]
+            | None
+        ) = None
         self.n_null = f.n_null
         self.supported = f.level in ("velocity", "torque")
 
@@ -1261,8 +1279,35 @@ class _Steady:
         :math:`\Gamma_0` themselves for the shared identity. None if the
         rows are not of the workspace's structure.
         """
-        pieces: list[np.ndarray] = []
+        kept = self.kept
+        if kept is not None and same_objects(bounds, kept[0]):
+            # the same Bounds of read-only arrays as last tick: their rows
+            # shifted once, stacked (l - s per row: the same floats)
+            pieces: list[np.ndarray] = []
+            shifts: list[np.ndarray] = []
+            stored, dts = self.pieces, self.dts
+            for i, kind, C, zero in kept[1]:
+                if kind == 3:
+                    if is_identity_rows(C):
+                        shifts.append(torque_offset)
+                        pieces.append(torque_map)
+                    else:
+                        shifts.append(C.dot(torque_offset))
+                        pieces.append(C.dot(torque_map))
+                    continue
+                piece = stored[i]
+                if piece is None or (kind == 1 and dt != dts[i]):
+                    break  # (made again below)
+                shifts.append(C.dot(u) if kind == 1 else zero)  # (u_dot: l - 0)
+                pieces.append(piece)
+            else:
+                shift = np.concatenate(shifts)
+                return np.concatenate(pieces), kept[2] - shift, kept[3] - shift
+        pieces = []
         lowers, uppers = [], []
+        # (for kept) per constraint with rows (index, kind, C, zeros of its rows)
+        raw: list[tuple[int, int, np.ndarray, np.ndarray]] | None = []
+        raw_lowers, raw_uppers = [], []
         sources, stored, n_null = self.sources, self.pieces, self.n_null
         for i, (found, kind) in enumerate(zip(bounds, self.kinds, strict=True)):
             if found is None or found.C.shape[0] == 0:
@@ -1272,6 +1317,16 @@ class _Steady:
             C, lower, upper, var = found
             if self._KINDS.get(var) != kind or C.shape[0] != self.counts[i]:
                 return None
+            if raw is not None:
+                if all(
+                    type(a) is np.ndarray and not a.flags.writeable
+                    for a in (C, lower, upper)
+                ):
+                    raw.append((i, kind, C, _NO_VALUES))
+                    raw_lowers.append(lower)
+                    raw_uppers.append(upper)
+                else:
+                    raw = None
             if kind == 3:  # torque rows: of this tick's T and Γ_0
                 if is_identity_rows(C):
                     shift, piece = torque_offset, torque_map
@@ -1305,7 +1360,19 @@ class _Steady:
             empty = np.zeros(0)
             return np.zeros((0, self.nu + n_null)), empty, empty
         if len(pieces) == 1:
+            self.kept = None
             return pieces[0], lowers[0], uppers[0]
+        self.kept = None
+        if raw is not None:
+            self.kept = (
+                list(bounds),
+                tuple(
+                    (i, kind, C, np.zeros(C.shape[0]) if kind == 2 else zero)
+                    for i, kind, C, zero in raw
+                ),
+                _read_only(np.concatenate(raw_lowers)),
+                _read_only(np.concatenate(raw_uppers)),
+            )
         return np.concatenate(pieces), np.concatenate(lowers), np.concatenate(uppers)
 
 
@@ -1547,7 +1614,11 @@ class HierarchicalQPController(QPController):
         wrenches = evaluated.wrenches
         if wrenches:
             n_bar = dyn.n_bar + (state.S.T @ generalized_wrench_force(state, wrenches))
-        M_star, N = actuation(terms, robot, dyn.M_bar, weight)
+        cached = terms.actuation  # actuation(...)'s common case inlined
+        if steady.constant_actuation and cached is not None and cached[3] is weight:
+            M_star, N = cached[1], cached[2]
+        else:
+            M_star, N = actuation(terms, robot, dyn.M_bar, weight)
         n_null = steady.n_null
         if N.shape[1] != n_null:
             self._steady = None  # made again after the reference tick
@@ -1567,7 +1638,7 @@ class HierarchicalQPController(QPController):
         # _prepare's torque distribution: copied and the levels made again
         # if this tick needs it after all
         problem = self._fused(plan, C, lower, upper)
-        if plan.needs_torque():
+        if plan.packed != len(plan.shapes) and plan.needs_torque():
             try:
                 packed = plan.pack_torque_rows(torque_map, torque_offset, weight)
             except (AttributeError, TypeError, ValueError):  # the level code says
