@@ -235,6 +235,7 @@ def test_changing_rows_weights_and_tasks_give_the_reference_path(robots, name, l
     on_u = Toggled(rng.standard_normal((2, robot.nu)), "u", limits[0])
     on_u_dot = Toggled(rng.standard_normal((3, robot.nu)), "u_dot", limits[1])
     on_torque = Toggled(rng.standard_normal((2, robot.n_motors)), "torque", limits[2])
+    on_u_dot.name = on_u.name  # two owners of one name: the largest excess
     constraints = constraints + [on_u, on_u_dot, on_torque]
     steady, reference = HierarchicalQPController(level="torque"), reference_controller()
     counts = counted(steady)

@@ -480,17 +480,39 @@ class _Plan:
         tick built it, as :meth:`pack_formulation` copies it.
         """
         priorities = self.priorities
-        if len(tasks) != len(priorities) or self.level != "torque":
+        k = len(priorities)
+        if len(tasks) != k or len(values) != k or self.level != "torque":
             return False
         sources = self.sources
         try:
-            k = 0
-            for task, (J, b) in zip(tasks, values, strict=True):
-                if task.priority != priorities[k] or not self._copy(
-                    k, J, b, task.weight
-                ):
+            # _copy per task, inlined (the plan's first k levels)
+            for task, (J, b), priority, view, source, shape in zip(
+                tasks,
+                values,
+                priorities,
+                self.views,
+                sources,
+                self.shapes,
+                strict=False,
+            ):
+                if task.priority != priority:
                     return False
-                k += 1
+                if J is not source[0]:
+                    if J.shape != shape[0]:
+                        return False
+                    view[0][...] = J
+                    source[0] = None if J.flags.writeable else J
+                if b is not source[1]:
+                    if b.shape != shape[1]:
+                        return False
+                    view[1][...] = b
+                    source[1] = None if b.flags.writeable else b
+                weight = task.weight
+                if weight is not source[2]:
+                    if weight.shape != shape[2]:
+                        return False
+                    view[2][...] = weight
+                    source[2] = None if weight.flags.writeable else weight
             packed = len(self.shapes)
             if self.torque_wanted:
                 if not self.pack_torque_rows(torque_map, torque_offset, torque_weight):
@@ -1105,6 +1127,8 @@ class _Steady:
         "nu",
         "kept",
         "constant_actuation",
+        "names",
+        "heads",
     )
 
     _KINDS = {"u": 1, "u_dot": 2, "torque": 3}  # 0: no rows
@@ -1140,6 +1164,11 @@ class _Steady:
             raise ValueError("not Formulation's stacking")
         self.kinds, self.counts = tuple(kinds), tuple(counts)
         self.owners, self.starts = owners, starts
+        # the owners' names if no two are the same (else None) and the first
+        # row of each (ConstraintRows.violations' reduceat)
+        names = tuple(owner.name for owner in owners)
+        self.names = names if len(set(names)) == len(names) else None
+        self.heads = starts[:-1]
         n = len(kinds)
         # per constraint: the read-only C last seen, its piece of the stacked
         # C (C, or C / dt at that dt); the stacked C of those pieces
@@ -1663,9 +1692,24 @@ class HierarchicalQPController(QPController):
         if not math.isfinite(x.dot(x)) and not np.isfinite(x).all():
             self._handed_problem = (problem, C, lower, upper, outcome)
             return evaluated  # the reference path raises on it
-        rows = ConstraintRows(C, lower, upper, steady.owners, steady.starts)
+        names = steady.names
+        if names is None:  # (two owners of one name: their largest excess)
+            violations = ConstraintRows(
+                C, lower, upper, steady.owners, steady.starts
+            ).violations(z)
+            pairs: Iterable[tuple[str, float]] = violations.items()
+        elif names:  # ConstraintRows.violations, inlined
+            Cz = C.dot(z)
+            excess = np.maximum(Cz - upper, lower - Cz)
+            if len(names) == 1:
+                pairs = zip(names, (float(excess.max()),), strict=True)
+            else:
+                per_owner = np.maximum.reduceat(excess, steady.heads).tolist()
+                pairs = zip(names, per_owner, strict=True)
+        else:
+            pairs = ()
         active_names = []
-        for name, value in rows.violations(z).items():
+        for name, value in pairs:
             if value > -ACTIVE_TOLERANCE:
                 active_names.append(name)
                 if value > SOLUTION_TOLERANCE:
