@@ -43,7 +43,13 @@ import math
 import numpy as np
 from numba import njit, types
 
-from wbc.controllers._kernel_linalg import adaptive_damping, backward, cholesky, forward
+from wbc.controllers._kernel_linalg import (
+    adaptive_damping,
+    backward,
+    cholesky,
+    forward,
+    lowest_eigenvalue,
+)
 
 SOLVED = 0
 NEEDS_SVD = -1  # undamped and singular, or the damped Gram not SPD
@@ -189,8 +195,10 @@ def _damped_factor(  # pragma: no cover - compiled
     :class:`~wbc.controllers.closed_form._DampedInverse`: undamped when a
     Cholesky factorisation of the Gram matrix shifted by :math:`-\sigma_0^2`
     proves :math:`\sigma_{min} \ge \sigma_0`, else :math:`\lambda^2` from
-    its smallest eigenvalue (Nakamura–Chiaverini). False where the reference
-    takes its SVD (undamped and singular, or the damped matrix not SPD).
+    its smallest eigenvalue (Nakamura–Chiaverini; by inverse iteration:
+    :func:`~wbc.controllers._kernel_linalg.lowest_eigenvalue`). False where
+    the reference takes its SVD (undamped and singular, or the damped matrix
+    not SPD).
     """
     k, nu = B.shape
     wide = k <= nu
@@ -220,7 +228,7 @@ def _damped_factor(  # pragma: no cover - compiled
         return True  # sigma_min >= sigma_0: undamped
     if not (damping > 0.0 and threshold > 0.0):
         return False
-    lowest = np.linalg.eigvalsh(gram)[0]
+    lowest = lowest_eigenvalue(gram, factor, np.empty(m), np.empty(m))
     lam2 = adaptive_damping(math.sqrt(max(lowest, 0.0)), damping, threshold)
     top = 1.0
     for i in range(m):
