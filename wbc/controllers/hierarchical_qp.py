@@ -97,6 +97,7 @@ from wbc.controllers.formulation import (
     actuation,
     fast_reduced_dynamics,
     gathered_wrenches,
+    residual_mapping,
     same_objects,
     same_problem,
     wrench_tasks,
@@ -910,6 +911,46 @@ def _minimum_norm_rows(nu: int) -> tuple[str, np.ndarray, np.ndarray, np.ndarray
             array.setflags(write=False)
         rows = _MINIMUM_NORM[nu] = ("minimum norm", J, b, w)
     return rows
+
+
+def _task_residuals(
+    tasks: Sequence[Task],
+    values: list[tuple[np.ndarray, np.ndarray]],
+    v: np.ndarray,
+) -> dict[str, float]:
+    r"""Task name -> :math:`\|J v - b\|`: ``Formulation.residuals`` on (J, b) per task.
+
+    The same floats (the rows stacked, converted and reduced as
+    :attr:`Formulation.stacked_tasks` and ``residuals`` do); v is x's u part
+    (torque level: u_dot).
+    """
+    if not tasks:
+        return {}
+    jacobians, targets = [], []
+    starts = [0]
+    total = 0
+    for J, b in values:
+        if type(J) is not np.ndarray or J.dtype != np.float64:
+            J = np.asarray(J, dtype=float)
+        if type(b) is not np.ndarray or b.dtype != np.float64:
+            b = np.asarray(b, dtype=float)
+        jacobians.append(J)
+        targets.append(b)
+        total += b.shape[0]
+        starts.append(total)
+    if len(jacobians) == 1:
+        J_all, b_all = jacobians[0], targets[0]
+    else:
+        J_all, b_all = np.concatenate(jacobians), np.concatenate(targets)
+    r = J_all.dot(v) - b_all
+    if len(set(starts)) == len(starts):  # no task without rows
+        norms = np.sqrt(np.add.reduceat(r * r, starts[:-1])).tolist()
+    else:
+        norms = [
+            float(np.sqrt(r[i:j] @ r[i:j]))
+            for i, j in zip(starts[:-1], starts[1:], strict=True)
+        ]
+    return residual_mapping(tasks, norms)
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -1743,15 +1784,7 @@ class HierarchicalQPController(QPController):
             "; ".join(messages),
             alpha,
             active,
-            lambda: Formulation(
-                state,
-                tasks,
-                constraints,
-                dt,
-                "torque",
-                torque_weight,
-                evaluated=evaluated,
-            ).residuals(x),  # computed when read
+            lambda: _task_residuals(tasks, values, u_dot),  # computed when read
         )
         return command, status
 
