@@ -27,7 +27,7 @@ from wbc.constraints.constraint import Bounds, Constraint
 from wbc.controllers import HierarchicalQPController
 from wbc.model import RobotState
 from wbc.model.dynamics import forward_dynamics
-from wbc.tasks import PostureTask
+from wbc.tasks import ForceTask, PostureTask
 from wbc.tasks.obstacle import Obstacle, RobotBody
 from wbc.tasks.task import Task
 
@@ -401,3 +401,55 @@ def test_torque_distribution_found_needed_gives_the_reference_path(robots):
     assert counts["steady"] > 110
     # skipped, then found needed (built by the steady tick) at least once
     assert any(not a and b for a, b in zip(wanted, wanted[1:], strict=False))
+
+
+def test_a_modelled_contact_force_gives_the_reference_path(robots):
+    """A task that models a contact wrench (:class:`ForceTask`): the steady
+    tick adds its generalised force to the reduced dynamics (x0 of eq. 25)
+    as Formulation does."""
+    robot = load(robots, "tiago")
+    q0, center, frame, tasks, constraints = tiago_problem(robot, 2, "torque")
+    ee = wbc.robots.PRESETS[robot.name].end_effector
+    normal = np.array([1.0, 0.0, 0.0])
+    force = ForceTask(
+        robot,
+        ee,
+        normal,
+        target_force=5.0,
+        stiffness=2000.0,
+        surface_point=center - 0.002 * normal,
+        gain=3.0,
+        priority=1,
+    )
+    posture = PostureTask(
+        robot, robot.arm_positions(q0), gain=1.0, weight=1e-2, priority=2
+    )
+    tasks = [frame, force, posture]
+    steady, reference = HierarchicalQPController(level="torque"), reference_controller()
+    counts = counted(steady)
+    pushing = []
+    wrenches = force.external_wrenches
+
+    def recorded(state):
+        found = wrenches(state)
+        pushing.append(bool(found))
+        return found
+
+    force.external_wrenches = recorded
+
+    def before(k):
+        frame.set_target(target(center, k, 0.05))
+
+    lockstep(
+        robot,
+        q0.copy(),
+        np.zeros(robot.nu),
+        steady,
+        reference,
+        tasks,
+        constraints,
+        200,
+        before,
+    )
+    assert counts["steady"] > 180
+    assert sum(pushing) > 0.9 * len(pushing)  # a wrench modelled on most ticks
