@@ -1631,21 +1631,12 @@ class HierarchicalQPController(QPController):
             z_free = problem.z_free
             assert z_free is not None  # (the fused call's)
             alpha = lambda: largest_fraction_within(C, lower, upper, z_free)  # noqa: E731
-        torque_weight = self.torque_weight
         status = steady_status(
             not messages,
             "; ".join(messages),
             alpha,
             active,
-            lambda: Formulation(
-                state,
-                tasks,
-                constraints,
-                dt,
-                "velocity",
-                torque_weight,
-                evaluated=evaluated,
-            ).residuals(z),  # computed when read
+            lambda: _task_residuals(tasks, values, z),  # computed when read
         )
         return command, status
 
