@@ -271,14 +271,17 @@ def test_the_compiled_torque_tick_gives_the_reference_command_and_status(
     )
     reference._fast_torque = False
     codes: list[int] = []
-    compiled = kernel.torque_tick
 
-    def counted(*args):  # type: ignore[no-untyped-def]
-        code = compiled(*args)
-        codes.append(code)
-        return code
+    def counted(compiled):  # type: ignore[no-untyped-def]
+        def run(*args):  # type: ignore[no-untyped-def]
+            code = compiled(*args)
+            codes.append(code)
+            return code
 
-    monkeypatch.setattr(kernel, "torque_tick", counted)
+        return run
+
+    for name in ("torque_tick", "reduced_torque_tick"):  # (see _torque_tick)
+        monkeypatch.setattr(kernel, name, counted(getattr(kernel, name)))
     q, u = home_configuration(robot, preset), np.zeros(robot.nu)
     constraints: list = []
     for tick in range(600):

@@ -107,16 +107,25 @@ def test_the_plan_follows_weights_rows_parameters_and_limits(
     fast = ClosedFormController(level=level)  # type: ignore[arg-type]
     reference = ClosedFormController(level=level)  # type: ignore[arg-type]
     reference._fast = reference._fast_torque = False
-    name = "velocity_tick" if level == "velocity" else "torque_tick"
-    compiled = getattr(kernel, name)
+    # (at torque level the kernel that reduces the dynamics itself, these
+    # constraints never reading them, or the other when they come first)
+    names = (
+        ["velocity_tick"]
+        if level == "velocity"
+        else ["torque_tick", "reduced_torque_tick"]
+    )
     solved = []
 
-    def counted(*args):  # type: ignore[no-untyped-def]
-        code = compiled(*args)
-        solved.append(code == kernel.SOLVED)
-        return code
+    def counted(compiled):  # type: ignore[no-untyped-def]
+        def run(*args):  # type: ignore[no-untyped-def]
+            code = compiled(*args)
+            solved.append(code == kernel.SOLVED)
+            return code
 
-    monkeypatch.setattr(kernel, name, counted)
+        return run
+
+    for name in names:
+        monkeypatch.setattr(kernel, name, counted(getattr(kernel, name)))
     rng = np.random.default_rng(7)
     for tick in range(300):
         change = (tick // 20) % 6 if tick % 20 == 0 and tick else -1

@@ -19,6 +19,7 @@ import wbc.robots
 from wbc.constraints import JointPositionLimit, MotorTorqueLimit, MotorVelocityLimit
 from wbc.controllers import ClosedFormController
 from wbc.controllers import _closed_form_kernel as kernel
+from wbc.controllers.formulation import fast_reduced_dynamics
 from wbc.model import RobotState
 from wbc.model.dynamics import forward_dynamics
 from wbc.robots.presets import PRESETS, home_configuration
@@ -146,20 +147,31 @@ def test_ticks_that_are_not_steady_get_the_base_class_answer(level: str) -> None
             assert "dt" not in status.message
 
 
-@pytest.mark.parametrize("level", ("velocity", "torque"))
+@pytest.mark.parametrize(
+    "level, name",
+    (
+        ("velocity", "velocity_tick"),
+        ("torque", "reduced_torque_tick"),  # constraints that never read dynamics
+        ("torque", "torque_tick"),  # + a torque-aware joint damper: dynamics first
+    ),
+)
 def test_a_handed_over_tick_runs_the_kernel_once(
-    level: str, monkeypatch: pytest.MonkeyPatch
+    level: str, name: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Ticks the kernel declines (made so every third tick): one call each.
 
     Such a tick is the reference path's (numpy, no kernel): the same command
-    as a controller without the compiled tick; the others are solved.
+    as a controller without the compiled tick; the others are solved. At
+    torque level the kernel reduces the dynamics itself
+    (``reduced_torque_tick``) unless a constraint may read them; what it
+    reduced is what the reference path then reads.
     """
     robot, q, tasks, constraints = _problem("tiago", level)
+    if name == "torque_tick":
+        constraints.append(JointPositionLimit(robot, torque_aware=True))
     controller = ClosedFormController(level=level)  # type: ignore[arg-type]
     reference = ClosedFormController(level=level)  # type: ignore[arg-type]
     reference._fast = reference._fast_torque = False
-    name = "velocity_tick" if level == "velocity" else "torque_tick"
     compiled = getattr(kernel, name)
     calls: list[int] = []
 
@@ -174,6 +186,12 @@ def test_a_handed_over_tick_runs_the_kernel_once(
         state = RobotState(robot, q, u)
         before = len(calls)
         c1, s1 = controller.compute_command(state, tasks, constraints, DT)
+        if level == "torque":  # what it kept: fast_reduced_dynamics' floats
+            stored = state.computed_dynamics
+            assert stored is not None
+            fresh = fast_reduced_dynamics(RobotState(robot, q, u))
+            for a, b in zip(stored, fresh, strict=True):
+                np.testing.assert_array_equal(a, b)
         c2, s2 = reference.compute_command(state, tasks, constraints, DT)
         assert len(calls) == before + 1, tick
         if len(calls) % 3 == 0:  # the reference path's command, bit for bit

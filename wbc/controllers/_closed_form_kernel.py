@@ -50,6 +50,7 @@ from wbc.controllers._kernel_linalg import (
     forward,
     lowest_eigenvalue,
 )
+from wbc.model._dynamics_kernel import reduce_terms as _reduce
 
 SOLVED = 0
 NEEDS_SVD = -1  # undamped and singular, or the damped Gram not SPD
@@ -884,3 +885,56 @@ def torque_tick(  # pragma: no cover - compiled; tested against the reference
     out[3], out[4], out[5] = joint_excess, acc_excess, wrong
     _residual_norms(B_raw, z_raw, v, ints[5 : 5 + n_tasks], norms)
     return SOLVED
+
+
+_W2 = types.Array(types.float64, 2, "C")
+REDUCED_TORQUE_SIGNATURE = types.int64(
+    _F1,  # ws (see TORQUE_SIGNATURE)
+    _I1,  # ints
+    _W2,  # A (nv, nv): CRBA's inertia matrix, made symmetric here
+    _R1,  # bias (nv,): RNEA's C v + g (S constant: S_dot u = 0)
+    _R2,  # S (nv, nu), constant
+    _I1,  # S's pattern (wbc.model._dynamics_kernel.pattern)
+    _W2,  # reduced (nu + 1, nu): receives [A_bar; n_bar]
+    *TORQUE_SIGNATURE.args[4:],  # M_star, u, c_0 and the rows
+)
+
+
+@njit(REDUCED_TORQUE_SIGNATURE, cache=True)
+def reduced_torque_tick(  # pragma: no cover - compiled
+    ws: np.ndarray,
+    ints: np.ndarray,
+    A: np.ndarray,
+    bias: np.ndarray,
+    S: np.ndarray,
+    columns: np.ndarray,
+    reduced: np.ndarray,
+    M_star: np.ndarray,
+    u: np.ndarray,
+    c_0: np.ndarray,
+    tau_lower: np.ndarray,
+    tau_upper: np.ndarray,
+    C_v: np.ndarray,
+    v_lower: np.ndarray,
+    v_upper: np.ndarray,
+    C_j: np.ndarray,
+    j_lower: np.ndarray,
+    j_upper: np.ndarray,
+    C_a: np.ndarray,
+    a_lower: np.ndarray,
+    a_upper: np.ndarray,
+) -> int:
+    r""":func:`torque_tick` from CRBA's and RNEA's results (S constant).
+
+    First reduces them into ``reduced`` as
+    :func:`~wbc.controllers.formulation.fast_reduced_dynamics` does
+    (:func:`wbc.model._dynamics_kernel.reduce_terms`: A made symmetric,
+    :math:`[\bar A; \bar n]`, eq. 25: the same floats), then the tick on
+    them. ``reduced`` is written whatever the code returned.
+    """
+    _reduce(A, bias, S, columns, reduced)
+    nu = S.shape[1]
+    return torque_tick(
+        ws, ints, reduced[:nu], reduced[nu], M_star, u, c_0, tau_lower, tau_upper,
+        C_v, v_lower, v_upper, C_j, j_lower, j_upper, C_a, a_lower, a_upper,
+    )  # fmt: skip

@@ -44,13 +44,9 @@ import numpy as np
 import pinocchio as pin
 
 from wbc._compiled import entry_point
+from wbc.constraints._dynamics_free import DYNAMICS_FREE
 from wbc.constraints.constraint import Bounds, Constraint, is_identity_rows
 from wbc.constraints.joint_position_limit import JointPositionLimit
-from wbc.constraints.motor_acceleration_limit import MotorAccelerationLimit
-from wbc.constraints.motor_torque_limit import MotorTorqueLimit
-from wbc.constraints.motor_velocity_limit import MotorVelocityLimit
-from wbc.constraints.obstacle_avoidance import ObstacleAvoidance
-from wbc.constraints.platform_velocity_limit import PlatformVelocityLimit
 from wbc.controllers import _fast_kernel as kernel
 from wbc.controllers.command import Command, Level, Status, steady_result
 from wbc.controllers.formulation import (
@@ -81,18 +77,6 @@ _NO_GUESS_INTS = np.array([1, -1, -1], dtype=np.int64)  # a = 1, active = side =
 _SKIP = -1  # a constraint block that does not apply (torque rows at velocity level)
 _ABSENT = -2  # a constraint that gave no rows when the workspace was made
 _WRITTEN = object()  # a task's rows or constraint's bounds written in place
-# constraints whose bounds never read the state's dynamics (a torque-aware
-# JointPositionLimit does; a type not listed may): the lean torque tick can then
-# compute them after the constraints, in its kernel
-_DYNAMICS_FREE = frozenset(
-    (
-        MotorAccelerationLimit,
-        MotorTorqueLimit,
-        MotorVelocityLimit,
-        ObstacleAvoidance,
-        PlatformVelocityLimit,
-    )
-)
 _HOT, _SEARCHED = kernel.HOT, kernel.SEARCHED
 _INF = math.inf
 _NEVER = object()  # no Bounds is this: the lean tick's checks then go to _pack
@@ -243,7 +227,7 @@ class FastTick:
             # the dynamics before the constraints (as the steady tick) unless
             # every one is of a type that never reads them (computed_dynamics)
             self.dynamics_first = not all(
-                type(constraint) in _DYNAMICS_FREE for constraint in self.constraints
+                type(constraint) in DYNAMICS_FREE for constraint in self.constraints
             )
 
     def _make_writers(self, f: Formulation) -> None:
@@ -394,7 +378,7 @@ class FastTick:
         :func:`fast_reduced_dynamics` does (kept on the state, wrapped when
         first read: :attr:`RobotState.computed_dynamics`) and solves
         (:func:`~wbc.controllers._fast_kernel.weighted_reduced_tick`). When a
-        constraint may read the dynamics (``_DYNAMICS_FREE``), they come
+        constraint may read the dynamics (``DYNAMICS_FREE``), they come
         first, from :func:`fast_reduced_dynamics`, as in :meth:`tick`.
         Anything else goes to :meth:`steady_tick` before anything is
         evaluated, or to the reference path after (handed over with what was

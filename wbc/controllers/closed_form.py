@@ -129,6 +129,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 from scipy.linalg import lapack
 
 from wbc._validation import as_positive
@@ -142,6 +143,7 @@ try:  # the compiled velocity tick (numba, a dependency; optional here)
     from wbc.controllers import _closed_form_kernel as kernel
 except ImportError:  # pragma: no cover - the numpy path runs
     kernel = None  # type: ignore[assignment]
+from wbc.constraints._dynamics_free import DYNAMICS_FREE
 from wbc.controllers._joint_box import OneJointRows, one_joint_rows, single_joint_box
 from wbc.controllers.command import (
     Command,
@@ -152,6 +154,7 @@ from wbc.controllers.command import (
 )
 from wbc.controllers.controller import Controller, torque_weight_of
 from wbc.controllers.formulation import (
+    _reduce_terms,
     _robot_terms,
     blocked_actuation,
     fast_reduced_dynamics,
@@ -955,6 +958,7 @@ class _TorquePlan:
         "task_list",
         "norms",
         "views",
+        "lean",
     )
 
     def __init__(
@@ -1017,6 +1021,9 @@ class _TorquePlan:
         self.no_torque_limit = (_infinite(n_m, -1.0), _infinite(n_m, 1.0))
         self.default_weight = default_weight  # 1 / torque_max^2
         self.robot: MobileManipulator | None = None  # set by the controller
+        # the robot's torque terms if the kernel may reduce the dynamics itself
+        # (set by the controller: see ClosedFormController._torque_tick)
+        self.lean: Any = None
 
     def matches(self, tasks: Sequence[Task], constraints: Sequence[Constraint]) -> bool:
         """The same tasks and constraints (the same objects, in order)?"""
@@ -1732,8 +1739,20 @@ class ClosedFormController(Controller):
             w = task.weight
             if w is not weights[index]:
                 plan.set_weight(index, w)
-        dyn = fast_reduced_dynamics(state)
-        n_bar_c = dyn.n_bar
+        # the dynamics in the kernel, after the constraints, if they never
+        # read them (plan.lean): the same floats as fast_reduced_dynamics'
+        lean = plan.lean
+        dyn: ReducedDynamics | None = None
+        if (
+            lean is None
+            or type(state) is not RobotState
+            or state._dynamics is not None
+            or state._raw_dynamics is not None
+        ):
+            dyn = fast_reduced_dynamics(state)
+            n_bar_c, M_bar = dyn.n_bar, dyn.M_bar
+        else:
+            n_bar_c, M_bar = _NO_VALUES, lean.constant_M_bar
         if plan.wrenching:
             wrenches = gathered_wrenches(plan.wrenching, state)
             if wrenches:
@@ -1745,7 +1764,7 @@ class ClosedFormController(Controller):
             weight = plan.default_weight
         M_star = plan.M_star
         if M_star is None or weight is not plan.M_star_of:
-            M_star = _actuation_inverse(robot, dyn.M_bar, weight)
+            M_star = _actuation_inverse(robot, M_bar, weight)
             if robot.platform.n_steered == 0 and not weight.flags.writeable:
                 plan.M_star, plan.M_star_of = M_star, weight  # constant
         potentials = plan.potentials
@@ -1823,26 +1842,26 @@ class ClosedFormController(Controller):
             C_a, a_lower, a_upper = b.C, b.lower, b.upper
         code = kernel.NOT_FINITE
         try:
-            code = kernel.torque_tick(
-                plan.ws,
-                plan.ints,
-                dyn.A_bar,
-                n_bar_c,
-                M_star,
-                state.u,
-                c_0,
-                tau_lower,
-                tau_upper,
-                C_v,
-                v_lower,
-                v_upper,
-                C_j,
-                j_lower,
-                j_upper,
-                C_a,
-                a_lower,
-                a_upper,
-            )
+            if dyn is None:
+                assert lean is not None
+                q, nu = state.q, robot.nu
+                model, data = robot.model, lean.data
+                A = pin.crba(model, data, q)  # a copy; its upper triangle is valid
+                bias = pin.rnea(model, data, q, state.v, lean.zero_drift)
+                reduced = np.empty((nu + 1, nu))  # [A_bar; n_bar]
+                code = kernel.reduced_torque_tick(
+                    plan.ws, plan.ints, A, bias, state.S, lean.columns, reduced,
+                    M_star, state.u, c_0, tau_lower, tau_upper, C_v, v_lower,
+                    v_upper, C_j, j_lower, j_upper, C_a, a_lower, a_upper,
+                )  # fmt: skip
+                # reduced: wrapped as fast_reduced_dynamics stores them when read
+                state._raw_dynamics = (A, reduced, M_bar)
+            else:
+                code = kernel.torque_tick(
+                    plan.ws, plan.ints, dyn.A_bar, n_bar_c, M_star, state.u, c_0,
+                    tau_lower, tau_upper, C_v, v_lower, v_upper, C_j, j_lower,
+                    j_upper, C_a, a_lower, a_upper,
+                )  # fmt: skip
         except (TypeError, ValueError):  # arrays numba does not take: reference
             pass
         if code != kernel.SOLVED:
@@ -1905,6 +1924,16 @@ class ClosedFormController(Controller):
             jacobians,
         )
         plan.robot = robot
+        terms = _robot_terms(robot)
+        if (  # the kernel reduces the dynamics after the constraints
+            terms.constant_M_bar is not None
+            and not plan.potentials
+            and not plan.wrenching
+            and all(type(c) in DYNAMICS_FREE for c in constraints)
+        ):
+            if terms.reduce_terms is None:
+                _reduce_terms(terms, robot)  # (S's pattern in terms.columns)
+            plan.lean = terms
         self._torque_plan = plan
         return plan
 
