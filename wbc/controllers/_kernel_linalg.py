@@ -68,10 +68,11 @@ def lowest_eigenvalue(
     the smallest by a Cholesky factorisation of :math:`G - (1 - 10^{-6})\lambda
     I` (a larger eigenvalue leaves it indefinite). About 1 µs at m = 10,
     where LAPACK's ``eigvalsh`` takes 4–5 µs; it agrees with it to rounding
-    (~1e-13 relative), or lies within a cluster of smallest eigenvalues
-    closer than that to each other (the iteration then settles slowly: at
-    most the cluster's width above the smallest). A matrix that is not positive definite, an iteration
-    that does not settle in 60 steps or a failed certificate take
+    (~1e-13 relative). When the smallest eigenvalues are clustered (closer
+    than ~1e-6 relative) the iteration settles slowly: the value then lies
+    within the cluster, at most its width above the smallest. A matrix that
+    is not positive definite, an iteration that does not settle in 60 steps
+    or a failed certificate take
     ``np.linalg.eigvalsh``. An empty matrix gives inf.
     """
     m = gram.shape[0]
