@@ -453,3 +453,40 @@ def test_a_modelled_contact_force_gives_the_reference_path(robots):
     )
     assert counts["steady"] > 180
     assert sum(pushing) > 0.9 * len(pushing)  # a wrench modelled on most ticks
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_no_constraint_rows_take_the_steady_tick(robots, level):
+    """No constraint (no rows on z): the steady tick takes the ticks and gives
+    the reference path's commands and statuses."""
+    robot = load(robots, "tiago")
+    q0, center, frame, tasks, _ = tiago_problem(robot, 3, level)
+    steady = HierarchicalQPController(level=level)
+    reference = HierarchicalQPController(level=level)
+    reference._plain = False
+    method = "_steady_tick" if level == "velocity" else "_steady_torque_tick"
+    finished = []
+    tick = getattr(steady, method)
+
+    def counted_tick(*args):
+        result = tick(*args)
+        finished.append(type(result) is tuple)
+        return result
+
+    setattr(steady, method, counted_tick)
+    q, u = q0.copy(), np.zeros(robot.nu)
+    for k in range(60):
+        frame.set_target(target(center, k, 0.3))
+        command, status = steady.compute_command(RobotState(robot, q, u), tasks, [], DT)
+        expected, expected_status = reference.compute_command(
+            RobotState(robot, q, u), tasks, [], DT
+        )
+        np.testing.assert_array_equal(command.u, expected.u)
+        if level == "torque":
+            same_command(command, expected)
+            q, u = step(robot, q, u, command)
+        else:
+            u = np.asarray(command.u)
+            q = pin.integrate(robot.model, q, robot.S(q) @ u * DT)
+        assert status_fields(status) == status_fields(expected_status)
+    assert sum(finished) > 55

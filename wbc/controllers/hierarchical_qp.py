@@ -1318,6 +1318,9 @@ class _Steady:
             pieces.append(piece)  # (not None)
             lowers.append(lower)
             uppers.append(upper)
+        if not pieces:  # (as Formulation: no rows on z)
+            empty = np.zeros(0)
+            return np.zeros((0, self.nu)), empty, empty
         if len(pieces) == 1:
             return pieces[0], lowers[0], uppers[0]
         C_all = self.C
