@@ -136,3 +136,102 @@ def test_tasks_that_change_and_come_back_give_the_reference_path(tiago):
         assert command.torque is not None
         np.testing.assert_array_equal(command.torque, expected.torque)
         np.testing.assert_array_equal(command.u, expected.u)
+
+
+def test_the_writers_write_into_the_plan_and_statuses_keep_their_rows(tiago):
+    """The writers of the tool and base tasks write into the plan's level rows
+    (nothing copied in) and the posture writer its b; the commands are the
+    reference path's bit for bit and a status read ticks later gives its own
+    tick's residuals, not those of the rows written since."""
+    robot = tiago
+    q0, center, frame, tasks, constraints = tiago_problem(robot, 3, "velocity")
+    steady, reference = HierarchicalQPController(), reference_controller()
+    counts = counted(steady)
+    q, u = q0.copy(), np.zeros(robot.nu)
+    dt = 1e-2
+    into = []  # per writer call on a steady tick: (task, J_out, b_out in the plan)
+    kept = []
+    wrapped = None
+    for k in range(80):
+        writers = steady._writers
+        if writers is not None and writers is not wrapped:
+            wrapped = writers
+            plan_entries = []
+            for index, entry in enumerate(writers.task_plan):
+                assert entry is not None  # the three tasks have writers
+                writer, m, writes_J, scratch = entry
+
+                def spy(state, J_out, b_out, writer=writer, index=index):
+                    rows = steady._plan.rows if steady._plan is not None else None
+                    into.append(
+                        (
+                            index,
+                            rows is not None and np.shares_memory(J_out, rows),
+                            rows is not None and np.shares_memory(b_out, rows),
+                        )
+                    )
+                    writer(state, J_out, b_out)
+
+                plan_entries.append((spy, m, writes_J, scratch))
+            writers.task_plan = tuple(plan_entries)
+        frame.set_target(target(center, k, 5 * dt, 0.6))  # large steps
+        before = counts["steady"]
+        into.clear()
+        command, status = steady.compute_command(
+            RobotState(robot, q, u), tasks, constraints, dt
+        )
+        expected, expected_status = reference.compute_command(
+            RobotState(robot, q, u), tasks, constraints, dt
+        )
+        np.testing.assert_array_equal(command.u, expected.u)
+        kept.append((status, status_fields(expected_status)))
+        if counts["steady"] > before:  # a steady tick: the plan's rows written
+            assert into == [(0, True, True), (1, True, True), (2, False, True)]
+        u = np.asarray(command.u)
+        q = pin.integrate(robot.model, q, robot.S(q) @ u * dt)
+    for status, fields in kept:
+        assert status_fields(status) == fields
+    assert counts["steady"] > 70
+
+
+def test_a_tick_handed_over_hands_over_rows_of_its_own(tiago, monkeypatch):
+    """A level that fails makes the steady tick hand the tick over with what
+    the writers wrote into the plan: the reference path's command and status
+    (ok False), also when the status is read after later ticks (its rows
+    copied: the plan's are overwritten by the next tick)."""
+    robot = tiago
+    q0, center, frame, tasks, constraints = tiago_problem(robot, 3, "velocity")
+    steady, reference = HierarchicalQPController(), reference_controller()
+    counts = counted(steady)
+    failing = {"now": False}
+    solve_z = HierarchicalQPController._solve_z
+
+    def failing_solve_z(self, f, problem, C, lower, upper):
+        z, failures = solve_z(self, f, problem, C, lower, upper)
+        if failing["now"] and "priority 1: injected" not in failures:
+            failures = [*failures, "priority 1: injected"]
+        return z, failures
+
+    for controller in (steady, reference):  # (instance attributes: _plain stays)
+        controller._solve_z = failing_solve_z.__get__(controller)
+    q, u = q0.copy(), np.zeros(robot.nu)
+    dt = 1e-2
+    kept = []
+    for k in range(60):
+        failing["now"] = k % 7 == 4
+        frame.set_target(target(center, k, 5 * dt, 0.6))
+        command, status = steady.compute_command(
+            RobotState(robot, q, u), tasks, constraints, dt
+        )
+        expected, expected_status = reference.compute_command(
+            RobotState(robot, q, u), tasks, constraints, dt
+        )
+        np.testing.assert_array_equal(command.u, expected.u)
+        assert status.ok == (not failing["now"])
+        kept.append((status, status_fields(expected_status)))
+        u = np.asarray(command.u)
+        q = pin.integrate(robot.model, q, robot.S(q) @ u * dt)
+    for status, fields in kept:  # read after later ticks
+        assert status_fields(status) == fields
+    assert counts["handed over"] == 8
+    assert counts["steady"] > 45

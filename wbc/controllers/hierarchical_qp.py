@@ -446,19 +446,48 @@ class _Plan:
     ) -> bool:
         """:meth:`pack_formulation` at velocity level from the tasks' (J, b)."""
         priorities = self.priorities
-        if len(tasks) != len(priorities) or self.level != "velocity":
+        k = len(priorities)
+        if len(tasks) != k or len(values) != k or self.level != "velocity":
             return False
+        sources = self.sources
         try:
-            k = 0
-            for task, (J, b) in zip(tasks, values, strict=True):
-                if task.priority != priorities[k] or not self._copy(
-                    k, J, b, task.weight
-                ):
+            # _copy per task, inlined (the plan's first k levels)
+            for task, (J, b), priority, view, source, shape in zip(
+                tasks,
+                values,
+                priorities,
+                self.views,
+                sources,
+                self.shapes,
+                strict=False,
+            ):
+                if task.priority != priority:
                     return False
-                k += 1
+                if J is not source[0]:
+                    if J is view[0]:  # (written in place: nothing to copy)
+                        source[0] = None
+                    else:
+                        if J.shape != shape[0]:
+                            return False
+                        view[0][...] = J
+                        source[0] = None if J.flags.writeable else J
+                if b is not source[1]:
+                    if b is view[1]:
+                        source[1] = None
+                    else:
+                        if b.shape != shape[1]:
+                            return False
+                        view[1][...] = b
+                        source[1] = None if b.flags.writeable else b
+                weight = task.weight
+                if weight is not source[2]:
+                    if weight.shape != shape[2]:
+                        return False
+                    view[2][...] = weight
+                    source[2] = None if weight.flags.writeable else weight
             # the minimum-norm level: its constant rows, copied when made
             # (the last level of a velocity plan: ``_level_rows``)
-            if self.sources[k][0] is None:
+            if sources[k][0] is None:
                 return False
         except (AttributeError, TypeError, ValueError):  # the level code says
             for source in self.sources:
@@ -535,19 +564,26 @@ class _Plan:
     def _copy(self, k: int, J: np.ndarray, b: np.ndarray, weight: np.ndarray) -> bool:
         """Level k's rows into the plan; False if a shape is not the plan's.
 
-        (A read-only array met last tick is not copied again.)
+        (A read-only array met last tick is not copied again, nor the plan's
+        own rows: a writer wrote them there, :meth:`_RowWriters.evaluate_into`.)
         """
         view, source, shape = self.views[k], self.sources[k], self.shapes[k]
         if J is not source[0]:
-            if J.shape != shape[0]:
-                return False
-            view[0][...] = J
-            source[0] = None if J.flags.writeable else J
+            if J is view[0]:  # (written in place: nothing to copy)
+                source[0] = None
+            else:
+                if J.shape != shape[0]:
+                    return False
+                view[0][...] = J
+                source[0] = None if J.flags.writeable else J
         if b is not source[1]:
-            if b.shape != shape[1]:
-                return False
-            view[1][...] = b
-            source[1] = None if b.flags.writeable else b
+            if b is view[1]:
+                source[1] = None
+            else:
+                if b.shape != shape[1]:
+                    return False
+                view[1][...] = b
+                source[1] = None if b.flags.writeable else b
         if weight is not source[2]:
             if weight.shape != shape[2]:
                 return False
@@ -1134,6 +1170,119 @@ class _RowWriters:
                 bounds.append(Bounds(C, lower, upper, "u"))
         return Evaluated(wrenches, values, bounds)
 
+    def outs_for(self, plan: _Plan) -> tuple[_Out | None, ...] | None:
+        """Per task the plan's rows its writer writes into (:meth:`evaluate_into`).
+
+        Velocity level, one task per level (the plan's first levels, in
+        order, as ``_level_rows`` lists them and :meth:`_Plan.pack_values`
+        checks each tick): (J or None, b, J's start, b's start in
+        ``plan.rows``) where a writer's (k, nu) rows are the level's shape
+        (J None for a writer that leaves J: its J copied as before), else
+        None; None if no task's.
+        """
+        if (
+            self.level != "velocity"
+            or plan.level != "velocity"
+            or len(self.task_plan) != len(plan.priorities)
+        ):
+            return None
+        nu, layout = self.robot.nu, plan.layout
+        outs: list[_Out | None] = []
+        for k, (entry, view) in enumerate(
+            zip(self.task_plan, plan.views, strict=False)
+        ):
+            out = None
+            if entry is not None:
+                _, m, writes_J, _ = entry
+                J, b = view[0], view[1]
+                if b.shape == (m,) and (not writes_J or J.shape == (m, nu)):
+                    start = int(layout[_hierarchy_kernel.LAYOUT_HEAD + 4 * k + 2])
+                    out = (J if writes_J else None, b, start, start + J.size)
+            outs.append(out)
+        return tuple(outs) if any(out is not None for out in outs) else None
+
+    def evaluate_into(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        constraints: Sequence[Constraint],
+        dt: float,
+        outs: tuple[_Out | None, ...],
+    ) -> Evaluated:
+        """:meth:`evaluate` at velocity level, the writers of ``outs`` into them.
+
+        The same calls in the same order and the same floats: a writer
+        given the plan's level rows (:meth:`outs_for`) writes its J and b
+        there (the same arrays every tick: its argument checks pass once),
+        so that :meth:`_Plan.pack_values` has nothing to copy. Those rows are
+        overwritten by the next tick: a tick that hands them over or a
+        status that reads them later takes a copy (``_steady_tick``).
+        """
+        nu = self.robot.nu
+        values: list[tuple[np.ndarray, np.ndarray]] = []
+        for task, entry, out in zip(tasks, self.task_plan, outs, strict=True):
+            if entry is None:
+                J = task.compute_jacobian(state)
+                b = task.compute_desired_velocity(state)
+            else:
+                writer, k, writes_J, scratch = entry
+                if out is not None:
+                    b = out[1]
+                    if writes_J:
+                        J = out[0]  # type: ignore[assignment]
+                        writer(state, J, b)
+                    else:
+                        J = task.compute_jacobian(state)
+                        writer(state, scratch, b)
+                else:
+                    b = np.empty(k)
+                    if writes_J:
+                        J = np.empty((k, nu))
+                        writer(state, J, b)
+                    else:
+                        J = task.compute_jacobian(state)
+                        writer(state, scratch, b)
+            values.append((J, b))
+        bounds: list[Bounds | None] = []
+        for constraint, bound_entry in zip(constraints, self.bound_plan, strict=True):
+            if bound_entry is None:
+                bounds.append(constraint.compute_bounds(state, dt))
+            else:
+                C = bound_entry[1]
+                m = C.shape[0]
+                lower, upper = np.empty(m), np.empty(m)
+                bound_entry[0](state, dt, lower, upper)
+                bounds.append(Bounds(C, lower, upper, "u"))
+        return Evaluated(None, values, bounds)
+
+
+# a task's rows in a plan: (J or None, b, J's start, b's start in plan.rows)
+_Out = tuple[np.ndarray | None, np.ndarray, int, int]
+
+
+def _own_values(
+    values: list[tuple[np.ndarray, np.ndarray]],
+    outs: tuple[_Out | None, ...],
+    kept: np.ndarray | None = None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (J, b) per task with copies of those written into a plan (``outs``).
+
+    Copies of the plan's rows as they are now, or (``kept``: a copy of
+    ``plan.rows`` taken at the tick) views of that copy.
+    """
+    own = []
+    for (J, b), out in zip(values, outs, strict=True):
+        if out is not None:
+            if J is out[0]:
+                if kept is None:
+                    J = J.copy()
+                else:
+                    J = kept[out[2] : out[2] + J.size].reshape(J.shape)
+            if b is out[1]:
+                b = b.copy() if kept is None else kept[out[3] : out[3] + b.shape[0]]
+        own.append((J, b))
+    return own
+
 
 class _Steady:
     """What a steady tick reuses (``_steady_tick``, ``_steady_torque_tick``).
@@ -1170,6 +1319,7 @@ class _Steady:
         "constant_actuation",
         "names",
         "heads",
+        "outs",
     )
 
     _KINDS = {"u": 1, "u_dot": 2, "torque": 3}  # 0: no rows
@@ -1241,6 +1391,9 @@ class _Steady:
             | None
         ) = None
         self.n_null = f.n_null
+        # velocity level: (the plan, its rows the writers write into: see
+        # _RowWriters.outs_for), made on the first steady tick of a plan
+        self.outs: tuple[_Plan, tuple[_Out | None, ...] | None] | None = None
         self.supported = f.level in ("velocity", "torque")
 
     @classmethod
@@ -1586,12 +1739,22 @@ class HierarchicalQPController(QPController):
         if writers is None or writers is not steady.writers or plan is None:
             return None
         tasks, constraints = steady.tasks, steady.constraints
-        evaluated = writers.evaluate(state, tasks, constraints, dt)
+        found_outs = steady.outs
+        if found_outs is None or found_outs[0] is not plan:
+            found_outs = steady.outs = (plan, writers.outs_for(plan))
+        outs = found_outs[1]
+        if outs is None:
+            evaluated = writers.evaluate(state, tasks, constraints, dt)
+        else:  # the writers write into the plan's rows
+            # (a tick that raises may leave a level's rows half written: the
+            # next pack copies them again, their sources being None, as the
+            # reference tick that made the workspace packed fresh arrays)
+            evaluated = writers.evaluate_into(state, tasks, constraints, dt, outs)
         values, bounds = evaluated.task_values, evaluated.bounds
         stacked = steady.rows(bounds, state.u, dt)
         if stacked is None or not plan.pack_values(tasks, values):
             self._steady = None  # made again after the reference tick
-            return evaluated
+            return self._handed_rows(evaluated, outs)
         C, lower, upper = stacked
         problem = self._fused(plan, C, lower, upper)
         outcome: tuple[np.ndarray, list[str]] | BaseException
@@ -1601,20 +1764,35 @@ class HierarchicalQPController(QPController):
             outcome = exc
         if type(outcome) is not tuple or outcome[1]:  # raised, or a level failed
             self._handed_problem = (problem, C, lower, upper, outcome)
-            return evaluated
+            return self._handed_rows(evaluated, outs)
         z = outcome[0]
         # _compute_formulation's checks and status (no failure, no relaxation)
         if not math.isfinite(z.dot(z)) and not np.isfinite(z).all():
             self._handed_problem = (problem, C, lower, upper, outcome)
-            return evaluated  # the reference path raises on it
-        rows = ConstraintRows(C, lower, upper, steady.owners, steady.starts)
+            return self._handed_rows(evaluated, outs)  # the reference path raises
+        names = steady.names
+        if names is None:  # (two owners of one name: their largest excess)
+            violations = ConstraintRows(
+                C, lower, upper, steady.owners, steady.starts
+            ).violations(z)
+            pairs: Iterable[tuple[str, float]] = violations.items()
+        elif names:  # ConstraintRows.violations, inlined
+            Cz = C.dot(z)
+            excess = np.maximum(Cz - upper, lower - Cz)
+            if len(names) == 1:
+                pairs = zip(names, (float(excess.max()),), strict=True)
+            else:
+                per_owner = np.maximum.reduceat(excess, steady.heads).tolist()
+                pairs = zip(names, per_owner, strict=True)
+        else:
+            pairs = ()
         active_names = []
-        for name, value in rows.violations(z).items():
+        for name, value in pairs:
             if value > -ACTIVE_TOLERANCE:
                 active_names.append(name)
                 if value > SOLUTION_TOLERANCE:
                     self._handed_problem = (problem, C, lower, upper, outcome)
-                    return evaluated  # the reference path raises on it
+                    return self._handed_rows(evaluated, outs)  # (it raises on it)
         active = tuple(active_names)
         messages: list[str] = []
         for i, _ in steady.joint_limits:
@@ -1634,14 +1812,35 @@ class HierarchicalQPController(QPController):
             z_free = problem.z_free
             assert z_free is not None  # (the fused call's)
             alpha = lambda: largest_fraction_within(C, lower, upper, z_free)  # noqa: E731
+        if outs is not None:  # the status's rows: a copy of the plan's
+            kept = plan.rows.copy()
+            residuals = lambda: _task_residuals(  # noqa: E731
+                tasks, _own_values(values, outs, kept), z
+            )
+        else:
+            residuals = lambda: _task_residuals(tasks, values, z)  # noqa: E731
         status = steady_status(
             not messages,
             "; ".join(messages),
             alpha,
             active,
-            lambda: _task_residuals(tasks, values, z),  # computed when read
+            residuals,  # computed when read
         )
         return command, status
+
+    @staticmethod
+    def _handed_rows(
+        evaluated: Evaluated, outs: tuple[_Out | None, ...] | None
+    ) -> Evaluated:
+        """What the steady tick evaluated, handed over with rows of its own.
+
+        (The rows written into the plan are copied: the reference path's
+        Formulation and status keep them past the plan's next tick.)
+        """
+        if outs is None:
+            return evaluated
+        values = _own_values(evaluated.task_values, outs)
+        return Evaluated(evaluated.wrenches, values, evaluated.bounds)
 
     def _steady_torque_tick(
         self, steady: _Steady, state: RobotState, dt: float
