@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from wbc.controllers.least_squares import FEASIBILITY_TOLERANCE
 
@@ -161,3 +161,47 @@ def matvec(C: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:  # pragma: no
         for j in range(n):
             s += C[i, j] * z[j]
         out[i] = s
+
+
+_R1 = types.Array(types.float64, 1, "C", readonly=True)  # writeable ones convert
+_R2 = types.Array(types.float64, 2, "C", readonly=True)
+
+
+@njit(types.float64(_R2, _R1, _R1, _R1), cache=True)
+def fraction_within(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, end: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    r""":func:`~wbc.controllers.least_squares.largest_fraction_within`, compiled.
+
+    The largest :math:`\alpha \in [0, 1]` with :math:`l \le \alpha Ce \le u`
+    (0 if 0 itself is outside by more than 1e-9), the rows' products summed
+    in column order (numpy's BLAS may add in another: last bits). -1.0 if a
+    bound, a row or ``end`` holds a NaN (the numpy function then says).
+    """
+    m, n = C.shape
+    if m == 0:
+        return 1.0
+    up_min, lo_max = np.inf, -np.inf
+    for r in range(m):
+        lo, up = lower[r], upper[r]
+        if lo != lo or up != up:
+            return -1.0
+        up_min = min(up_min, up)
+        lo_max = max(lo_max, lo)
+    for c in range(n):
+        if end[c] != end[c]:
+            return -1.0
+    if up_min < -1e-9 or lo_max > 1e-9:
+        return 0.0
+    limit = np.inf
+    for r in range(m):
+        s = 0.0
+        for c in range(n):
+            s += C[r, c] * end[c]
+        if s != s:
+            return -1.0
+        if s > 1e-15:
+            limit = min(limit, upper[r] / s)
+        elif s < -1e-15:
+            limit = min(limit, lower[r] / s)
+    return min(max(limit, 0.0), 1.0)

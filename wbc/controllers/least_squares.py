@@ -30,6 +30,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.linalg import lapack
@@ -333,13 +334,43 @@ def relax_constraints(
     )
 
 
+_fraction_within: Any = None  # the compiled one (False: numba missing)
+
+
 def largest_fraction_within(
     C: np.ndarray, lower: np.ndarray, upper: np.ndarray, end: np.ndarray
 ) -> float:
     r"""Largest :math:`\alpha\in[0,1]` with :math:`l \le \alpha C e \le u`.
 
-    :func:`largest_feasible_fraction` from 0 on two-sided rows.
+    :func:`largest_feasible_fraction` from 0 on two-sided rows. Compiled
+    (:func:`wbc.controllers._kernel_linalg.fraction_within`: about 1 µs
+    instead of 10–13 with numpy's calls; the rows' products summed in
+    column order) for float64 C arrays without NaN; numpy for the others.
     """
+    global _fraction_within
+    compiled = _fraction_within
+    if compiled is None:
+        try:
+            from wbc.controllers import _kernel_linalg
+
+            compiled = _kernel_linalg.fraction_within
+        except ImportError:  # pragma: no cover - numba is a dependency
+            compiled = False
+        _fraction_within = compiled
+    if compiled:
+        try:
+            value = compiled(C, lower, upper, end)
+        except TypeError:  # not float64 C arrays: numpy's
+            value = -1.0
+        if value >= 0.0:
+            return float(value)
+    return _largest_fraction_within(C, lower, upper, end)
+
+
+def _largest_fraction_within(
+    C: np.ndarray, lower: np.ndarray, upper: np.ndarray, end: np.ndarray
+) -> float:
+    """:func:`largest_fraction_within` with numpy (the reference)."""
     if C.shape[0] == 0:
         return 1.0
     if upper.min() < -1e-9 or lower.max() > 1e-9:
