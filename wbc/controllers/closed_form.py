@@ -1705,7 +1705,11 @@ class ClosedFormController(Controller):
         the status); the ticks where stage 1 leaves every row and rating
         kept. The same command and status as the reference path (the rest of
         :meth:`_compute`), tested against it; None otherwise (the reference
-        path then runs, stages 2 and 3 included).
+        path then runs, stages 2 and 3 included). When no constraint may read
+        the dynamics (``plan.lean``), CRBA and RNEA come after the
+        constraints and are reduced (eq. 25) in the compiled call
+        (:func:`~._closed_form_kernel.reduced_torque_tick`), kept on the state
+        unwrapped (:attr:`RobotState.computed_dynamics` wraps them).
         """
         if plan is None:  # else known to match
             plan = self._torque_plan
