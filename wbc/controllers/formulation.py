@@ -237,6 +237,16 @@ def residual_mapping(tasks: Sequence[Task], norms: Sequence[float]) -> dict[str,
     return out
 
 
+def residual_norms(r: np.ndarray, starts: Sequence[int]) -> list[float]:
+    r"""Per task :math:`\|r_t\|`, task t the rows ``starts[t]:starts[t + 1]`` of r."""
+    if len(set(starts)) == len(starts):  # no task without rows
+        return np.sqrt(np.add.reduceat(r * r, starts[:-1])).tolist()  # type: ignore[no-any-return]
+    return [
+        float(np.sqrt(r[i:j] @ r[i:j]))
+        for i, j in zip(starts[:-1], starts[1:], strict=True)
+    ]
+
+
 _SCALED_IDENTITIES: dict[tuple[int, float], np.ndarray] = {}
 
 
@@ -936,14 +946,7 @@ class Formulation:
         if not self.tasks:
             return {}
         J, b, _, starts = self.stacked_tasks
-        r = J.dot(x[: self.nu]) - b
-        if len(set(starts)) == len(starts):  # no task without rows
-            norms = np.sqrt(np.add.reduceat(r * r, starts[:-1])).tolist()
-        else:
-            norms = [
-                float(np.sqrt(r[i:j] @ r[i:j]))
-                for i, j in zip(starts[:-1], starts[1:], strict=True)
-            ]
+        norms = residual_norms(J.dot(x[: self.nu]) - b, starts)
         return residual_mapping([rows.task for rows in self.tasks], norms)
 
     def violations(self, x: np.ndarray) -> dict[str, float]:

@@ -98,6 +98,7 @@ from wbc.controllers.formulation import (
     fast_reduced_dynamics,
     gathered_wrenches,
     residual_mapping,
+    residual_norms,
     same_objects,
     same_problem,
     wrench_tasks,
@@ -451,40 +452,8 @@ class _Plan:
             return False
         sources = self.sources
         try:
-            # _copy per task, inlined (the plan's first k levels)
-            for task, (J, b), priority, view, source, shape in zip(
-                tasks,
-                values,
-                priorities,
-                self.views,
-                sources,
-                self.shapes,
-                strict=False,
-            ):
-                if task.priority != priority:
-                    return False
-                if J is not source[0]:
-                    if J is view[0]:  # (written in place: nothing to copy)
-                        source[0] = None
-                    else:
-                        if J.shape != shape[0]:
-                            return False
-                        view[0][...] = J
-                        source[0] = None if J.flags.writeable else J
-                if b is not source[1]:
-                    if b is view[1]:
-                        source[1] = None
-                    else:
-                        if b.shape != shape[1]:
-                            return False
-                        view[1][...] = b
-                        source[1] = None if b.flags.writeable else b
-                weight = task.weight
-                if weight is not source[2]:
-                    if weight.shape != shape[2]:
-                        return False
-                    view[2][...] = weight
-                    source[2] = None if weight.flags.writeable else weight
+            if not self._copy_tasks(tasks, values):
+                return False
             # the minimum-norm level: its constant rows, copied when made
             # (the last level of a velocity plan: ``_level_rows``)
             if sources[k][0] is None:
@@ -515,34 +484,8 @@ class _Plan:
             return False
         sources = self.sources
         try:
-            # _copy per task, inlined (the plan's first k levels)
-            for task, (J, b), priority, view, source, shape in zip(
-                tasks,
-                values,
-                priorities,
-                self.views,
-                sources,
-                self.shapes,
-                strict=False,
-            ):
-                if task.priority != priority:
-                    return False
-                if J is not source[0]:
-                    if J.shape != shape[0]:
-                        return False
-                    view[0][...] = J
-                    source[0] = None if J.flags.writeable else J
-                if b is not source[1]:
-                    if b.shape != shape[1]:
-                        return False
-                    view[1][...] = b
-                    source[1] = None if b.flags.writeable else b
-                weight = task.weight
-                if weight is not source[2]:
-                    if weight.shape != shape[2]:
-                        return False
-                    view[2][...] = weight
-                    source[2] = None if weight.flags.writeable else weight
+            if not self._copy_tasks(tasks, values):
+                return False
             packed = len(self.shapes)
             if self.torque_wanted:
                 if not self.pack_torque_rows(torque_map, torque_offset, torque_weight):
@@ -559,6 +502,21 @@ class _Plan:
             for source in sources:
                 source[:] = [None] * 3
             return False
+        return True
+
+    def _copy_tasks(
+        self, tasks: Sequence[Task], values: list[tuple[np.ndarray, np.ndarray]]
+    ) -> bool:
+        """The tasks' (J, b) and weights into the plan's first levels (:meth:`_copy`).
+
+        False if a task's priority or a shape is not the plan's; one task
+        per level, as many as the plan's priorities (checked by the caller).
+        """
+        for k, (task, (J, b), priority) in enumerate(
+            zip(tasks, values, self.priorities, strict=True)
+        ):
+            if task.priority != priority or not self._copy(k, J, b, task.weight):
+                return False
         return True
 
     def _copy(self, k: int, J: np.ndarray, b: np.ndarray, weight: np.ndarray) -> bool:
@@ -978,15 +936,7 @@ def _task_residuals(
         J_all, b_all = jacobians[0], targets[0]
     else:
         J_all, b_all = np.concatenate(jacobians), np.concatenate(targets)
-    r = J_all.dot(v) - b_all
-    if len(set(starts)) == len(starts):  # no task without rows
-        norms = np.sqrt(np.add.reduceat(r * r, starts[:-1])).tolist()
-    else:
-        norms = [
-            float(np.sqrt(r[i:j] @ r[i:j]))
-            for i, j in zip(starts[:-1], starts[1:], strict=True)
-        ]
-    return residual_mapping(tasks, norms)
+    return residual_mapping(tasks, residual_norms(J_all.dot(v) - b_all, starts))
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -1429,6 +1379,57 @@ class _Steady:
         """The same robot, task and constraint objects as the workspace's."""
         return same_problem(self, state, tasks, constraints)
 
+    def active(
+        self, C: np.ndarray, lower: np.ndarray, upper: np.ndarray, z: np.ndarray
+    ) -> tuple[str, ...] | None:
+        """Names of the constraints with a row active at z, as the status gives them.
+
+        ``ConstraintRows.violations`` (inlined when every owner has a name of
+        its own): a name whose largest excess exceeds ``-ACTIVE_TOLERANCE``;
+        None if one exceeds ``SOLUTION_TOLERANCE`` (a row broken: the
+        reference path raises on it).
+        """
+        names = self.names
+        if names is None:  # (two owners of one name: their largest excess)
+            violations = ConstraintRows(
+                C, lower, upper, self.owners, self.starts
+            ).violations(z)
+            pairs: Iterable[tuple[str, float]] = violations.items()
+        elif names:
+            Cz = C.dot(z)
+            excess = np.maximum(Cz - upper, lower - Cz)
+            if len(names) == 1:
+                pairs = zip(names, (float(excess.max()),), strict=True)
+            else:
+                per_owner = np.maximum.reduceat(excess, self.heads).tolist()
+                pairs = zip(names, per_owner, strict=True)
+        else:
+            pairs = ()
+        active = []
+        for name, value in pairs:
+            if value > -ACTIVE_TOLERANCE:
+                active.append(name)
+                if value > SOLUTION_TOLERANCE:
+                    return None
+        return tuple(active)
+
+    def past_limits(self, state: RobotState, bounds: list[Bounds | None]) -> list[str]:
+        """The status's messages of joints past a joint damper's limit (or none).
+
+        ``_joints_past_their_limits`` on the dampers' bounds, called only when
+        a damper's bounds have the wrong sign (else it says nothing: the
+        common case, checked first).
+        """
+        for i, _ in self.joint_limits:
+            found = bounds[i]
+            assert found is not None
+            if not (
+                min(found.upper.tolist()) >= 0.0 and max(found.lower.tolist()) <= 0.0
+            ):
+                blocks = [(c, bounds[j]) for j, c in self.joint_limits]
+                return _joints_past_their_limits(_Blocks(state, blocks))  # type: ignore[arg-type]
+        return []
+
     def rows(
         self, bounds: list[Bounds | None], u: np.ndarray, dt: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -1770,42 +1771,11 @@ class HierarchicalQPController(QPController):
         if not math.isfinite(z.dot(z)) and not np.isfinite(z).all():
             self._handed_problem = (problem, C, lower, upper, outcome)
             return self._handed_rows(evaluated, outs)  # the reference path raises
-        names = steady.names
-        if names is None:  # (two owners of one name: their largest excess)
-            violations = ConstraintRows(
-                C, lower, upper, steady.owners, steady.starts
-            ).violations(z)
-            pairs: Iterable[tuple[str, float]] = violations.items()
-        elif names:  # ConstraintRows.violations, inlined
-            Cz = C.dot(z)
-            excess = np.maximum(Cz - upper, lower - Cz)
-            if len(names) == 1:
-                pairs = zip(names, (float(excess.max()),), strict=True)
-            else:
-                per_owner = np.maximum.reduceat(excess, steady.heads).tolist()
-                pairs = zip(names, per_owner, strict=True)
-        else:
-            pairs = ()
-        active_names = []
-        for name, value in pairs:
-            if value > -ACTIVE_TOLERANCE:
-                active_names.append(name)
-                if value > SOLUTION_TOLERANCE:
-                    self._handed_problem = (problem, C, lower, upper, outcome)
-                    return self._handed_rows(evaluated, outs)  # (it raises on it)
-        active = tuple(active_names)
-        messages: list[str] = []
-        for i, _ in steady.joint_limits:
-            found = bounds[i]
-            assert found is not None
-            if not (
-                min(found.upper.tolist()) >= 0.0 and max(found.lower.tolist()) <= 0.0
-            ):
-                # a joint may start past a limit (else the function says
-                # nothing: its common case, checked first)
-                blocks = [(c, bounds[j]) for j, c in steady.joint_limits]
-                messages = _joints_past_their_limits(_Blocks(state, blocks))  # type: ignore[arg-type]
-                break
+        active = steady.active(C, lower, upper, z)
+        if active is None:  # a row broken: the reference path raises on it
+            self._handed_problem = (problem, C, lower, upper, outcome)
+            return self._handed_rows(evaluated, outs)
+        messages = steady.past_limits(state, bounds)
         command = steady_command(z, "velocity")
         alpha: float | Callable[[], float] = 1.0
         if active:
@@ -1926,46 +1896,16 @@ class HierarchicalQPController(QPController):
         if not math.isfinite(x.dot(x)) and not np.isfinite(x).all():
             self._handed_problem = (problem, C, lower, upper, outcome)
             return evaluated  # the reference path raises on it
-        names = steady.names
-        if names is None:  # (two owners of one name: their largest excess)
-            violations = ConstraintRows(
-                C, lower, upper, steady.owners, steady.starts
-            ).violations(z)
-            pairs: Iterable[tuple[str, float]] = violations.items()
-        elif names:  # ConstraintRows.violations, inlined
-            Cz = C.dot(z)
-            excess = np.maximum(Cz - upper, lower - Cz)
-            if len(names) == 1:
-                pairs = zip(names, (float(excess.max()),), strict=True)
-            else:
-                per_owner = np.maximum.reduceat(excess, steady.heads).tolist()
-                pairs = zip(names, per_owner, strict=True)
-        else:
-            pairs = ()
-        active_names = []
-        for name, value in pairs:
-            if value > -ACTIVE_TOLERANCE:
-                active_names.append(name)
-                if value > SOLUTION_TOLERANCE:
-                    self._handed_problem = (problem, C, lower, upper, outcome)
-                    return evaluated  # the reference path raises on it
+        active = steady.active(C, lower, upper, z)
+        if active is None:  # a row broken: the reference path raises on it
+            self._handed_problem = (problem, C, lower, upper, outcome)
+            return evaluated
         u_dot, torque = x[:nu], x[nu:]  # Formulation.split
         u = state.u + dt * u_dot
         if not math.isfinite(u.dot(u)) and not np.isfinite(u).all():
             self._handed_problem = (problem, C, lower, upper, outcome)
             return evaluated  # the base class brakes on it
-        active = tuple(active_names)
-        messages: list[str] = []
-        for i, _ in steady.joint_limits:
-            found = bounds[i]
-            assert found is not None
-            if not (
-                min(found.upper.tolist()) >= 0.0 and max(found.lower.tolist()) <= 0.0
-            ):
-                # a joint may start past a limit (see _steady_tick)
-                blocks = [(c, bounds[j]) for j, c in steady.joint_limits]
-                messages = _joints_past_their_limits(_Blocks(state, blocks))  # type: ignore[arg-type]
-                break
+        messages = steady.past_limits(state, bounds)
         command = steady_command(u, "torque", u_dot, torque)
         alpha: float | Callable[[], float] = 1.0
         if active:
