@@ -1,11 +1,15 @@
 """Control-tick benchmark: medians and p95 in µs per tick, single thread.
 
 Run with ``make bench``. Prints a markdown table and writes
-``results/bench.json``. It asserts nothing about time: it measures.
+``results/bench.json``. It asserts nothing about time: it measures. Every
+row runs ``--rounds`` times (5), the rows in turn, and shows its round of
+least median: a shared machine's tenants slow whole seconds by up to 70 %.
 
 Besides every preset x controller x level, it measures the floor (pinocchio
 kinematics alone; the raw warm-started ``proxsuite.proxqp.dense`` solve of
-the very QPs the weighted controller builds on TIAGo, replayed tick by tick),
+the very QPs the weighted controller builds on TIAGo, replayed tick by tick;
+at torque level, the pinocchio calls a torque tick needs and the torque
+QPs' raw solve),
 Pink 4.x (``pin-pink``, the ``bench`` extra) on the same TIAGo model and task
 with the same solver, and prints the tick as a ratio to both. Scaling rows:
 tick against the number of tasks and against the robot's size.
@@ -14,14 +18,18 @@ tick against the number of tasks and against the robot's size.
 from __future__ import annotations
 
 import argparse
+import collections
 import fnmatch
+import functools
 import json
+import math
 import os
 import platform
 import time
 from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -103,8 +111,11 @@ def machine() -> dict:
     }
 
 
-def model_rows(names: list[str], ticks: int) -> list[dict]:
-    return [row for name in names for row in robot_model_rows(name, ticks)]
+VELOCITY_QP_FLOOR = "raw warm-started proxqp update+solve of the weighted QP (floor)"
+TORQUE_QP_FLOOR = (
+    "raw warm-started proxqp update+solve of the weighted QP, torque (floor)"
+)
+TORQUE_FLOOR = "pinocchio kinematics, 1 frame Jacobian and drift, CRBA, RNEA (floor)"
 
 
 def robot_model_rows(name: str, ticks: int) -> list[dict]:
@@ -130,8 +141,22 @@ def robot_model_rows(name: str, ticks: int) -> list[dict]:
     def dynamics(k: int) -> None:
         reduced_dynamics(RobotState(robot, qs[k % 64], u))
 
+    v = 0.1 * rng.normal(size=model.nv)
+    zero = np.zeros(model.nv)
+
+    def torque_floor(k: int) -> None:  # what the torque tick asks of pinocchio
+        q = qs[k % 64]
+        pin.computeJointJacobians(model, data, q)
+        pin.forwardKinematics(model, data, q, v, zero)  # the frame's drift
+        pin.updateFramePlacement(model, data, fid)
+        pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        pin.crba(model, data, q)
+        pin.rnea(model, data, q, v, zero)
+
     for label, fn in [
         ("pinocchio kinematics + 1 frame Jacobian (floor)", floor),
+        (TORQUE_FLOOR, torque_floor),
         ("RobotState + reduced Jacobian J S", state_and_jacobian),
         ("RobotState + reduced dynamics", dynamics),
     ]:
@@ -281,13 +306,15 @@ def controller_row(
     }
 
 
-def raw_proxsuite_floor(ticks: int, dt: float = 1e-3) -> dict:
+def raw_proxsuite_floor(ticks: int, level: str = "velocity", dt: float = 1e-3) -> dict:
     """Warm-started proxqp update + solve of the QPs the weighted QP hands over.
 
-    The TIAGo velocity-level weighted QP is run in closed loop once, recording
-    (P, q, C, l, u) of every tick (the unconstrained optimum included: then
-    no QP is needed, but the floor still solves it); the sequence is then
-    replayed into one proxqp dense QP with the backend's settings.
+    The TIAGo weighted QP at ``level`` is run in closed loop once on its
+    reference path, recording (P, q, C, l, u) of every tick (the
+    unconstrained optimum included: then no QP is needed, but the floor
+    still solves it); the sequence is then replayed into one proxqp dense QP
+    with the backend's settings. At torque level the QP's variables are the
+    reference path's (u_dot and the torques not eliminated).
     """
     import proxsuite
 
@@ -305,7 +332,7 @@ def raw_proxsuite_floor(ticks: int, dt: float = 1e-3) -> dict:
     weighted_qp.WeightedQPController._solve_z = spy  # type: ignore[method-assign]
     weighted_qp.WeightedQPController.fast_path = False  # every QP through _solve_z
     try:
-        row = controller_row("tiago", "weighted_qp", "velocity", ticks, dt=dt)
+        row = controller_row("tiago", "weighted_qp", level, ticks, dt=dt)
     finally:
         weighted_qp.WeightedQPController._solve_z = original  # type: ignore[method-assign]
         weighted_qp.WeightedQPController.fast_path = True
@@ -330,7 +357,7 @@ def raw_proxsuite_floor(ticks: int, dt: float = 1e-3) -> dict:
         samples[k] = (clock() - t0) * 1e-3
     return {
         "robot": "tiago",
-        "what": "raw warm-started proxqp update+solve of the weighted QP (floor)",
+        "what": VELOCITY_QP_FLOOR if level == "velocity" else TORQUE_QP_FLOOR,
         "median_us": float(np.median(samples)),
         "p95_us": float(np.percentile(samples, 95)),
         "ticks": len(sequence),
@@ -428,9 +455,85 @@ def pink_rows(ticks: int, dt: float = 1e-3) -> list[dict]:
     return rows
 
 
+Job = tuple[str, Callable[[], list[dict]]]
+
+
+def job_list(names: list[str], ticks: int, wanted: Callable[[str], bool]) -> list[Job]:
+    """Every row (or group of rows) to measure, in table order, as thunks."""
+    jobs: list[Job] = [
+        (f"{name} model rows", functools.partial(robot_model_rows, name, ticks))
+        for name in names
+    ]
+
+    def add(label: str, **kwargs: Any) -> None:
+        jobs.append((label, lambda: [controller_row(ticks=ticks, **kwargs)]))
+
+    for name in names:
+        for level in ("velocity", "torque"):
+            for kind in ("closed_form", "weighted_qp", "hqp2", "hqp3"):
+                if wanted(f"{name} {kind} {level}"):
+                    add(f"{name} {kind} {level}", name=name, kind=kind, level=level)
+    main_row = {"name": "tiago", "kind": "weighted_qp"}
+    for n_tasks in (1, 2, 5, 10, 20):  # 2: the main row again (scaling series)
+        label = f"tiago weighted_qp velocity ({n_tasks} tasks)"
+        if wanted(label):
+            add(label, **main_row, level="velocity", n_tasks=n_tasks)
+    if wanted("tiago weighted_qp velocity (daqp)"):
+        add("daqp", **main_row, level="velocity", solver="daqp")
+    for level in ("velocity", "torque"):
+        if wanted(f"tiago weighted_qp {level} (hqp3 tasks)"):
+            add(f"hqp3 tasks {level}", **main_row, level=level, task_set="hqp3")
+        if wanted(f"tiago weighted_qp {level} + status read"):
+            add(f"status read {level}", **main_row, level=level, read_status=True)
+    if wanted("tiago raw warm-started proxqp (floor)"):
+        jobs.append(("qp floor", lambda: [raw_proxsuite_floor(ticks)]))
+    if wanted("tiago raw warm-started proxqp torque (floor)"):
+        jobs.append(("torque qp floor", lambda: [raw_proxsuite_floor(ticks, "torque")]))
+    if wanted("tiago pink"):
+        jobs.append(("pink", lambda: pink_rows(ticks)))
+    return jobs
+
+
+def run_rounds(jobs: list[Job], rounds: int) -> list[dict]:
+    """Each job ``rounds`` times, round robin; per row, its round of least median.
+
+    On a shared machine another tenant's load slows every row it overlaps
+    by up to ~70 %; running the rows in turn and keeping each row's quietest
+    round (its median and p95 from the same 3000 ticks) reports the machine
+    unloaded. Every round's median is kept in the row (``round_medians_us``).
+    """
+    best: dict[tuple[str, int], dict] = {}
+    medians: dict[tuple[str, int], list[float]] = collections.defaultdict(list)
+    for _ in range(rounds):
+        for label, job in jobs:
+            for index, row in enumerate(job()):
+                key = (label, index)
+                if "median_us" in row:
+                    medians[key].append(row["median_us"])
+                kept = best.get(key)
+                if kept is None or (
+                    "median_us" in row
+                    and row["median_us"] < kept.get("median_us", math.inf)
+                ):
+                    best[key] = row
+    rows = []
+    for key, row in best.items():  # (insertion order: the table's)
+        if rounds > 1 and medians[key]:
+            row = {**row, "round_medians_us": medians[key]}
+        rows.append(row)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--ticks", type=int, default=3000)
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=5,
+        help="measure every row this many times, in turn, and keep each row's "
+        "round of least median (a shared machine's load bursts); 1: once",
+    )
     parser.add_argument("--robots", default="tiago,tiago_pro,pr2")
     parser.add_argument("--out", default="results/bench.json")
     parser.add_argument(
@@ -462,52 +565,21 @@ def main() -> None:
     info = machine()
     info["clock"] = args.clock
     info["cpu_pinned"] = pinned
+    info["rounds"] = args.rounds
     names = args.robots.split(",")
     only = [part for part in args.only.split(",") if part]
 
     def wanted(label: str) -> bool:
         return not only or any(fnmatch.fnmatchcase(label, part) for part in only)
 
-    rows = model_rows(names, args.ticks)
-    for name in names:
-        for level in ("velocity", "torque"):
-            for kind in ("closed_form", "weighted_qp", "hqp2", "hqp3"):
-                if wanted(f"{name} {kind} {level}"):
-                    rows.append(controller_row(name, kind, level, args.ticks))
-    for n_tasks in (1, 2, 5, 10, 20):  # 2: the main row again (scaling series)
-        if wanted(f"tiago weighted_qp velocity ({n_tasks} tasks)"):
-            rows.append(
-                controller_row("tiago", "weighted_qp", "velocity", args.ticks, n_tasks)
-            )
-    if wanted("tiago weighted_qp velocity (daqp)"):
-        rows.append(
-            controller_row(
-                "tiago", "weighted_qp", "velocity", args.ticks, solver="daqp"
-            )
-        )
-    for level in ("velocity", "torque"):
-        if wanted(f"tiago weighted_qp {level} (hqp3 tasks)"):
-            rows.append(
-                controller_row(
-                    "tiago", "weighted_qp", level, args.ticks, task_set="hqp3"
-                )
-            )
-        if wanted(f"tiago weighted_qp {level} + status read"):
-            rows.append(
-                controller_row(
-                    "tiago", "weighted_qp", level, args.ticks, read_status=True
-                )
-            )
-    floor_qp: dict = {}
-    if wanted("tiago raw warm-started proxqp (floor)"):
-        floor_qp = raw_proxsuite_floor(args.ticks)
-        rows.append(floor_qp)
-    if wanted("tiago pink"):
-        rows.extend(pink_rows(args.ticks))
+    jobs = job_list(names, args.ticks, wanted)
+    rows = run_rounds(jobs, args.rounds)
+    floor_qp = next((row for row in rows if row["what"] == VELOCITY_QP_FLOOR), {})
     print(
         f"machine: {info['cpu']}, {info['cores']} cores, python {info['python']}, "
         f"{info['versions']}, {info['date']}, clock {info['clock']}, "
-        f"pinned to CPU {info['cpu_pinned']}\n"
+        f"pinned to CPU {info['cpu_pinned']}, each row the least-median of "
+        f"{info['rounds']} rounds\n"
     )
     print("| robot | what | median [µs] | p95 [µs] | ticks ok |\n|---|---|---|---|---|")
     for row in rows:
@@ -595,6 +667,17 @@ def summary(rows: list[dict], floor_qp: dict) -> list[str]:
         lines.append(f"TIAGo closed form velocity {closed:.1f} us")
     if torque:
         lines.append(f"TIAGo weighted QP torque {torque:.1f} us")
+    pinocchio = median("tiago", TORQUE_FLOOR)
+    solve = median(
+        "tiago",
+        "raw warm-started proxqp update+solve of the weighted QP, torque (floor)",
+    )
+    if torque and pinocchio and solve:
+        lines.append(
+            f"TIAGo weighted QP torque tick {torque:.1f} us = "
+            f"{torque / (pinocchio + solve):.2f} x the torque floor (pinocchio "
+            f"{pinocchio:.1f} + raw proxqp {solve:.1f} = {pinocchio + solve:.1f} us)"
+        )
     return lines
 
 
