@@ -132,6 +132,13 @@ _NO_ROWS = np.zeros(0, dtype=np.int64)  # no working set
 _NO_BASIS = np.zeros((0, 0))  # the identity, to the compiled level_factors
 _NO_C, _NO_VALUES = np.zeros((0, 0)), np.zeros(0)  # no rows, to hierarchy_tick
 _NO_ACTIVE = (_NO_ROWS, np.zeros(0, dtype=bool))  # no active rows, likewise
+# a task's rows in a plan: its (J, b, weights) views, the (J, b, weights)
+# copied last if read-only (else None), their shapes (:class:`_Plan`)
+_Slot = tuple[
+    tuple[np.ndarray, np.ndarray, np.ndarray],
+    list["np.ndarray | None"],
+    tuple[tuple[int, int], tuple[int], tuple[int]],
+]
 
 
 def _svd(
@@ -258,7 +265,10 @@ class _Plan:
     comes back is not copied again), ``store`` the levels' arrays (see the
     kernel); the :class:`_Level` views of them are made only when a tick
     reads its levels (:meth:`levels`). The store is overwritten by the next
-    tick, as the level buffers are.
+    tick, as the level buffers are. A level of several tasks holds their
+    rows in task-list order (as ``_level_rows`` concatenates them); each
+    task's J, b and weights are copied into its own slice of them
+    (``slots``), tick after tick.
     """
 
     __slots__ = (
@@ -278,6 +288,9 @@ class _Plan:
         "working",
         "working_key",
         "priorities",
+        "task_levels",
+        "slots",
+        "offsets",
         "level",
         "names",
         "flags",
@@ -293,8 +306,12 @@ class _Plan:
         f: Formulation,
     ) -> None:
         self.nz0 = nz0
-        # the formulation's (one task per level, in order; :meth:`pack_formulation`)
+        # the formulation's, per task (:meth:`pack_formulation` checks them)
         self.priorities = tuple([t.task.priority for t in f.tasks])
+        groups = _level_groups(self.priorities)
+        if groups is None:  # (``_level_rows`` made no list of them)
+            raise ValueError("priorities not ordered")
+        self.task_levels = len(groups)  # the levels of tasks, first in rows
         self.level = f.level
         self.names = [item[0] for item in rows]
         shapes: list[tuple[tuple[int, int], tuple[int], tuple[int]]] = []
@@ -321,6 +338,7 @@ class _Plan:
         self.views = tuple(views)
         # per level: the (J, b, weight) copied last, if read-only (else None)
         self.sources: list[list[np.ndarray | None]] = [[None] * 3 for _ in rows]
+        self.slots, self.offsets = self._task_slots(f, groups)
         self.params = np.zeros(2 + len(rows))
         self.settings: tuple[Any, ...] = ()
         self.out = np.zeros(_hierarchy_kernel.OUT_HEAD + 2 * len(rows), dtype=np.int64)
@@ -335,9 +353,49 @@ class _Plan:
         # torque level: the torque distribution's index (its rows are copied
         # only when a tick builds it: :meth:`pack_torque`), whether the last
         # tick built it, and the levels packed this tick (layout[0])
-        self.torque_level = len(self.priorities) if f.level == "torque" else -1
+        self.torque_level = self.task_levels if f.level == "torque" else -1
         self.torque_wanted = True
         self.packed = len(rows)
+
+    def _task_slots(
+        self, f: Formulation, groups: _Groups
+    ) -> tuple[list[_Slot], list[tuple[int, int]]]:
+        """Per task its rows in the plan (views, sources, shapes) and their starts.
+
+        A level's only task has the level's own views and sources; a task of
+        a group the slice of the level's rows it is given in ``_level_rows``
+        (task-list order), with sources of its own. The starts: its J's and
+        its b's in ``rows``.
+        """
+        slots: list[_Slot | None] = [None] * len(self.priorities)
+        offsets: list[tuple[int, int]] = [(0, 0)] * len(self.priorities)
+        head = _hierarchy_kernel.LAYOUT_HEAD
+        for k, (_, members) in enumerate(groups):
+            (m, width), _, _ = self.shapes[k]
+            start = int(self.layout[head + 4 * k + 2])
+            if len(members) == 1:
+                slots[members[0]] = (self.views[k], self.sources[k], self.shapes[k])
+                offsets[members[0]] = (start, start + m * width)
+                continue
+            J, b, weight = self.views[k]
+            row = 0
+            for i in members:
+                n = f.tasks[i].jacobian.shape[0]
+                views = (J[row : row + n], b[row : row + n], weight[row : row + n])
+                shapes = ((n, width), (n,), (n,))
+                slots[i] = (views, [None] * 3, shapes)
+                offsets[i] = (start + row * width, start + m * width + row)
+                row += n
+            if row != m:
+                raise ValueError("the level's rows are not its tasks'")
+        return cast("list[_Slot]", slots), offsets
+
+    def _forget(self) -> None:
+        """No array copied last is known (every level's and task's copied again)."""
+        for source in self.sources:
+            source[:] = [None] * 3
+        for _, source, _ in self.slots:
+            source[:] = [None] * 3
 
     def pack(self, rows: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]) -> bool:
         """Copy the tick's rows in; False if their structure is not the plan's."""
@@ -355,17 +413,17 @@ class _Plan:
                     view[k][...] = given
                     source[k] = None if given.flags.writeable else given
         except (AttributeError, TypeError, ValueError):  # the level code says
-            for source in self.sources:
-                source[:] = [None] * 3
+            self._forget()
             return False
         return True
 
     def pack_formulation(self, f: Formulation) -> bool:
         """:meth:`pack` on the formulation's levels (those of ``_level_rows``).
 
-        One task per level in the plan's order of priorities, then (torque
-        level) the torque distribution and the minimum-norm level, as
-        ``_level_rows`` lists them; False if the formulation is not that.
+        The tasks of the plan's priorities, each into its slot of its level's
+        rows, then (torque level) the torque distribution and the
+        minimum-norm level, as ``_level_rows`` lists them; False if the
+        formulation is not that.
         """
         tasks = f.tasks
         priorities = self.priorities
@@ -380,6 +438,7 @@ class _Plan:
                 ):
                     return False
                 k += 1
+            k = self.task_levels
             if self.level == "torque":
                 # the torque distribution: copied now if the last tick built
                 # it, else only if this tick does (``_prepare``)
@@ -398,8 +457,7 @@ class _Plan:
             if identity is None or identity.shape[1] != f.nu:
                 return False
         except (AttributeError, TypeError, ValueError):  # the level code says
-            for source in sources:
-                source[:] = [None] * 3
+            self._forget()
             return False
         return True
 
@@ -446,9 +504,8 @@ class _Plan:
         values: list[tuple[np.ndarray, np.ndarray]],
     ) -> bool:
         """:meth:`pack_formulation` at velocity level from the tasks' (J, b)."""
-        priorities = self.priorities
-        k = len(priorities)
-        if len(tasks) != k or len(values) != k or self.level != "velocity":
+        n = len(self.priorities)
+        if len(tasks) != n or len(values) != n or self.level != "velocity":
             return False
         sources = self.sources
         try:
@@ -456,11 +513,10 @@ class _Plan:
                 return False
             # the minimum-norm level: its constant rows, copied when made
             # (the last level of a velocity plan: ``_level_rows``)
-            if sources[k][0] is None:
+            if sources[self.task_levels][0] is None:
                 return False
         except (AttributeError, TypeError, ValueError):  # the level code says
-            for source in self.sources:
-                source[:] = [None] * 3
+            self._forget()
             return False
         return True
 
@@ -478,11 +534,11 @@ class _Plan:
         With the tick's torque distribution (T, Γ_0, W), copied if the last
         tick built it, as :meth:`pack_formulation` copies it.
         """
-        priorities = self.priorities
-        k = len(priorities)
-        if len(tasks) != k or len(values) != k or self.level != "torque":
+        n = len(self.priorities)
+        if len(tasks) != n or len(values) != n or self.level != "torque":
             return False
         sources = self.sources
+        k = self.task_levels
         try:
             if not self._copy_tasks(tasks, values):
                 return False
@@ -499,18 +555,17 @@ class _Plan:
             if identity is None or identity.shape[1] != nu:
                 return False
         except (AttributeError, TypeError, ValueError):  # the level code says
-            for source in sources:
-                source[:] = [None] * 3
+            self._forget()
             return False
         return True
 
     def _copy_tasks(
         self, tasks: Sequence[Task], values: list[tuple[np.ndarray, np.ndarray]]
     ) -> bool:
-        """The tasks' (J, b) and weights into the plan's first levels (:meth:`_copy`).
+        """The tasks' (J, b) and weights into their slots of the plan's rows.
 
-        False if a task's priority or a shape is not the plan's; one task
-        per level, as many as the plan's priorities (checked by the caller).
+        (:meth:`_copy`.) False if a task's priority or a shape is not the
+        plan's; as many tasks as the plan's priorities (checked by the caller).
         """
         for k, (task, (J, b), priority) in enumerate(
             zip(tasks, values, self.priorities, strict=True)
@@ -520,12 +575,12 @@ class _Plan:
         return True
 
     def _copy(self, k: int, J: np.ndarray, b: np.ndarray, weight: np.ndarray) -> bool:
-        """Level k's rows into the plan; False if a shape is not the plan's.
+        """Task k's rows into its slot of the plan; False if a shape is not the plan's.
 
         (A read-only array met last tick is not copied again, nor the plan's
         own rows: a writer wrote them there, :meth:`_RowWriters.evaluate_into`.)
         """
-        view, source, shape = self.views[k], self.sources[k], self.shapes[k]
+        view, source, shape = self.slots[k]
         if J is not source[0]:
             if J is view[0]:  # (written in place: nothing to copy)
                 source[0] = None
@@ -891,9 +946,40 @@ def projection_active_set(
 
 
 _MINIMUM_NORM: dict[int, tuple[str, np.ndarray, np.ndarray, np.ndarray]] = {}
-# priorities of the tasks -> the level names if one task per priority, in
-# order, else ()
-_ORDERED_NAMES: dict[tuple[float, ...], tuple[str, ...]] = {}
+# per level (by increasing priority) its name and its tasks' indices, in
+# task-list order
+_Groups = tuple[tuple[str, tuple[int, ...]], ...]
+# priorities of the tasks -> their levels (see _level_groups)
+_LEVEL_GROUPS: dict[tuple[float, ...], _Groups | None] = {}
+
+
+def _level_groups(priorities: tuple[float, ...]) -> _Groups | None:
+    """The levels of tasks of these priorities, as ``_grouped_rows`` makes them.
+
+    Per distinct priority, smallest first: ("priority {p}", the indices of
+    its tasks in the task list); None if a priority is not ordered (NaN:
+    ``_grouped_rows`` says what is wrong). Kept per priorities.
+    """
+    if priorities in _LEVEL_GROUPS:
+        return _LEVEL_GROUPS[priorities]
+    groups: _Groups | None
+    try:
+        order = sorted(set(priorities))
+        groups = tuple(
+            (
+                f"priority {priority}",
+                tuple([i for i, p in enumerate(priorities) if p == priority]),
+            )
+            for priority in order
+        )
+    except TypeError:
+        groups = None
+    if groups is not None and not all(members for _, members in groups):
+        groups = None  # (a priority not equal to itself)
+    if len(_LEVEL_GROUPS) > 256:
+        _LEVEL_GROUPS.clear()
+    _LEVEL_GROUPS[priorities] = groups
+    return groups
 
 
 def _minimum_norm_rows(nu: int) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
@@ -1123,12 +1209,12 @@ class _RowWriters:
     def outs_for(self, plan: _Plan) -> tuple[_Out | None, ...] | None:
         """Per task the plan's rows its writer writes into (:meth:`evaluate_into`).
 
-        Velocity level, one task per level (the plan's first levels, in
-        order, as ``_level_rows`` lists them and :meth:`_Plan.pack_values`
-        checks each tick): (J or None, b, J's start, b's start in
-        ``plan.rows``) where a writer's (k, nu) rows are the level's shape
-        (J None for a writer that leaves J: its J copied as before), else
-        None; None if no task's.
+        Velocity level, the task's slot of its level's rows (the level's
+        rows, or its slice of a group's: :meth:`_Plan._task_slots`, as
+        ``_level_rows`` lists them and :meth:`_Plan.pack_values` checks each
+        tick): (J or None, b, J's start, b's start in ``plan.rows``) where a
+        writer's (k, nu) rows are the slot's shape (J None for a writer that
+        leaves J: its J copied as before), else None; None if no task's.
         """
         if (
             self.level != "velocity"
@@ -1136,18 +1222,17 @@ class _RowWriters:
             or len(self.task_plan) != len(plan.priorities)
         ):
             return None
-        nu, layout = self.robot.nu, plan.layout
+        nu = self.robot.nu
         outs: list[_Out | None] = []
-        for k, (entry, view) in enumerate(
-            zip(self.task_plan, plan.views, strict=False)
+        for entry, (view, _, _), (J_start, b_start) in zip(
+            self.task_plan, plan.slots, plan.offsets, strict=True
         ):
             out = None
             if entry is not None:
                 _, m, writes_J, _ = entry
                 J, b = view[0], view[1]
                 if b.shape == (m,) and (not writes_J or J.shape == (m, nu)):
-                    start = int(layout[_hierarchy_kernel.LAYOUT_HEAD + 4 * k + 2])
-                    out = (J if writes_J else None, b, start, start + J.size)
+                    out = (J if writes_J else None, b, J_start, b_start)
             outs.append(out)
         return tuple(outs) if any(out is not None for out in outs) else None
 
@@ -1969,29 +2054,29 @@ class HierarchicalQPController(QPController):
     ) -> Iterable[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
         """(name, J, b, weight) per level: the rows on z are sqrt(weight) J.
 
-        J may have fewer columns than z (nu of nz): the rest are zero. The
-        common case (one task per priority, in order) as a list; else a
-        generator: the levels after the one that leaves no freedom are
-        never built.
+        J may have fewer columns than z (nu of nz): the rest are zero. A
+        level's rows are those of its tasks concatenated in task-list order
+        (``_grouped_rows``; one task's as they are), the levels by increasing
+        priority (:func:`_level_groups`), then (torque level) the torque
+        distribution and the minimum-norm level; a list, as the plan packs
+        it (priorities not ordered: ``_grouped_rows``' generator).
         """
         tasks = f.tasks
         priorities = tuple([t.task.priority for t in tasks])
-        names = _ORDERED_NAMES.get(priorities)
-        if names is None:
-            names = ()  # not one task per priority in order
-            if priorities and all(
-                a < b for a, b in zip(priorities, priorities[1:], strict=False)
-            ):
-                names = tuple(f"priority {p}" for p in priorities)
-            if len(_ORDERED_NAMES) > 256:
-                _ORDERED_NAMES.clear()
-            _ORDERED_NAMES[priorities] = names
-        if not names:
+        groups = _level_groups(priorities)
+        if groups is None:
             return self._grouped_rows(f, priorities)
-        rows = [
-            (name, t.jacobian, t.b, t.weight)
-            for name, t in zip(names, tasks, strict=True)
-        ]
+        rows: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
+        for name, members in groups:
+            if len(members) == 1:
+                t = tasks[members[0]]
+                rows.append((name, t.jacobian, t.b, t.weight))
+            else:
+                group = [tasks[i] for i in members]
+                J = np.concatenate([t.jacobian for t in group])
+                b = np.concatenate([t.b for t in group])
+                w = np.concatenate([t.weight for t in group])
+                rows.append((name, J, b, w))
         if f.level == "torque":
             rows.append(
                 ("torque distribution", f.torque_map, -f.torque_offset, f.torque_weight)
@@ -2003,7 +2088,11 @@ class HierarchicalQPController(QPController):
     def _grouped_rows(
         f: Formulation, priorities: tuple[float, ...]
     ) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
-        """:meth:`_level_rows` when tasks share a priority or are out of order."""
+        """:meth:`_level_rows` as a generator (priorities not ordered).
+
+        Per distinct priority, smallest first, its tasks' rows concatenated
+        in task-list order (the floats of ``_level_rows``' list).
+        """
         tasks = f.tasks
         for priority in sorted(set(priorities)):
             group = [t for t, p in zip(tasks, priorities, strict=True) if p == priority]
@@ -2058,7 +2147,11 @@ class HierarchicalQPController(QPController):
             ):
                 self._plan = None
                 return self._prepare_levels(f, rows)  # (wider than z: it raises)
-            plan = _Plan(rows, nz0, f)
+            try:
+                plan = _Plan(rows, nz0, f)
+            except ValueError:  # (rows that are not the tasks')
+                self._plan = None
+                return self._prepare_levels(f, rows)
             if not plan.pack(rows):
                 self._plan = None
                 return self._prepare_levels(f, rows)
