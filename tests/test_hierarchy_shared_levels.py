@@ -59,6 +59,17 @@ def reference_controller(level, methods=False):
     return controller
 
 
+class LevelByLevel(HierarchicalQPController):
+    """The levels as the code before shared levels made them for a group.
+
+    ``_grouped_rows``' generator (each group concatenated there), factored
+    level by level (``_prepare_levels``): no plan, so never a steady tick.
+    """
+
+    def _level_rows(self, f):
+        return self._grouped_rows(f, tuple([t.task.priority for t in f.tasks]))
+
+
 def counted(controller):
     """Count the ticks of the reference path (``_compute``) and the steady ticks'."""
     counts = {"reference": 0, "steady": 0, "handed over": 0, "raised": 0}
@@ -123,13 +134,14 @@ def target(center, k, radius, period=40):
 def lockstep(robot, level, tasks, constraints, q, u, ticks, before=None, methods=None):
     """The controllers on the same states; the statuses read after the run.
 
-    The steady one against the reference path with the writers, and (velocity
-    level, unless ``methods`` is False) against ``fast_path = False``: commands
-    and statuses exactly. Returns the steady controller's counts, the ticks
+    The steady one against the reference path with the writers, the levels
+    made level by level (:class:`LevelByLevel`) and (velocity level, unless
+    ``methods`` is False) ``fast_path = False``: commands and statuses
+    exactly. Returns the steady controller's counts, the ticks
     with active rows and the plans' level names met.
     """
     steady = HierarchicalQPController(level=level)
-    references = [reference_controller(level)]
+    references = [reference_controller(level), LevelByLevel(level=level)]
     if methods or (methods is None and level == "velocity"):
         references.append(reference_controller(level, methods=True))
     counts = counted(steady)
@@ -229,10 +241,11 @@ def test_shared_levels_give_the_reference_path_bit_for_bit(robots, name, level, 
 def test_a_task_that_changes_level_gives_the_reference_path(robots, name, level):
     """The base task's priority changes every 15 ticks: levels of one task,
     the base with the posture, the base with the tool; each change hands a
-    tick over (the plan made again), then the steady tick takes over."""
+    tick over (the plan made again), then the steady tick takes over. The
+    posture's weight changes every 7 ticks (copied into its slice)."""
     robot = load(robots, name)
     q0, center, frame, tasks, constraints = problem(robot, level, "distinct")
-    base = tasks[1]
+    base, posture = tasks[1], tasks[2]
     changes = 0
 
     def before(k):
@@ -241,6 +254,8 @@ def test_a_task_that_changes_level_gives_the_reference_path(robots, name, level)
         if k % 15 == 0 and k:
             changes += 1
             base.priority = (1, 2, 0, 2)[(k // 15) % 4]
+        if k % 7 == 3:
+            posture.weight = (1e-2, 3e-2)[(k // 7) % 2]
 
     counts, _, names = lockstep(
         robot, level, tasks, constraints, q0.copy(), np.zeros(robot.nu), 150, before
