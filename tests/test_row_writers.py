@@ -111,25 +111,47 @@ def test_world_frame_rows(preset, rng, axes):
         np.testing.assert_allclose(J_out @ u, rate, rtol=1e-5, atol=1e-6 * scale)
 
 
+def posture_error(task, state, index):
+    """q_m - q_m,d, continuous joints' wrapped by complex numbers (independent)."""
+    e = state.arm_positions[index] - task.target
+    turned = np.angle(np.exp(1j * e))  # in (-pi, pi]: the same angle
+    return np.where(task._continuous, turned, e)
+
+
+def posture_targets(task, state, index, rng):
+    """Random targets, and targets a few turns away from q_m on continuous joints."""
+    k = task.dimension
+    yield rng.normal(size=k)
+    turns = np.where(task._continuous, 2.0 * np.pi * rng.integers(-3, 4, size=k), 0.0)
+    yield state.arm_positions[index] + turns + 0.1 * rng.normal(size=k)
+
+
 def test_posture_rows(preset, rng):
     joints = list(preset.arm_joint_names)
     for chosen in (None, joints[1::2]):
         task = PostureTask(preset, joints=chosen, gain=2.0)
         writer = task._velocity_row_writer()
-        if task._any_continuous:
-            assert writer is None
-            continue
-        assert writer is not None
+        assert writer is not None  # continuous joints too (pr2's rolls)
         k = task.dimension
         J0 = task.compute_jacobian(RobotState(preset, preset.neutral()))
+        index = [joints.index(j) for j in task.joints]
         for state in states(preset, rng):
-            task.set_target(rng.normal(size=k))
-            J_out, b_out = written(writer, state, k, preset.nu, J0)
-            np.testing.assert_array_equal(J_out, J0)  # constant: left as it was
-            np.testing.assert_array_equal(b_out, task.compute_desired_velocity(state))
-            index = [joints.index(j) for j in task.joints]
-            expected = -2.0 * (state.arm_positions[index] - task.target)
-            np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-15)
+            for target in posture_targets(task, state, index, rng):
+                task.set_target(target)
+                J_out, b_out = written(writer, state, k, preset.nu, J0)
+                np.testing.assert_array_equal(J_out, J0)  # constant: left as it was
+                b = task.compute_desired_velocity(state)
+                np.testing.assert_array_equal(b_out, b)  # the same floats
+                expected = -2.0 * posture_error(task, state, index)
+                np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-13)
+
+
+def test_presets_with_continuous_arm_joints_are_covered():
+    """pr2's forearm and wrist rolls are continuous: the wrapped rows are tested."""
+    task = PostureTask(wbc.robots.load("pr2"))
+    assert task._any_continuous
+    assert task._velocity_row_writer() == task._write_wrapped_rows
+    assert task._torque_row_writer() == task._write_wrapped_torque_rows
 
 
 def test_joint_position_limit_bounds(preset, rng):
@@ -196,20 +218,19 @@ def test_posture_rows_at_torque_level(preset, rng):
     for chosen in (None, joints[1::2]):
         task = PostureTask(preset, joints=chosen, kp=30.0)
         writer = task._torque_row_writer()
-        if task._any_continuous:
-            assert writer is None
-            continue
+        assert writer is not None
         J0 = task.compute_jacobian(RobotState(preset, preset.neutral()))
         index = [joints.index(j) for j in task.joints]
         for state in states(preset, rng):
-            task.set_target(rng.normal(size=task.dimension))
-            J_out, b_out = written(writer, state, task.dimension, preset.nu, J0)
-            np.testing.assert_array_equal(J_out, J0)
-            b = task.compute_desired_acceleration(state) - task.compute_drift(state)
-            np.testing.assert_array_equal(b_out, b)
-            q_m = state.arm_positions[index]
-            expected = -30.0 * (q_m - task.target) - task.kd * (J0 @ state.u)
-            np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-12)
+            for target in posture_targets(task, state, index, rng):
+                task.set_target(target)
+                J_out, b_out = written(writer, state, task.dimension, preset.nu, J0)
+                np.testing.assert_array_equal(J_out, J0)
+                b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+                np.testing.assert_array_equal(b_out, b)
+                e = posture_error(task, state, index)
+                expected = -30.0 * e - task.kd * (J0 @ state.u)
+                np.testing.assert_allclose(b_out, expected, rtol=0, atol=1e-11)
 
 
 def test_a_writer_follows_local_set_later(preset, rng):

@@ -402,6 +402,72 @@ def posture_torque_rows(
         b_out[i] = negative * (q[q_index[i]] - target[i]) - kd * u[u_index[i]]
 
 
+@njit(cache=True)
+def _wrapped_error(
+    q_m: np.ndarray, m_index: np.ndarray, wrap: np.ndarray, target: np.ndarray, i: int
+) -> float:  # pragma: no cover - compiled
+    """Entry i of :meth:`PostureTask.compute_error`: wrapped to [-pi, pi) if asked.
+
+    The floats of ``wrap_angle``: numpy's float remainder is Python's.
+    """
+    e = q_m[m_index[i]] - target[i]
+    if wrap[i]:
+        e = (e + np.pi) % (2.0 * np.pi) - np.pi
+    return e
+
+
+@njit((_R1, _I1, _I1, _R1, types.float64, _W1), cache=True)
+def posture_wrapped_rows(
+    q_m: np.ndarray,
+    m_index: np.ndarray,
+    wrap: np.ndarray,
+    target: np.ndarray,
+    gain: float,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":math:`-K e` of a posture task with angle joints (eq. 18), in place.
+
+    For arms with continuous joints (read from (cos, sin), or without
+    limits): e = q_m - q_{m,d}, wrapped to [-pi, pi) where ``wrap`` is set,
+    as :meth:`PostureTask.compute_error` does.
+
+    Args:
+        q_m: The arm's joint positions [rad or m] (``MobileManipulator.
+            arm_positions``: numpy's ``arctan2`` of (sin, cos)), (n_arm,).
+        m_index: The task's joints' entries of q_m, (k,).
+        wrap: 1 where the joint is continuous (its error wrapped), (k,).
+        target: :math:`q_{m,d}` [rad or m], (k,).
+        gain: K [1/s].
+        b_out: Receives the desired velocity [rad/s or m/s], (k,).
+    """
+    negative = -gain
+    for i in range(m_index.shape[0]):
+        b_out[i] = negative * _wrapped_error(q_m, m_index, wrap, target, i)
+
+
+@njit((_R1, _I1, _I1, _R1, _R1, _I1, types.float64, types.float64, _W1), cache=True)
+def posture_wrapped_torque_rows(
+    q_m: np.ndarray,
+    m_index: np.ndarray,
+    wrap: np.ndarray,
+    target: np.ndarray,
+    u: np.ndarray,
+    u_index: np.ndarray,
+    kp: float,
+    kd: float,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":math:`-K_p e - K_d \dot q_m` with angle joints (eq. 26), in place.
+
+    e as in :func:`posture_wrapped_rows`; ``u`` (nu,) and ``u_index`` (k,)
+    as in :func:`posture_torque_rows`.
+    """
+    negative = -kp
+    for i in range(m_index.shape[0]):
+        e = _wrapped_error(q_m, m_index, wrap, target, i)
+        b_out[i] = negative * e - kd * u[u_index[i]]
+
+
 _R2A = types.Array(types.float64, 2, "A", readonly=True)  # a transposed J^-1
 
 

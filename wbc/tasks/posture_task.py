@@ -152,17 +152,26 @@ class PostureTask(Task):
         return -self.gain * self.compute_error(state)
 
     def _compiled_rows(self) -> Any:
-        """:mod:`wbc.tasks._rows_kernel`, or None if a joint is read as an angle."""
-        if type(self) is not PostureTask or self._any_continuous:
+        """:mod:`wbc.tasks._rows_kernel` (None for a subclass), its arrays set.
+
+        Joints read straight from q (nq = 1, limited) take ``posture_rows``;
+        a task with a continuous joint (read from (cos, sin), or without
+        limits) takes ``posture_wrapped_rows`` on the arm's positions
+        (``_angles``).
+        """
+        if type(self) is not PostureTask:
             return None
-        model, arm = self.robot.model, self.robot.arm_joint_ids
-        joints = [model.joints[arm[i]] for i in self._index]
-        if any(joint.nq != 1 for joint in joints):
-            return None  # from (cos, sin): the numpy methods
         from wbc.tasks import _rows_kernel  # numba: loaded with the first workspace
 
+        model, arm = self.robot.model, self.robot.arm_joint_ids
+        joints = [model.joints[arm[i]] for i in self._index]
+        self._angles = self._any_continuous or any(joint.nq != 1 for joint in joints)
         self._q_index = np.array([joint.idx_q for joint in joints], dtype=np.int64)
+        self._m_index = np.array(self._index, dtype=np.int64)
+        self._wrap = self._continuous.astype(np.int64)
         self._u_index = np.array(self._u_columns, dtype=np.int64)
+        for index in (self._q_index, self._m_index, self._wrap, self._u_index):
+            index.setflags(write=False)
         self._b_checked: object = None  # the b_out last checked (see _certain)
         return _rows_kernel
 
@@ -171,6 +180,11 @@ class PostureTask(Task):
         rows = self._compiled_rows()
         if rows is None:
             return None
+        if self._angles:
+            kernel = rows.posture_wrapped_rows
+            self._posture_wrapped_checked = kernel
+            self._posture_wrapped = entry_point(kernel)  # (see _certain)
+            return self._write_wrapped_rows
         self._posture_rows_checked = rows.posture_rows
         self._posture_rows = entry_point(rows.posture_rows)  # (see _certain)
         return self._write_rows
@@ -192,11 +206,35 @@ class PostureTask(Task):
             run = self._posture_rows_checked
         run(state.q, self._q_index, self.target, self.gain, b_out)
 
+    def _write_wrapped_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        """:meth:`_write_rows` for a task with continuous joints.
+
+        The arm's positions by the numpy methods' call (``arctan2`` of (sin,
+        cos): the same floats), the rest compiled
+        (:func:`wbc.tasks._rows_kernel.posture_wrapped_rows`).
+        """
+        run = self._posture_wrapped
+        if not (
+            b_out is self._b_checked
+            and self.target is self._target_made
+            and type(state) is RobotState
+        ) and not self._certain(state, b_out):
+            run = self._posture_wrapped_checked
+        q_m = self.robot.arm_positions(state.q)
+        run(q_m, self._m_index, self._wrap, self.target, self.gain, b_out)
+
     def _torque_row_writer(self) -> RowWriter | None:
         """:meth:`_write_torque_rows` (see Task): J is constant, no drift."""
         rows = self._compiled_rows()
         if rows is None:
             return None
+        if self._angles:
+            kernel = rows.posture_wrapped_torque_rows
+            self._posture_wrapped_torque_checked = kernel
+            self._posture_wrapped_torque = entry_point(kernel)
+            return self._write_wrapped_torque_rows
         self._posture_torque_rows_checked = rows.posture_torque_rows
         self._posture_torque_rows = entry_point(rows.posture_torque_rows)
         return self._write_torque_rows
@@ -253,6 +291,30 @@ class PostureTask(Task):
         ) and not self._certain(state, b_out):
             run = self._posture_torque_rows_checked
         run(state.q, self._q_index, self.target, state.u, self._u_index, kp, kd, b_out)
+
+    def _write_wrapped_torque_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        """:meth:`_write_torque_rows` for a task with continuous joints.
+
+        As :meth:`_write_wrapped_rows`
+        (:func:`wbc.tasks._rows_kernel.posture_wrapped_torque_rows`).
+        """
+        gains = self._gains_memo  # self._torque_gains(), inlined
+        if gains[0] is self.gain and gains[1] is self._kp and gains[2] is self._kd:
+            kp, kd = gains[3]
+        else:
+            kp, kd = self._torque_gains()
+        run = self._posture_wrapped_torque
+        if not (
+            b_out is self._b_checked
+            and self.target is self._target_made
+            and type(state) is RobotState
+        ) and not self._certain(state, b_out):
+            run = self._posture_wrapped_torque_checked
+        q_m = self.robot.arm_positions(state.q)
+        m_index, wrap, u_index = self._m_index, self._wrap, self._u_index
+        run(q_m, m_index, wrap, self.target, state.u, u_index, kp, kd, b_out)
 
     def compute_desired_acceleration(self, state: RobotState) -> np.ndarray:
         r""":math:`-K_p e - K_d \dot q_m` [rad/s² or m/s²], shape (k,).
