@@ -18,7 +18,7 @@ import pytest
 import wbc.robots
 from wbc.constraints import JointPositionLimit, MotorVelocityLimit
 from wbc.model import RobotState
-from wbc.tasks import FrameTask, PostureTask
+from wbc.tasks import FrameTask, JointLimitPotential, PostureTask
 
 PRESETS = sorted(wbc.robots.PRESETS)
 
@@ -152,6 +152,51 @@ def test_presets_with_continuous_arm_joints_are_covered():
     assert task._any_continuous
     assert task._velocity_row_writer() == task._write_wrapped_rows
     assert task._torque_row_writer() == task._write_wrapped_torque_rows
+
+
+def potential_gradient_by_differences(task, state, h=1e-6):
+    """S^T grad P by central differences of P along pin.integrate(q, S e_j h)."""
+    robot = state.robot
+    S = state.S
+    out = np.empty(robot.nu)
+    for j in range(robot.nu):
+        step = S[:, j] * h
+        ahead = RobotState(robot, pin.integrate(robot.model, state.q, step))
+        behind = RobotState(robot, pin.integrate(robot.model, state.q, -step))
+        out[j] = (task.compute_value(ahead) - task.compute_value(behind)) / (2 * h)
+    return out
+
+
+def test_joint_limit_potential_rows(preset, rng):
+    joints = list(preset.arm_joint_names)
+    for chosen in (None, joints[::2]):
+        task = JointLimitPotential(preset, joints=chosen, gain=3.0, kp=20.0, kd=4.0)
+        velocity, torque = task._velocity_row_writer(), task._torque_row_writer()
+        assert velocity is not None and torque is not None
+        nu = preset.nu
+        J0 = task.compute_jacobian(RobotState(preset, preset.neutral()))
+        for state in states(preset, rng, n=8):
+            J_out, b_out = written(velocity, state, nu, nu, J0)
+            np.testing.assert_array_equal(J_out, J0)  # the identity, left as it was
+            b = task.compute_desired_velocity(state)
+            assert b_out.tobytes() == b.tobytes()  # the same floats, zeros' signs too
+            gradient = potential_gradient_by_differences(task, state)
+            np.testing.assert_allclose(b_out, -3.0 * gradient, rtol=1e-6, atol=1e-8)
+            J_out, b_out = written(torque, state, nu, nu, J0)
+            b = task.compute_desired_acceleration(state) - task.compute_drift(state)
+            assert b_out.tobytes() == b.tobytes()
+            expected = -20.0 * gradient - 4.0 * state.u
+            np.testing.assert_allclose(b_out, expected, rtol=1e-6, atol=1e-7)
+
+
+def test_a_joint_limit_potential_subclass_does_not_write(preset):
+    class Shifted(JointLimitPotential):
+        def compute_reference_velocity(self, state):
+            return np.ones(self.dimension)
+
+    task = Shifted(preset)
+    assert task._velocity_row_writer() is None
+    assert task._torque_row_writer() is None
 
 
 def test_joint_position_limit_bounds(preset, rng):

@@ -468,6 +468,72 @@ def posture_wrapped_torque_rows(
         b_out[i] = negative * e - kd * u[u_index[i]]
 
 
+@njit(cache=True)
+def _joint_limit_gradient(
+    q: np.ndarray, q_index: np.ndarray, middle: np.ndarray, span: np.ndarray, i: int
+) -> float:  # pragma: no cover - compiled
+    """Entry i of :meth:`JointLimitPotential.compute_gradient`'s non-zero part."""
+    return (q[q_index[i]] - middle[i]) / (span[i] * span[i])
+
+
+@njit((_R1, _I1, _I1, _R1, _R1, types.float64, _W1), cache=True)
+def joint_limit_rows(
+    q: np.ndarray,
+    q_index: np.ndarray,
+    u_index: np.ndarray,
+    middle: np.ndarray,
+    span: np.ndarray,
+    gain: float,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":math:`-K S^T\nabla\mathcal P` of a joint-limit potential (§III.B), in place.
+
+    The floats of ``compute_desired_velocity``: ``0 - K g`` with g the
+    reduced gradient, which is :math:`(q_i - \bar q_i)/\Delta_i^2` on the
+    joints' entries of u (an arm column of S is one 1) and 0 elsewhere.
+
+    Args:
+        q: Configuration, shape (nq,).
+        q_index: The potential's joints' entries of q (nq = 1), (k,).
+        u_index: Their entries of u, (k,).
+        middle: The middles of their ranges [rad or m], (k,).
+        span: The widths of their ranges [rad or m], (k,).
+        gain: K [1/s].
+        b_out: Receives the desired velocity, (nu,).
+    """
+    for j in range(b_out.shape[0]):
+        b_out[j] = 0.0  # (0 - K (+-0) is +0)
+    for i in range(q_index.shape[0]):
+        g = _joint_limit_gradient(q, q_index, middle, span, i)
+        b_out[u_index[i]] = 0.0 - gain * g
+
+
+@njit((_R1, _I1, _I1, _R1, _R1, _R1, types.float64, types.float64, _W1), cache=True)
+def joint_limit_torque_rows(
+    q: np.ndarray,
+    q_index: np.ndarray,
+    u_index: np.ndarray,
+    middle: np.ndarray,
+    span: np.ndarray,
+    u: np.ndarray,
+    kp: float,
+    kd: float,
+    b_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    r""":math:`-K_p S^T\nabla\mathcal P - K_d u` of a joint-limit potential, in place.
+
+    The floats of ``compute_desired_acceleration`` minus the zero drift:
+    ``((0 - K_p g) - K_d u) - 0`` (:math:`\dot e = I u`: u itself).
+    Arguments as :func:`joint_limit_rows`, with u (nu,).
+    """
+    for j in range(b_out.shape[0]):
+        b_out[j] = ((0.0 - kp * 0.0) - kd * u[j]) - 0.0
+    for i in range(q_index.shape[0]):
+        j = u_index[i]
+        g = _joint_limit_gradient(q, q_index, middle, span, i)
+        b_out[j] = ((0.0 - kp * g) - kd * u[j]) - 0.0
+
+
 _R2A = types.Array(types.float64, 2, "A", readonly=True)  # a transposed J^-1
 
 

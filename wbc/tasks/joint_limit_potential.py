@@ -15,6 +15,7 @@ finite limits are ignored.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -23,6 +24,9 @@ from wbc.exceptions import JointNotFound, TaskDefinitionError
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
 from wbc.tasks.potential import Potential
+
+if TYPE_CHECKING:
+    from wbc.tasks.task import RowWriter
 
 
 class JointLimitPotential(Potential):
@@ -95,6 +99,71 @@ class JointLimitPotential(Potential):
         q = state.arm_positions[self._index]
         grad[self._v_index] = (q - self._middle) / self._range**2
         return grad
+
+    # ------------------------------------------------------------ fast path
+    def _compiled_rows(self) -> bool:
+        """Set the kernels' index arrays; False for a subclass (the methods)."""
+        if type(self) is not JointLimitPotential:
+            return False
+        model, arm = self.robot.model, self.robot.arm_joint_ids
+        q_index = [model.joints[arm[i]].idx_q for i in self._index]  # nq = 1
+        self._q_index = np.array(q_index, dtype=np.int64)
+        self._u_index = np.array(self.robot.idx_u_arm[self._index], dtype=np.int64)
+        for array in (self._q_index, self._u_index, self._middle, self._range):
+            array.setflags(write=False)
+        return True
+
+    def _velocity_row_writer(self) -> RowWriter | None:
+        """:meth:`_write_rows` (see Task): J is the identity, b compiled."""
+        return self._write_rows if self._compiled_rows() else None
+
+    def _torque_row_writer(self) -> RowWriter | None:
+        """:meth:`_write_torque_rows` (see Task): J is the identity, no drift."""
+        return self._write_torque_rows if self._compiled_rows() else None
+
+    def _write_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        r""":math:`-K S^T\nabla\mathcal P` into ``b_out``; ``J_out`` left as it is.
+
+        The floats of :meth:`compute_desired_velocity`
+        (:func:`wbc.tasks._rows_kernel.joint_limit_rows`).
+        """
+        from wbc.tasks import _rows_kernel  # numba: loaded by the first workspace
+
+        _rows_kernel.joint_limit_rows(
+            state.q,
+            self._q_index,
+            self._u_index,
+            self._middle,
+            self._range,
+            self.gain,
+            b_out,
+        )
+
+    def _write_torque_rows(
+        self, state: RobotState, J_out: np.ndarray, b_out: np.ndarray
+    ) -> None:
+        r""":math:`-K_p S^T\nabla\mathcal P - K_d u` into ``b_out``.
+
+        The floats of :meth:`compute_desired_acceleration` minus the zero
+        drift (:func:`wbc.tasks._rows_kernel.joint_limit_torque_rows`);
+        ``J_out`` is left as it is.
+        """
+        from wbc.tasks import _rows_kernel
+
+        kp, kd = self._torque_gains()
+        _rows_kernel.joint_limit_torque_rows(
+            state.q,
+            self._q_index,
+            self._u_index,
+            self._middle,
+            self._range,
+            state.u,
+            kp,
+            kd,
+            b_out,
+        )
 
     def __repr__(self) -> str:
         return f"JointLimitPotential(joints={list(self.joints)}, gain={self.gain})"
