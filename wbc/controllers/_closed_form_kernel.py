@@ -66,21 +66,24 @@ _I1 = types.Array(types.int64, 1, "C", readonly=True)
 # rows and bounds the constraints give each tick
 P_DAMPING, P_THRESHOLD, P_ALPHA_MAX = 0, 1, 2  # ws[0:3]: parameters
 OUT = 3  # ws[3:7]: [alpha_s, joint excess, motor excess, joint wrong sign]
-I_K, I_NU, I_N_M, I_N_PROJECT, I_N_MOTORS, I_N_TASKS = range(6)  # the int header
-I_ENDS = 6  # ints[6:6 + n_tasks]: the end row of each task in B
+I_K, I_NU, I_N_M, I_N_PROJECT, I_N_MOTORS, I_N_TASKS, I_METRIC = range(7)  # header
+I_ENDS = 7  # ints[7:7 + n_tasks]: the end row of each task in B
 
 
 def velocity_layout(
     k: int, nu: int, n_motors: int, n_tasks: int = 0
 ) -> dict[str, slice]:
-    """Slices of the velocity tick's workspace ws (k task rows, nu, n_motors).
+    r"""Slices of the velocity tick's workspace ws (k task rows, nu, n_motors).
 
     params (damping, threshold, alpha_s_max), out (4), u, g (the potentials'
     gradient term), z, root (square roots of the weights), rating (the
     motor velocity limit's rate_max), B (k * nu, row-major; the task rows
     as given, left as they are), gram and factor (m * m each, m = min(k,
     nu)), Bs and zs (the rows scaled by root), norms (n_tasks: each task's
-    residual at u); the kernel cuts the same slices.
+    residual at u), L and L_inv (nu * nu each, row-major: the factor of a
+    constant metric :math:`W = LL^T` and its inverse, read when
+    ``ints[I_METRIC]`` is 1) and Bw (k * nu: :math:`\bar BL^{-T}`); the
+    kernel cuts the same slices.
     """
     m = min(k, nu)
     sizes = (
@@ -97,6 +100,9 @@ def velocity_layout(
         ("Bs", k * nu),
         ("zs", k),
         ("norms", n_tasks),
+        ("L", nu * nu),
+        ("L_inv", nu * nu),
+        ("Bw", k * nu),
     )
     out, start = {}, 0
     for name, size in sizes:
@@ -109,8 +115,9 @@ def velocity_layout(
 SIGNATURE = types.int64(
     _F1,  # ws: the workspace (velocity_layout), u and out written in place
     _I1,  # ints: [k, nu, n_m (0 without a MotorVelocityLimit block), n_project,
-    #         n_motors, n_tasks, the end row of each task]; n_project 0: no
-    #         potential, 1: c_red = P(-g), 2: c_red = P(-P^T g)
+    #         n_motors, n_tasks, metric, the end row of each task]; n_project
+    #         0: no potential, 1: c_red = P(-g), 2: c_red = P(-P^T g); metric
+    #         0: identity, 1: the constant W = L L^T of ws's L and L_inv
     _R2,  # box (3, n_j): rows, columns (as floats) and entries of the joint
     #       dampers' one-joint rows
     _R2,  # M (rows, nu): the MotorVelocityLimit's rows, the n_m motor rows first
@@ -373,6 +380,73 @@ def _clamp(  # pragma: no cover - compiled
         u[j] = max(min(u[j], hi[j]), lo[j])
 
 
+@njit(cache=True)
+def _times_transpose(  # pragma: no cover - compiled
+    B: np.ndarray, A: np.ndarray, out: np.ndarray
+) -> None:
+    r"""out <- :math:`BA^T` (each entry's sum over the columns in order)."""
+    for i in range(B.shape[0]):
+        for j in range(A.shape[0]):
+            s = 0.0
+            for p in range(B.shape[1]):
+                s += B[i, p] * A[j, p]
+            out[i, j] = s
+
+
+@njit(cache=True)
+def _transpose_times(  # pragma: no cover - compiled
+    A: np.ndarray, x: np.ndarray, out: np.ndarray
+) -> None:
+    r"""out <- :math:`A^Tx` (row by row of A, each entry's sum in row order)."""
+    for j in range(A.shape[1]):
+        out[j] = 0.0
+    for i in range(A.shape[0]):
+        x_i = x[i]
+        for j in range(A.shape[1]):
+            out[j] += A[i, j] * x_i
+
+
+@njit(cache=True)
+def _metric_projection(  # pragma: no cover - compiled
+    B: np.ndarray,
+    factor: np.ndarray,
+    wide: bool,
+    L: np.ndarray,
+    L_inv: np.ndarray,
+    g: np.ndarray,
+    n_project: int,
+    c_red: np.ndarray,
+) -> None:
+    r"""c_red <- :math:`c_{red}` of eq. 18 in the metric :math:`W = LL^T`.
+
+    B is :math:`\bar BL^{-T}`, :math:`P_w = I - B^\star B` (symmetric);
+    :math:`(I - \bar B^\star\bar B)x = L^{-T}P_wL^Tx` and its transpose
+    :math:`LP_wL^{-1}g`: :math:`c_0 = -g` (n_project 1) or
+    :math:`-LP_wL^{-1}g` (2), then :math:`c_{red} = L^{-T}P_wL^Tc_0`.
+    """
+    nu = g.shape[0]
+    c_0 = np.empty(nu)
+    w = np.empty(nu)
+    if n_project == 2:  # the paper's u_0: the gradient projected first
+        for i in range(nu):
+            s = 0.0
+            for j in range(nu):
+                s += L_inv[i, j] * g[j]
+            w[i] = -s
+        _project(B, factor, wide, w)
+        for i in range(nu):
+            s = 0.0
+            for j in range(nu):
+                s += L[i, j] * w[j]
+            c_0[i] = s
+    else:
+        for i in range(nu):
+            c_0[i] = -g[i]
+    _transpose_times(L, c_0, w)  # L^T c_0
+    _project(B, factor, wide, w)
+    _transpose_times(L_inv, w, c_red)  # L^-T (P_w L^T c_0)
+
+
 @njit(SIGNATURE, cache=True)
 def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     ws: np.ndarray,
@@ -418,6 +492,13 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     z = ws[o : o + k]
     o += k
     norms = ws[o : o + n_tasks]
+    o += n_tasks
+    L = ws[o : o + nu * nu].reshape((nu, nu))
+    o += nu * nu
+    L_inv = ws[o : o + nu * nu].reshape((nu, nu))
+    o += nu * nu
+    Bw = ws[o : o + k * nu].reshape((k, nu))
+    metric = ints[I_METRIC] == 1
     n_j = box.shape[1]
     joint_rows = np.empty(n_j, dtype=np.int64)
     joint_columns = np.empty(n_j, dtype=np.int64)
@@ -428,12 +509,22 @@ def velocity_tick(  # pragma: no cover - compiled; tested against the reference
     out[0] = alpha_max
     wide = k <= nu
     _scaled_rows(B_raw, z_raw, root, B, z)
+    if metric:  # the pseudo-inverse of B L^-T (eq. 18 with W = L L^T)
+        _times_transpose(B, L_inv, Bw)
+        B = Bw
     if not _damped_factor(B, gram, factor, damping, threshold):
         return NEEDS_SVD
-    _apply(B, factor, wide, z, u)  # c_op = B* z into u
-    # the potentials' term, c_red = P c_0 (eq. 18), P = I - B* B
     c_red = np.zeros(nu)
-    if n_project:
+    if metric:  # c_op = L^-T (B L^-T)* z into u
+        _apply(B, factor, wide, z, c_red)
+        _transpose_times(L_inv, c_red, u)
+        c_red[:] = 0.0
+    else:
+        _apply(B, factor, wide, z, u)  # c_op = B* z into u
+    # the potentials' term, c_red = P c_0 (eq. 18), P = I - B* B
+    if n_project and metric:
+        _metric_projection(B, factor, wide, L, L_inv, g, n_project, c_red)
+    elif n_project:
         for j in range(nu):
             c_red[j] = -g[j]
         for _ in range(n_project):

@@ -820,6 +820,8 @@ class _VelocityPlan:
         "norms",
         "joint_written",
         "joint_tried",
+        "L",
+        "L_inv",
     )
 
     def __init__(
@@ -844,9 +846,11 @@ class _VelocityPlan:
         layout = kernel.velocity_layout(k, nu, n_motors, len(rows))
         self.ws = ws = np.zeros(layout["all"].stop)
         self.ints = np.array(
-            [k, nu, 0, 0, n_motors, len(rows)] + [end for _, _, end, _ in rows],
+            [k, nu, 0, 0, n_motors, len(rows), 0] + [end for _, _, end, _ in rows],
             dtype=np.int64,
         )
+        self.L = ws[layout["L"]].reshape(nu, nu)  # a constant metric's factor
+        self.L_inv = ws[layout["L_inv"]].reshape(nu, nu)
         self.task_list = tuple(row[0] for row in rows)  # for the residuals' names
         self.norms = ws[layout["norms"]]  # each task's residual at u
         self.counts = (0, 0)  # n_m, n_project as in ints[2:4]
@@ -898,6 +902,19 @@ class _VelocityPlan:
         self.root[first:end] = np.sqrt(weight)
         writeable = type(weight) is not np.ndarray or weight.flags.writeable
         self.weights[index] = None if writeable else weight
+
+    def set_metric(self, metric: _Metric) -> None:
+        r"""The kernel's metric :math:`W = LL^T` (identity: none; diagonal as L)."""
+        if metric.scale is not None:
+            self.L[...] = np.diag(metric.scale)
+            self.L_inv[...] = np.diag(1.0 / metric.scale)
+        elif metric.L is not None and metric.L_inv is not None:
+            self.L[...] = metric.L
+            self.L_inv[...] = metric.L_inv
+        else:
+            self.ints[kernel.I_METRIC] = 0
+            return
+        self.ints[kernel.I_METRIC] = 1
 
     def box(
         self, C: np.ndarray, cache: dict[int, OneJointRows]
@@ -1136,10 +1153,11 @@ class ClosedFormController(Controller):
             and (metric is None or (isinstance(metric, str) and metric == "inertia"))
         )
         self._torque_plan: _TorquePlan | None = None  # the compiled torque tick's
+        # identity or a constant metric (the scenarios' motor-rate metric)
         self._fast = (
             kernel is not None
             and self.scale_task_term
-            and (metric is None or (isinstance(metric, str) and metric == "identity"))
+            and not (isinstance(metric, str) and metric != "identity")
         )
         # (ids of the task weights, the weights, sqrt stacked, as column, all 1)
         self._weight_cache: (
@@ -1491,7 +1509,7 @@ class ClosedFormController(Controller):
     ) -> _VelocityPlan | None:
         """The plan of the compiled tick, or None where it does not apply.
 
-        It applies at velocity level with the identity metric and the task
+        It applies at velocity level with the identity or a constant metric and the task
         term scaled, with at most one joint damper and one motor velocity
         limit (others are only checked for the status).
         """
@@ -1527,6 +1545,7 @@ class ClosedFormController(Controller):
             robot.n_motors,
             jacobians,
         )
+        plan.set_metric(self._metric_factor(robot.nu, None))
         plan.robot = robot
         self._plan = plan
         return plan
