@@ -17,9 +17,11 @@ import wbc.robots
 from wbc.constraints import JointPositionLimit
 from wbc.controllers import ClosedFormController
 from wbc.controllers import _closed_form_kernel as kernel
+from wbc.controllers.closed_form import _norms
 from wbc.model import RobotState
 from wbc.robots.presets import PRESETS, home_configuration
 from wbc.scenarios.building_blocks import motor_limits, motor_rate_metric
+from wbc.scenarios.posture_potential import PosturePotential
 from wbc.simulation.integrators import kinematic_step
 from wbc.tasks import FrameTask, JointLimitPotential
 
@@ -159,3 +161,63 @@ def test_the_metric_changes_the_command() -> None:
     assert weighted._plan is not None and weighted._plan.ints[kernel.I_METRIC] == 1
     assert plain._plan is not None and plain._plan.ints[kernel.I_METRIC] == 0
     assert float(np.abs(a.u - b.u).max()) > 1e-3
+
+
+class _Offset(JointLimitPotential):
+    """A feed-forward velocity on top of the gradient term (no row writer)."""
+
+    def compute_reference_velocity(self, state: RobotState) -> np.ndarray:
+        return np.linspace(-0.01, 0.02, self.robot.nu)
+
+
+class _Own(JointLimitPotential):
+    """Its own desired velocity (not -K g): the methods, as the reference."""
+
+    def compute_desired_velocity(self, state: RobotState) -> np.ndarray:
+        return 0.5 * super().compute_desired_velocity(state) + 0.001
+
+
+@pytest.mark.parametrize("preset", ("tiago", "pr2"))
+def test_the_potentials_term_and_rows_are_their_methods_bit_for_bit(
+    preset: str,
+) -> None:
+    """The gradient term and each potential's residual: its methods' floats.
+
+    A JointLimitPotential (its row writer), a PosturePotential (the
+    gradient reused for its rows), one with a feed-forward velocity and one
+    with its own desired velocity (their methods): the kernel's gradient sum
+    is :math:`\\sum_i K_i S^T\\nabla\\mathcal P_i` as numpy adds it, and each
+    residual is :math:`\\|u - b_i\\|` with b_i from compute_desired_velocity.
+    """
+    robot, q, task, start, goal, _, constraints, W = _problem(preset)
+    potentials = [
+        JointLimitPotential(robot, gain=2.0, weight=1e-2, name="joints"),
+        PosturePotential(robot, robot.arm_positions(q) + 0.3, gain=0.7),
+        _Offset(robot, gain=1.5, name="offset"),
+        _Own(robot, gain=1.0, name="own"),
+    ]
+    # the offset one with a row writer (its twin's, without the offset): the
+    # writer's b is not its desired velocity, its methods must be used
+    twin = JointLimitPotential(robot, gain=1.5, name="offset")
+    potentials[2]._velocity_row_writer = twin._velocity_row_writer  # type: ignore[method-assign]
+    tasks = [task, *potentials]
+    controller = ClosedFormController(level="velocity", metric=W)
+    u = np.zeros(robot.nu)
+    for tick in range(60):
+        task.set_target(start + min(1.0, tick / 40) * (goal - start))
+        state = RobotState(robot, q, u)
+        command, status = controller.compute_command(state, tasks, constraints, DT)
+        plan = controller._plan
+        assert plan is not None
+        assert [how for how, _, _ in plan.reuse] == [2, 1, 1, 0]
+        expected = np.zeros(robot.nu)
+        for p in potentials:
+            expected += p.gain * p.compute_reduced_gradient(state)
+        assert plan.gradient.tobytes() == expected.tobytes()
+        residuals = status.task_residuals
+        for p in potentials:
+            b = p.compute_desired_velocity(state)
+            row = [(p.name, p.compute_jacobian(state), b)]
+            assert residuals[p.name] == _norms(row, command.u)[0], p.name
+        u = command.u
+        q = kinematic_step(robot, q, u, DT)

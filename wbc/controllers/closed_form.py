@@ -617,6 +617,33 @@ def _joints_past_their_limits(
     return out
 
 
+def _potential_rows(potential: Potential, nu: int) -> tuple[int, Any, np.ndarray]:
+    r"""How the compiled velocity tick finds a potential's term and its rows.
+
+    ``(how, writer, b)``: how 1 where its desired velocity is
+    :math:`\dot\xi_{ref} - Kg` (its class keeps
+    :meth:`Task.compute_desired_velocity` and :meth:`Potential.compute_error`,
+    g the reduced gradient): the rows for its residual follow from the
+    gradient already found, the same floats. How 2 where, moreover,
+    :math:`\dot\xi_{ref}` is Task's zero and the potential writes its b in
+    place (``_velocity_row_writer``, the floats of compute_desired_velocity,
+    :math:`0 - Kg`): :math:`Kg` is :math:`-b` exactly, and the gradient sum
+    :math:`s + Kg` is :math:`s - b`. How 0: its methods, as the reference.
+    """
+    cls = type(potential)
+    if not (
+        cls.compute_desired_velocity is Task.compute_desired_velocity
+        and cls.compute_error is Potential.compute_error
+    ):
+        return 0, None, _NO_VALUES
+    writer = potential._velocity_row_writer()
+    if writer is None or cls.compute_reference_velocity is not (
+        Task.compute_reference_velocity
+    ):
+        return 1, None, _NO_VALUES
+    return 2, writer, np.zeros(nu)
+
+
 def _named(names: Sequence[str], norms: Sequence[float]) -> dict[str, float]:
     """Task name -> residual, in order (a repeated name gets ``#2``, ``#3``...)."""
     residuals: dict[str, float] = {}
@@ -822,6 +849,7 @@ class _VelocityPlan:
         "joint_tried",
         "L",
         "L_inv",
+        "reuse",
     )
 
     def __init__(
@@ -842,6 +870,10 @@ class _VelocityPlan:
         # or a writeable one, never reused)
         self.weights: list[np.ndarray | None] = [None] * len(rows)
         self.potentials = potentials
+        # per potential: how its gradient term and residual rows are found
+        # (_potential_rows: 0 its methods, 1 its rows from the gradient, 2 its
+        # row writer) and the writer's b
+        self.reuse = [_potential_rows(p, nu) for p in potentials]
         k = rows[-1][2] if rows else 0
         layout = kernel.velocity_layout(k, nu, n_motors, len(rows))
         self.ws = ws = np.zeros(layout["all"].stop)
@@ -1587,11 +1619,23 @@ class ClosedFormController(Controller):
             if w is not weights[index]:
                 plan.set_weight(index, w)
         n_project = 0
+        extra: list[tuple[str, np.ndarray, np.ndarray]] = []  # for the residuals
         if plan.potentials:
             gradient = plan.gradient
             gradient[:] = 0.0
-            for p in plan.potentials:
-                gradient += p.gain * p.compute_reduced_gradient(state)
+            for p, (how, writer, b) in zip(plan.potentials, plan.reuse, strict=True):
+                if how == 2:  # b = 0 - K g written: K g is -b, bit for bit
+                    writer(state, _NO_MATRIX, b)
+                    np.subtract(gradient, b, out=gradient)
+                    extra.append((p.name, p.compute_jacobian(state), b.copy()))
+                    continue
+                g = p.compute_reduced_gradient(state)
+                gradient += p.gain * g
+                if how == 1:  # compute_desired_velocity's floats, g not found again
+                    b = p.compute_reference_velocity(state) - p.gain * g
+                    extra.append((p.name, p.compute_jacobian(state), b))
+                else:
+                    _task_rows(extra, (p,), state, False)
             n_project = 2 if self.project_gradient else 1
         params = (self.damping, self.singular_threshold, self.alpha_s_max)
         if params != plan.params:
@@ -1669,7 +1713,6 @@ class ClosedFormController(Controller):
         u_new = plan.u.copy()
         command = steady_command(u_new, "velocity")
         norms = plan.norms.tolist()
-        extra = _task_rows([], plan.potentials, state, False) if plan.potentials else []
         task_list = plan.task_list
 
         def residuals() -> dict[str, float]:
