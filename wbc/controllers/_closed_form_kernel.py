@@ -2,8 +2,11 @@ r"""The numeric part of the closed form's velocity-level tick, in one compiled c
 
 :func:`velocity_tick` does what
 :meth:`~wbc.controllers.closed_form.ClosedFormController._compute` does at
-velocity level with the identity metric (the reference path, which this
-module is tested against):
+velocity level with the identity metric or a constant one, :math:`W = LL^T`
+(the scenarios' motor-rate metric; the pseudo-inverse is then that of
+:math:`\bar BL^{-T}`, mapped back by :math:`L^{-T}`, and the projector is
+:math:`L^{-T}P_wL^T`), the reference path, which this module is tested
+against (to rounding: its sums are not BLAS's):
 
 1. :math:`\bar B = W^{1/2}J`, :math:`z = W^{1/2}b` (the task rows scaled by
    the square roots of their weights);

@@ -114,9 +114,11 @@ and never built, :math:`\bar M^\star` is reused while it is constant, and the
 potentials' and limits' stages are skipped when there is nothing to do.
 Steady ticks (the same robot, task and constraint objects as the compiled
 tick's plan, a float dt, finite q and u) go from ``compute_command``
-straight to the compiled tick (numba), the tasks and the joint damper
-writing their rows into its workspace where they can; every other tick
-takes the base class's checks and the reference path.
+straight to the compiled tick (numba; velocity level: the identity or a
+constant metric, torque level: the inertia), the tasks and the joint damper
+writing their rows into its workspace where they can, each potential's
+gradient found once; every other tick takes the base class's checks and the
+reference path.
 """
 
 from __future__ import annotations
