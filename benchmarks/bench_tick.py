@@ -172,7 +172,7 @@ def circle_target(center: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]
     return p, v
 
 
-def make_controller(kind: str, level: str, solver: str = "proxqp"):  # type: ignore[no-untyped-def]
+def make_controller(kind: str, level: str, solver: str = "proxqp", metric=None):  # type: ignore[no-untyped-def]
     from wbc.controllers import (
         ClosedFormController,
         HierarchicalQPController,
@@ -180,7 +180,7 @@ def make_controller(kind: str, level: str, solver: str = "proxqp"):  # type: ign
     )
 
     if kind == "closed_form":
-        return ClosedFormController(level=level)
+        return ClosedFormController(level=level, metric=metric)
     if kind == "weighted_qp":
         return WeightedQPController(level=level, solver=solver)
     return HierarchicalQPController(level=level)
@@ -257,6 +257,7 @@ def controller_row(
     solver: str = "proxqp",
     read_status: bool = False,
     task_set: str | None = None,
+    motor_metric: bool = False,
 ) -> dict:
     """Median/p95 of compute_command (RobotState included) in closed loop.
 
@@ -267,10 +268,15 @@ def controller_row(
     from wbc.model.dynamics import forward_dynamics
 
     robot = wbc.robots.load(name)
-    controller = make_controller(kind, level, solver)
     q0, center, frame, tasks, constraints = controller_problem(
         robot, kind, level, n_tasks, task_set
     )
+    metric = None
+    if motor_metric:  # the scenarios' closed form (building_blocks)
+        from wbc.scenarios.building_blocks import motor_rate_metric
+
+        metric = motor_rate_metric(robot, q0)
+    controller = make_controller(kind, level, solver, metric)
     q, u = q0.copy(), np.zeros(robot.nu)
     samples, oks = [], 0
     clock = CLOCKS[CLOCK]
@@ -298,7 +304,8 @@ def controller_row(
         + (f" ({n_tasks} tasks)" if n_tasks != 2 else "")
         + (f" ({solver})" if solver != "proxqp" else "")
         + (" + status read" if read_status else "")
-        + (f" ({task_set} tasks)" if task_set else ""),
+        + (f" ({task_set} tasks)" if task_set else "")
+        + (" (motor-rate metric)" if motor_metric else ""),
         "median_us": float(np.median(arr)),
         "p95_us": float(np.percentile(arr, 95)),
         "ticks": ticks,
@@ -478,6 +485,9 @@ def job_list(names: list[str], ticks: int, wanted: Callable[[str], bool]) -> lis
         label = f"tiago weighted_qp velocity ({n_tasks} tasks)"
         if wanted(label):
             add(label, **main_row, level="velocity", n_tasks=n_tasks)
+    if wanted("tiago closed_form velocity (motor-rate metric)"):
+        add("motor metric", name="tiago", kind="closed_form", level="velocity",
+            motor_metric=True)  # fmt: skip
     if wanted("tiago weighted_qp velocity (daqp)"):
         add("daqp", **main_row, level="velocity", solver="daqp")
     for level in ("velocity", "torque"):
