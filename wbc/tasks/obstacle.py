@@ -15,6 +15,7 @@ the robot. So :math:`\nabla d = J_w^T n` on pinocchio's tangent space.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import coal
@@ -170,6 +171,8 @@ class DistanceModel:
         self._request.enable_signed_distance = True
         self._request.gjk_tolerance = 1e-9  # [m]: smooth distances for gradients
         self._request.epa_tolerance = 1e-9
+        self._last_state: RobotState | None = None  # compute's memo
+        self._last_pairs: tuple[Distance, ...] = ()
 
     def pair_name(self, body: int, obstacle: int) -> str:
         """``"<frame>-<obstacle>"`` for reports."""
@@ -177,29 +180,73 @@ class DistanceModel:
         return f"{frame}-{self.obstacles[obstacle].name}"
 
     def compute(self, state: RobotState) -> list[Distance]:
-        """Every (body, obstacle) distance with its gradient on v."""
+        """Every (body, obstacle) distance with its gradient on v.
+
+        Memoised on the last state (a read-only snapshot): a second call with
+        the same state object (the runner's log, a criticality, a constraint)
+        returns the same :class:`Distance` objects, whose arrays are read-only.
+        """
+        if state is self._last_state:
+            return list(self._last_pairs)
         out = []
         for b, (fid, shape, body) in enumerate(
             zip(self._frames, self._shapes, self.bodies, strict=True)
         ):
-            pose = state.frame_placement(fid) * body.placement
-            tf = _transform(pose)
+            frame_pose = state.frame_placement(fid)
+            tf = _transform(frame_pose * body.placement)
             J = state.frame_jacobian(fid)  # (6, nv) LOCAL_WORLD_ALIGNED at the frame
-            origin = state.frame_placement(fid).translation
+            origin = frame_pose.translation
             for o, (obstacle, otf) in enumerate(
                 zip(self.obstacles, self._obstacle_transforms, strict=True)
             ):
-                result = coal.DistanceResult()
-                d = coal.distance(shape, tf, obstacle.shape, otf, self._request, result)
-                p_robot = np.array(result.getNearestPoint1())
-                p_obs = np.array(result.getNearestPoint2())
-                n = -np.array(result.normal)
-                norm = float(np.linalg.norm(n))
-                if norm < 1e-12:  # degenerate: fall back on the witness points
-                    n = p_robot - p_obs
-                    norm = max(float(np.linalg.norm(n)), 1e-12)
-                n = n / norm
-                r = p_robot - origin
-                J_point = J[:3] - np.cross(r, J[3:].T).T  # v_p = v + w x r
-                out.append(Distance(float(d), n, p_robot, p_obs, J_point.T @ n, b, o))
+                out.append(
+                    self._pair(state, b, o, shape, tf, obstacle.shape, otf, J, origin)
+                )
+        self._last_state, self._last_pairs = state, tuple(out)
         return out
+
+    def _pair(
+        self,
+        state: RobotState,
+        b: int,
+        o: int,
+        shape: coal.CollisionGeometry,
+        tf: coal.Transform3s,
+        obstacle_shape: coal.CollisionGeometry,
+        otf: coal.Transform3s,
+        J: np.ndarray,
+        origin: np.ndarray,
+    ) -> Distance:
+        """One pair's distance [m], normal, witness points (world) and gradient."""
+        result = coal.DistanceResult()
+        d = coal.distance(shape, tf, obstacle_shape, otf, self._request, result)
+        p_robot = np.array(result.getNearestPoint1())
+        p_obs = np.array(result.getNearestPoint2())
+        n = -np.array(result.normal)
+        norm = math.sqrt(n.dot(n))  # np.linalg.norm's formula for a vector
+        if norm < 1e-12:  # degenerate: fall back on the witness points
+            n = p_robot - p_obs
+            norm = max(math.sqrt(n.dot(n)), 1e-12)
+        n = n / norm
+        gradient = point_jacobian(J, p_robot - origin).T @ n
+        for a in (n, p_robot, p_obs, gradient):
+            a.setflags(write=False)
+        return Distance(float(d), n, p_robot, p_obs, gradient, b, o)
+
+
+def point_jacobian(J: np.ndarray, r: np.ndarray) -> np.ndarray:
+    r"""Linear Jacobian of a point fixed on a frame, shape (3, nv), C order.
+
+    :math:`J_p = J_v - [r]_\times J_\omega` (:math:`v_p = v + \omega \times r`),
+    with ``J`` the frame's (6, nv) LOCAL_WORLD_ALIGNED Jacobian and ``r`` the
+    point minus the frame origin [m] (world axes). Row by row, the products and
+    differences of ``J[:3] - np.cross(r, J[3:].T).T`` (so the same floats)
+    without its transposes and broadcasting.
+    """
+    r0, r1, r2 = r[0], r[1], r[2]
+    w0, w1, w2 = J[3], J[4], J[5]
+    out = np.empty((3, J.shape[1]))
+    np.subtract(J[0], r1 * w2 - r2 * w1, out=out[0])
+    np.subtract(J[1], r2 * w0 - r0 * w2, out=out[1])
+    np.subtract(J[2], r0 * w1 - r1 * w0, out=out[2])
+    return out
