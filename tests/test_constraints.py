@@ -3,6 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from test_tasks_potentials import pr2_distance_cases, reference_pairs
 
 from wbc.constraints import (
     Inequality,
@@ -164,3 +165,42 @@ def test_constraint_parameter_errors(robot):
         MotorVelocityLimit(robot, priority=-1)
     with pytest.raises(ConstraintDefinitionError, match="variable"):
         Inequality(np.eye(2), np.ones(2), variable="v")
+
+
+def test_obstacle_damper_rows_are_the_pre_kernel_rows_byte_for_byte():
+    robot, model, states = pr2_distance_cases()
+    constraint = ObstacleAvoidance(
+        robot,
+        model.bodies,
+        model.obstacles,
+        safety_distance=0.02,
+        influence_distance=0.35,
+        gain=5.0,
+    )
+    k = min(5.0, 1.0 / DT)
+    rows_seen = 0
+    for state in states:
+        pairs = reference_pairs(model, state)
+        close = [(d, g) for d, _, _, _, g in pairs if d < 0.35]
+        ineq = constraint.compute_inequalities(state, DT)
+        if not close:
+            assert ineq is None
+            continue
+        G = np.array([-(g @ state.S) for _, g in close])
+        h = np.array([k * (d - 0.02) for d, _ in close])
+        assert ineq.G.tobytes() == G.tobytes() and ineq.h.tobytes() == h.tobytes()
+        rows_seen += len(close)
+        # each row is the distance rate along a motion: central differences
+        u = np.random.default_rng(rows_seen).standard_normal(robot.nu)
+        v = state.S @ u
+        for row, (pair_index, _) in zip(
+            ineq.G, [(i, p) for i, p in enumerate(pairs) if p[0] < 0.35], strict=True
+        ):
+
+            def distance(t, i=pair_index, q0=state.q, v=v):
+                q = pin.integrate(robot.model, q0, v * t)
+                return reference_pairs(model, RobotState(robot, q))[i][0]
+
+            d_dot = (distance(1e-6) - distance(-1e-6)) / 2e-6
+            assert -(row @ u) == pytest.approx(d_dot, abs=1e-5)
+    assert rows_seen >= 2 * len(states)

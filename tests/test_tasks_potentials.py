@@ -1,5 +1,6 @@
 """Potentials: analytic gradients against central differences along pin.integrate."""
 
+import coal
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -7,6 +8,7 @@ import pytest
 import wbc.robots
 from wbc.exceptions import TaskDefinitionError
 from wbc.model import RobotState
+from wbc.robots.presets import home_configuration
 from wbc.tasks import (
     JointLimitPotential,
     ManipulabilityPotential,
@@ -14,6 +16,7 @@ from wbc.tasks import (
     ObstacleDistancePotential,
     RobotBody,
 )
+from wbc.tasks.obstacle import DistanceModel, point_jacobian
 
 
 def gradient_fd(value, robot, q, h=1e-6):
@@ -156,3 +159,154 @@ def test_potential_parameter_errors(robot):
         ManipulabilityPotential(robot, "ee", rows="xy")
     with pytest.raises(TaskDefinitionError):
         Obstacle.box([1.0, -1.0, 1.0], np.zeros(3))
+
+
+# ---------------------------------------------------------- the distance kernel
+def reference_pairs(model, state):
+    """The pairs by the pre-kernel formula: (d, n, p_robot, p_obs, gradient).
+
+    A fresh coal request (the model's settings), ``np.linalg.norm`` and
+    ``J[:3] - np.cross(r, J[3:].T).T`` (:math:`v_p = v + \\omega \\times r`).
+    """
+    request = coal.DistanceRequest()
+    request.enable_signed_distance = True
+    request.gjk_tolerance = 1e-9
+    request.epa_tolerance = 1e-9
+    out = []
+    for fid, body in zip(model._frames, model.bodies, strict=True):
+        pose = state.frame_placement(fid) * body.placement
+        tf = coal.Transform3s(np.asarray(pose.rotation), np.asarray(pose.translation))
+        J = state.frame_jacobian(fid)
+        origin = state.frame_placement(fid).translation
+        for obstacle in model.obstacles:
+            place = obstacle.placement
+            otf = coal.Transform3s(
+                np.asarray(place.rotation), np.asarray(place.translation)
+            )
+            result = coal.DistanceResult()
+            d = coal.distance(body.geometry(), tf, obstacle.shape, otf, request, result)
+            p_robot = np.array(result.getNearestPoint1())
+            p_obs = np.array(result.getNearestPoint2())
+            n = -np.array(result.normal)
+            norm = float(np.linalg.norm(n))
+            if norm < 1e-12:
+                n = p_robot - p_obs
+                norm = max(float(np.linalg.norm(n)), 1e-12)
+            n = n / norm
+            J_point = J[:3] - np.cross(p_robot - origin, J[3:].T).T
+            out.append((float(d), n, p_robot, p_obs, J_point.T @ n))
+    return out
+
+
+def pr2_distance_cases():
+    """PR2 with past_the_pole's bodies near the pole and three shapes, 6 states."""
+    from wbc.scenarios import past_the_pole
+
+    robot = wbc.robots.load("pr2")
+    q0 = home_configuration(robot)
+    state0 = RobotState(robot, q0)
+    gripper = state0.frame_placement("r_gripper_palm_link").translation
+    obstacles = [
+        Obstacle.cylinder(0.06, 2.0, gripper + np.array([0.25, -0.1, 0.0]), "pole"),
+        Obstacle.sphere(0.1, gripper + np.array([0.1, 0.3, -0.2]), "ball"),
+        Obstacle.box(
+            [0.3, 0.4, 0.5],
+            pin.SE3(pin.exp3(np.array([0.1, 0.2, 0.3])), np.array([0.9, 0.4, 0.3])),
+            "crate",
+        ),
+    ]
+    model = DistanceModel(robot, past_the_pole.bodies(), obstacles)
+    rng = np.random.default_rng(7)
+    states = [state0]
+    for _ in range(5):
+        dv = 0.15 * rng.standard_normal(robot.nv)
+        states.append(RobotState(robot, pin.integrate(robot.model, q0, dv)))
+    return robot, model, states
+
+
+def assert_same_pairs(pairs, reference):
+    assert len(pairs) == len(reference)
+    for pair, (d, n, p_robot, p_obs, gradient) in zip(pairs, reference, strict=True):
+        assert pair.distance == d
+        for got, want in (
+            (pair.normal, n),
+            (pair.robot_point, p_robot),
+            (pair.obstacle_point, p_obs),
+            (pair.gradient, gradient),
+        ):
+            assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def test_distances_equal_the_pre_kernel_formula_byte_for_byte(robot, rng):
+    bodies = [
+        RobotBody("ee", 0.05),
+        RobotBody(
+            "arm_link3", 0.06, placement=pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.15]))
+        ),
+        RobotBody("arm_link2", shape=coal.Box(0.1, 0.1, 0.3)),
+    ]
+    model = DistanceModel(robot, bodies, OBSTACLES)
+    for _ in range(5):
+        state = RobotState(robot, robot.random_configuration(rng, platform_extent=0.3))
+        assert_same_pairs(model.compute(state), reference_pairs(model, state))
+    pr2, model, states = pr2_distance_cases()
+    for state in states:
+        assert_same_pairs(model.compute(state), reference_pairs(model, state))
+
+
+def test_point_jacobian_is_np_cross_byte_for_byte(rng):
+    for nv in (1, 7, 28):
+        J = rng.standard_normal((6, nv))
+        r = rng.standard_normal(3)
+        want = J[:3] - np.cross(r, J[3:].T).T
+        for J_in in (J, np.asfortranarray(J)):
+            got = point_jacobian(J_in, r)
+            assert got.flags.c_contiguous and got.tobytes() == want.tobytes()
+
+
+def test_pr2_distance_gradients_are_central_differences():
+    robot, model, states = pr2_distance_cases()
+    for state in states[:2]:
+        for k, pair in enumerate(model.compute(state)):
+
+            def distance(s, k=k):
+                return model.compute(s)[k].distance
+
+            np.testing.assert_allclose(
+                pair.gradient, gradient_fd(distance, robot, state.q), atol=1e-6
+            )
+
+
+def test_distances_are_memoised_on_the_state_object_only():
+    robot, model, states = pr2_distance_cases()
+    first = model.compute(states[1])
+    again = model.compute(states[1])
+    assert again == first and all(a is b for a, b in zip(again, first, strict=True))
+    with pytest.raises(ValueError):
+        first[0].gradient[0] = 0.0  # shared: read-only
+    twin = RobotState(robot, states[1].q)  # equal q, another state: computed anew
+    assert all(a is not b for a, b in zip(model.compute(twin), first, strict=True))
+    assert_same_pairs(model.compute(twin), reference_pairs(model, twin))
+    other = model.compute(states[2])
+    assert_same_pairs(other, reference_pairs(model, states[2]))
+    assert_same_pairs(model.compute(states[1]), reference_pairs(model, states[1]))
+
+
+def test_obstacle_potential_gradient_is_the_pre_kernel_sum_byte_for_byte():
+    robot, model, states = pr2_distance_cases()
+    potential = ObstacleDistancePotential(
+        robot, model.bodies, model.obstacles, influence_distance=0.6, name="obstacle"
+    )
+    active = 0
+    for state in states:
+        want = np.zeros(robot.nv)
+        value = 0.0
+        for d, _, _, _, gradient in reference_pairs(model, state):
+            if 1e-3 <= d < 0.6:
+                want -= (1.0 / d - 1.0 / 0.6) / d**2 * gradient
+                active += 1
+            if max(d, 1e-3) < 0.6:
+                value += 0.5 * (1.0 / max(d, 1e-3) - 1.0 / 0.6) ** 2
+        assert potential.compute_gradient(state).tobytes() == want.tobytes()
+        assert potential.compute_value(state) == value
+    assert active >= len(states)  # pairs within d0 on every state, on average

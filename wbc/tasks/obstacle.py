@@ -27,6 +27,7 @@ from wbc._validation import as_finite_array, as_positive
 from wbc.exceptions import TaskDefinitionError
 from wbc.model.robot import MobileManipulator
 from wbc.model.robot_state import RobotState
+from wbc.tasks._obstacle_kernel import point_jacobian_rows
 
 
 def _transform(pose: pin.SE3) -> coal.Transform3s:
@@ -228,7 +229,7 @@ class DistanceModel:
             n = p_robot - p_obs
             norm = max(math.sqrt(n.dot(n)), 1e-12)
         n = n / norm
-        gradient = point_jacobian(J, p_robot - origin).T @ n
+        gradient = _point_jacobian(J, p_robot, origin).T @ n
         for a in (n, p_robot, p_obs, gradient):
             a.setflags(write=False)
         return Distance(float(d), n, p_robot, p_obs, gradient, b, o)
@@ -239,14 +240,19 @@ def point_jacobian(J: np.ndarray, r: np.ndarray) -> np.ndarray:
 
     :math:`J_p = J_v - [r]_\times J_\omega` (:math:`v_p = v + \omega \times r`),
     with ``J`` the frame's (6, nv) LOCAL_WORLD_ALIGNED Jacobian and ``r`` the
-    point minus the frame origin [m] (world axes). Row by row, the products and
-    differences of ``J[:3] - np.cross(r, J[3:].T).T`` (so the same floats)
-    without its transposes and broadcasting.
+    point minus the frame origin [m] (world axes): the floats of
+    ``J[:3] - np.cross(r, J[3:].T).T``, in one compiled call.
     """
-    r0, r1, r2 = r[0], r[1], r[2]
-    w0, w1, w2 = J[3], J[4], J[5]
+    return _point_jacobian(J, np.asarray(r, dtype=float), _ORIGIN)
+
+
+def _point_jacobian(J: np.ndarray, p: np.ndarray, o: np.ndarray) -> np.ndarray:
+    """:func:`point_jacobian` of ``r = p - o`` [m] (the kernel's subtraction)."""
+    J = np.ascontiguousarray(J, dtype=float)
     out = np.empty((3, J.shape[1]))
-    np.subtract(J[0], r1 * w2 - r2 * w1, out=out[0])
-    np.subtract(J[1], r2 * w0 - r0 * w2, out=out[1])
-    np.subtract(J[2], r0 * w1 - r1 * w0, out=out[2])
+    point_jacobian_rows(J, np.ascontiguousarray(p), np.ascontiguousarray(o), out)
     return out
+
+
+_ORIGIN = np.zeros(3)
+_ORIGIN.setflags(write=False)
