@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from wbc._compiled import entry_point
 from wbc._validation import as_finite_array, as_positive
 from wbc.exceptions import TaskDefinitionError
 from wbc.model.robot import MobileManipulator
@@ -195,8 +196,9 @@ class DistanceModel:
         ):
             frame_pose = state.frame_placement(fid)
             tf = _transform(frame_pose * body.placement)
-            J = state.frame_jacobian(fid)  # (6, nv) LOCAL_WORLD_ALIGNED at the frame
-            origin = frame_pose.translation
+            # (6, nv) LOCAL_WORLD_ALIGNED at the frame, and its origin [m]
+            J = np.ascontiguousarray(state.frame_jacobian(fid), dtype=float)
+            origin = np.ascontiguousarray(frame_pose.translation, dtype=float)
             for o, (obstacle, otf) in enumerate(
                 zip(self.obstacles, self._obstacle_transforms, strict=True)
             ):
@@ -218,18 +220,23 @@ class DistanceModel:
         J: np.ndarray,
         origin: np.ndarray,
     ) -> Distance:
-        """One pair's distance [m], normal, witness points (world) and gradient."""
+        """One pair's distance [m], normal, witness points (world) and gradient.
+
+        ``J`` (6, nv) and ``origin`` (3,): the frame's, C-ordered float arrays.
+        """
         result = coal.DistanceResult()
         d = coal.distance(shape, tf, obstacle_shape, otf, self._request, result)
-        p_robot = np.array(result.getNearestPoint1())
+        p_robot = np.array(result.getNearestPoint1())  # (copies: coal's own)
         p_obs = np.array(result.getNearestPoint2())
-        n = -np.array(result.normal)
+        n = -result.normal  # a new array (result.normal is a view)
         norm = math.sqrt(n.dot(n))  # np.linalg.norm's formula for a vector
         if norm < 1e-12:  # degenerate: fall back on the witness points
             n = p_robot - p_obs
             norm = max(math.sqrt(n.dot(n)), 1e-12)
         n = n / norm
-        gradient = _point_jacobian(J, p_robot, origin).T @ n
+        J_point = np.empty((3, J.shape[1]))
+        _point_jacobian_rows(J, p_robot, origin, J_point)
+        gradient = J_point.T @ n
         for a in (n, p_robot, p_obs, gradient):
             a.setflags(write=False)
         return Distance(float(d), n, p_robot, p_obs, gradient, b, o)
@@ -256,3 +263,5 @@ def _point_jacobian(J: np.ndarray, p: np.ndarray, o: np.ndarray) -> np.ndarray:
 
 _ORIGIN = np.zeros(3)
 _ORIGIN.setflags(write=False)
+# the kernel without type dispatch: _pair passes C float64 arrays by construction
+_point_jacobian_rows = entry_point(point_jacobian_rows)
