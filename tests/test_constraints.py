@@ -54,31 +54,6 @@ def test_motor_acceleration_rows_are_motor_accelerations(robot, rng):
         np.testing.assert_allclose(acc_rows, fd, atol=1e-6)
 
 
-def test_motor_acceleration_bounds_shared_when_the_rate_map_is_constant(robot, rng):
-    """S constant: one read-only Bounds, the floats of the per-tick formula."""
-    constraint = MotorAccelerationLimit(robot, acceleration_max=5.0)
-    a = constraint.acceleration_max
-    found = []
-    for _ in range(3):
-        q = robot.random_configuration(rng)
-        state = RobotState(robot, q, rng.normal(size=robot.nu))
-        bounds = constraint.compute_bounds(state, DT)
-        drift = state.drift_joint_acceleration[robot.motor_v_index]
-        assert bounds.variable == "u_dot"
-        np.testing.assert_array_equal(bounds.C, state.motor_rate_map)
-        assert bounds.lower.tobytes() == (-a - drift).tobytes()
-        assert bounds.upper.tobytes() == (a - drift).tobytes()
-        found.append(bounds)
-    if robot._motor_rate_map_constant is None:  # steered: M and the drift move
-        assert found[0] is not found[1]
-        return
-    assert found[0] is found[1] is found[2]
-    assert not (found[0].lower.flags.writeable or found[0].upper.flags.writeable)
-    constraint.acceleration_max = np.full(robot.n_motors, 2.0)  # a new limit: followed
-    state = RobotState(robot, robot.neutral())
-    np.testing.assert_array_equal(constraint.compute_bounds(state, DT).upper, 2.0)
-
-
 def test_joint_position_damper_never_crosses_a_limit(robot, rng):
     constraint = JointPositionLimit(robot, gain=1e3)  # effective gain 1/dt
     lo, hi = robot.arm_position_limits

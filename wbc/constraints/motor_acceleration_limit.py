@@ -45,18 +45,6 @@ class MotorAccelerationLimit(Constraint):
             acceleration_max, None, robot.n_motors, scale, name
         )
         self._motor_v_index = robot.motor_v_index
-        # S constant (no steered wheel): M and the drift (zero) too, so the same
-        # Bounds every tick, of read-only arrays (the steady ticks copy them once)
-        constant = robot._motor_rate_map_constant
-        self._constant: tuple[np.ndarray, Bounds, np.ndarray] | None = None
-        if constant is not None:
-            drift = robot._zero_velocity[self._motor_v_index]  # the floats of a tick
-            a = self.acceleration_max
-            lower, upper = -a - drift, a - drift
-            for bound in (lower, upper):
-                bound.setflags(write=False)
-            bounds = Bounds(constant, lower, upper, "u_dot")
-            self._constant = (constant, bounds, a)  # (kept while a is the same)
 
     def compute_inequalities(self, state: RobotState, dt: float) -> Inequality:
         r""":math:`\pm(M\dot u + \dot M u) \le a_{max}` on ``u_dot``."""
@@ -70,18 +58,7 @@ class MotorAccelerationLimit(Constraint):
         )
 
     def compute_bounds(self, state: RobotState, dt: float) -> Bounds:
-        r""":math:`-a_{max} - \dot M u \le M\dot u \le a_{max} - \dot M u`.
-
-        Without steered wheels M is constant and :math:`\dot M u = 0`: the same
-        read-only Bounds every tick (the floats computed here each tick).
-        """
-        constant = self._constant
-        if (
-            constant is not None
-            and state.robot._motor_rate_map_constant is constant[0]
-            and self.acceleration_max is constant[2]
-        ):
-            return constant[1]
+        r""":math:`-a_{max} - \dot M u \le M\dot u \le a_{max} - \dot M u`."""
         drift = state.drift_joint_acceleration[self._motor_v_index]  # (n_motors,)
         a = self.acceleration_max
         return Bounds(state.motor_rate_map, -a - drift, a - drift, "u_dot")
