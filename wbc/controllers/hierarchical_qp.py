@@ -1194,6 +1194,12 @@ class _RowWriters:
                     J = task.compute_jacobian(state)
                     writer(state, scratch, b)
             values.append((J, b))
+        return Evaluated(wrenches, values, self._bounds(state, constraints, dt))
+
+    def _bounds(
+        self, state: RobotState, constraints: Sequence[Constraint], dt: float
+    ) -> list[Bounds | None]:
+        """The constraints' Bounds: their writers' into fresh arrays, else computed."""
         bounds: list[Bounds | None] = []
         for constraint, bound_entry in zip(constraints, self.bound_plan, strict=True):
             if bound_entry is None:
@@ -1204,7 +1210,7 @@ class _RowWriters:
                 lower, upper = np.empty(m), np.empty(m)
                 bound_entry[0](state, dt, lower, upper)
                 bounds.append(Bounds(C, lower, upper, "u"))
-        return Evaluated(wrenches, values, bounds)
+        return bounds
 
     def outs_for(self, plan: _Plan) -> tuple[_Out | None, ...] | None:
         """Per task the plan's rows its writer writes into (:meth:`evaluate_into`).
@@ -1278,17 +1284,7 @@ class _RowWriters:
                         J = task.compute_jacobian(state)
                         writer(state, scratch, b)
             values.append((J, b))
-        bounds: list[Bounds | None] = []
-        for constraint, bound_entry in zip(constraints, self.bound_plan, strict=True):
-            if bound_entry is None:
-                bounds.append(constraint.compute_bounds(state, dt))
-            else:
-                C = bound_entry[1]
-                m = C.shape[0]
-                lower, upper = np.empty(m), np.empty(m)
-                bound_entry[0](state, dt, lower, upper)
-                bounds.append(Bounds(C, lower, upper, "u"))
-        return Evaluated(None, values, bounds)
+        return Evaluated(None, values, self._bounds(state, constraints, dt))
 
 
 # a task's rows in a plan: (J or None, b, J's start, b's start in plan.rows)

@@ -111,6 +111,11 @@ class JointLimitPotential(Potential):
         self._u_index = np.array(self.robot.idx_u_arm[self._index], dtype=np.int64)
         for array in (self._q_index, self._u_index, self._middle, self._range):
             array.setflags(write=False)
+        from wbc.tasks import _rows_kernel  # numba: loaded by the first workspace
+
+        # the kernels kept (not imported again on every tick)
+        self._joint_limit_rows = _rows_kernel.joint_limit_rows
+        self._joint_limit_torque_rows = _rows_kernel.joint_limit_torque_rows
         return True
 
     def _velocity_row_writer(self) -> RowWriter | None:
@@ -129,9 +134,7 @@ class JointLimitPotential(Potential):
         The floats of :meth:`compute_desired_velocity`
         (:func:`wbc.tasks._rows_kernel.joint_limit_rows`).
         """
-        from wbc.tasks import _rows_kernel  # numba: loaded by the first workspace
-
-        _rows_kernel.joint_limit_rows(
+        self._joint_limit_rows(
             state.q,
             self._q_index,
             self._u_index,
@@ -150,10 +153,8 @@ class JointLimitPotential(Potential):
         drift (:func:`wbc.tasks._rows_kernel.joint_limit_torque_rows`);
         ``J_out`` is left as it is.
         """
-        from wbc.tasks import _rows_kernel
-
         kp, kd = self._torque_gains()
-        _rows_kernel.joint_limit_torque_rows(
+        self._joint_limit_torque_rows(
             state.q,
             self._q_index,
             self._u_index,
